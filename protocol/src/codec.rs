@@ -1,0 +1,220 @@
+//! CBOR encoding of samples and control messages.
+//!
+//! Payloads are plain `ciborium` CBOR of the serde types: structs as maps
+//! with field names (so unknown fields can be skipped by older readers) and
+//! binary fields as byte strings. Decoding never panics, whatever the bytes:
+//! it returns [`Error::Malformed`] instead (see the fuzz test in
+//! `tests/decode_fuzz.rs`).
+
+use serde::{de::DeserializeOwned, Serialize};
+
+use crate::messages::{AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick};
+use crate::{Error, Sample};
+
+/// The Zenoh encoding of every pwf payload; the schema name is its suffix.
+pub const ENCODING: &str = "application/cbor";
+
+/// Encodes any serialisable value (a [`Sample`], a command) as CBOR.
+pub fn encode<T: Serialize>(value: &T) -> Vec<u8> {
+    let mut out = Vec::with_capacity(128);
+    ciborium::into_writer(value, &mut out).expect("writing CBOR into a Vec cannot fail");
+    out
+}
+
+/// Decodes a sample of a known type.
+pub fn decode<T: Message>(bytes: &[u8]) -> Result<Sample<T>, Error> {
+    decode_value(bytes, T::TYPE_NAME)
+}
+
+/// Decodes a bare control message (a command or reply), not a sample.
+pub fn decode_message<T: Message>(bytes: &[u8]) -> Result<T, Error> {
+    decode_value(bytes, T::TYPE_NAME)
+}
+
+fn decode_value<V: DeserializeOwned>(bytes: &[u8], type_name: &'static str) -> Result<V, Error> {
+    ciborium::from_reader(bytes).map_err(|e| Error::Malformed {
+        type_name,
+        reason: e.to_string(),
+    })
+}
+
+/// Splits a schema name `pwf.<Type>/<major>` into its type and major version.
+pub fn parse_schema_name(schema: &str) -> Result<(&str, u32), Error> {
+    let invalid = || Error::InvalidSchemaName {
+        schema: schema.to_owned(),
+    };
+    let rest = schema.strip_prefix("pwf.").ok_or_else(invalid)?;
+    let (type_name, major) = rest.split_once('/').ok_or_else(invalid)?;
+    if type_name.is_empty() || !type_name.bytes().all(|b| b.is_ascii_alphanumeric()) {
+        return Err(invalid());
+    }
+    let major = major.parse().map_err(|_| invalid())?;
+    Ok((type_name, major))
+}
+
+/// Checks that `schema` names type `T` at the major version this build reads.
+pub fn check_schema<T: Message>(schema: &str) -> Result<(), Error> {
+    let (type_name, major) = parse_schema_name(schema)?;
+    if type_name != T::TYPE_NAME {
+        return Err(Error::UnknownType {
+            schema: schema.to_owned(),
+        });
+    }
+    check_major(schema, major, T::MAJOR)
+}
+
+fn check_major(schema: &str, found: u32, supported: u32) -> Result<(), Error> {
+    if found == supported {
+        Ok(())
+    } else {
+        Err(Error::UnsupportedVersion {
+            schema: schema.to_owned(),
+            found,
+            supported,
+        })
+    }
+}
+
+/// A sample of any data type, decoded by its schema name: what a recorder,
+/// `pwf tap` or replay sees when it does not know the stream in advance.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnySample {
+    /// Arm proprioception.
+    ArmState(Sample<ArmState>),
+    /// A camera frame.
+    Image(Sample<Image>),
+    /// Microphone audio.
+    AudioChunk(Sample<AudioChunk>),
+    /// A conductor event.
+    Event(Sample<Event>),
+    /// A manifest.
+    AgentInfo(Sample<AgentInfo>),
+    /// The simulated rig clock.
+    SimTick(Sample<SimTick>),
+}
+
+impl AnySample {
+    /// Decodes `bytes` as the sample type that `schema` names, rejecting an
+    /// unknown type or major version.
+    pub fn decode(schema: &str, bytes: &[u8]) -> Result<Self, Error> {
+        let (type_name, major) = parse_schema_name(schema)?;
+        macro_rules! dispatch {
+            ($($ty:ident),*) => {
+                match type_name {
+                    $(<$ty as Message>::TYPE_NAME => {
+                        check_major(schema, major, $ty::MAJOR)?;
+                        Ok(AnySample::$ty(decode::<$ty>(bytes)?))
+                    })*
+                    _ => Err(Error::UnknownType { schema: schema.to_owned() }),
+                }
+            };
+        }
+        dispatch!(ArmState, Image, AudioChunk, Event, AgentInfo, SimTick)
+    }
+
+    /// The envelope's sequence number.
+    pub fn seq(&self) -> u64 {
+        self.header().0
+    }
+
+    /// The envelope's capture time, ns since the UNIX epoch.
+    pub fn t_ns(&self) -> i64 {
+        self.header().1
+    }
+
+    fn header(&self) -> (u64, i64) {
+        match self {
+            AnySample::ArmState(s) => (s.seq, s.t_ns),
+            AnySample::Image(s) => (s.seq, s.t_ns),
+            AnySample::AudioChunk(s) => (s.seq, s.t_ns),
+            AnySample::Event(s) => (s.seq, s.t_ns),
+            AnySample::AgentInfo(s) => (s.seq, s.t_ns),
+            AnySample::SimTick(s) => (s.seq, s.t_ns),
+        }
+    }
+
+    /// A one-line human summary of the body, for `pwf tap`.
+    pub fn summary(&self) -> String {
+        match self {
+            AnySample::ArmState(s) => {
+                let p = s.body.ee_position_m;
+                format!(
+                    "ee=({:.4},{:.4},{:.4}) m  Fz={:.2} N  grip={:.1} mm {:.1} N",
+                    p[0],
+                    p[1],
+                    p[2],
+                    s.body.wrench[2],
+                    s.body.gripper_width_m * 1e3,
+                    s.body.gripper_force_n
+                )
+            }
+            AnySample::Image(s) => format!(
+                "{}x{} {:?} {} B frame={}",
+                s.body.width,
+                s.body.height,
+                s.body.encoding,
+                s.body.data.len(),
+                s.body.frame_id
+            ),
+            AnySample::AudioChunk(s) => {
+                let samples = s.body.samples_f32();
+                let rms = (samples.iter().map(|x| x * x).sum::<f32>()
+                    / samples.len().max(1) as f32)
+                    .sqrt();
+                format!(
+                    "{} frames @ {} Hz x{} first={} rms={:.4}",
+                    s.body.frames(),
+                    s.body.sample_rate_hz,
+                    s.body.channels,
+                    s.body.first_frame,
+                    rms
+                )
+            }
+            AnySample::Event(s) => format!(
+                "{:?} {} {}",
+                s.body.kind,
+                s.body.trial.as_ref().map_or("-", |t| t.id.as_str()),
+                s.body.action.map_or(String::new(), |a| format!("{a:?}"))
+            ),
+            AnySample::AgentInfo(s) => format!("agent {} ({})", s.body.name, s.body.kind),
+            AnySample::SimTick(s) => format!("rig clock → {}", s.body.until_ns),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schema_names_parse_and_reject_garbage() {
+        assert_eq!(
+            parse_schema_name("pwf.ArmState/1").unwrap(),
+            ("ArmState", 1)
+        );
+        for bad in [
+            "ArmState/1",
+            "pwf.ArmState",
+            "pwf./1",
+            "pwf.Arm State/1",
+            "pwf.A/x",
+        ] {
+            assert!(parse_schema_name(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn unknown_major_version_is_a_clear_error() {
+        let bytes = encode(&Sample {
+            seq: 0,
+            t_ns: 0,
+            body: Event::run_start(),
+        });
+        let err = AnySample::decode("pwf.Event/2", &bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("major version 2 is not supported"), "{err}");
+        assert!(check_schema::<Event>("pwf.Event/1").is_ok());
+        assert!(check_schema::<Event>("pwf.Image/1").is_err());
+    }
+}

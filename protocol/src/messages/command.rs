@@ -1,0 +1,68 @@
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::{Action, Trial};
+
+/// A request to an agent's `@cmd` queryable.
+///
+/// Times are capture-clock ns: in simulation the conductor says when the
+/// action starts on the rig clock, and the reply says when it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", tag = "command")]
+pub enum Command {
+    /// Run one skill of the playing protocol on the current trial's slice.
+    Skill {
+        /// Which skill.
+        action: Action,
+        /// The trial whose slice is on the board.
+        trial: Trial,
+        /// When the skill starts.
+        start_ns: i64,
+    },
+    /// Take one capture now (overhead camera).
+    Capture {
+        /// The trial whose slice is on the board.
+        trial: Trial,
+        /// Before or after the interaction.
+        action: Action,
+        /// Capture time.
+        t_ns: i64,
+    },
+    /// Report progress: per-stream published counts (recorder: received).
+    Status,
+}
+
+/// The answer to a [`Command`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CommandReply {
+    /// Whether the command was carried out.
+    pub ok: bool,
+    /// When the commanded action ended (skills, captures).
+    pub end_ns: Option<i64>,
+    /// Per-stream counters, for `Status`: key → count.
+    pub counts: std::collections::BTreeMap<String, u64>,
+    /// Why it failed, or a note.
+    pub detail: Option<String>,
+}
+
+impl CommandReply {
+    /// A successful reply for an action that ended at `end_ns`.
+    pub fn done(end_ns: i64) -> Self {
+        Self {
+            ok: true,
+            end_ns: Some(end_ns),
+            counts: Default::default(),
+            detail: None,
+        }
+    }
+
+    /// A refusal, with the reason.
+    pub fn refused(detail: impl Into<String>) -> Self {
+        Self {
+            ok: false,
+            end_ns: None,
+            counts: Default::default(),
+            detail: Some(detail.into()),
+        }
+    }
+}

@@ -1,0 +1,40 @@
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// One stream an agent publishes, as listed in its manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct StreamInfo {
+    /// Full key, `pwf/<rig>/<agent>/<stream>`.
+    pub key: String,
+    /// Schema name of its samples, `pwf.<Type>/<major>`.
+    pub schema: String,
+    /// Nominal rate in Hz; 0 for on-demand streams (captures, events).
+    pub rate_hz: f64,
+    /// Units of the payload's values, free text.
+    pub units: String,
+    /// Published reliable with congestion control Block (never dropped).
+    pub lossless: bool,
+    /// Samples published so far in this run.
+    pub published: u64,
+}
+
+/// An agent's manifest, answered on `pwf/<rig>/<agent>/@info`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct AgentInfo {
+    /// The agent's name (a key chunk).
+    pub name: String,
+    /// What kind of agent it is: `arm`, `camera`, `microphone`, …
+    pub kind: String,
+    /// The backend behind it: `sim`, `cpal`, `wav`, …
+    pub backend: String,
+    /// pwf version of the agent binary.
+    pub version: String,
+    /// Host name the agent runs on.
+    pub host: String,
+    /// Process id.
+    pub pid: u32,
+    /// Streams it publishes.
+    pub streams: Vec<StreamInfo>,
+    /// Calibration and configuration, key → value (intrinsics, mounting, …).
+    pub calibration: std::collections::BTreeMap<String, String>,
+}

@@ -1,0 +1,77 @@
+//! Decoding hostile bytes never panics: 1,000,000+ random and mutated inputs,
+//! each decoded as every sample type, must return `Ok` or `Err`.
+
+#[allow(dead_code)] // shared with round_trip.rs, which uses every example
+mod examples;
+
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::schema;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const INPUTS: usize = 1_000_000;
+
+fn valid_encodings() -> Vec<Vec<u8>> {
+    vec![
+        codec::encode(&examples::arm_state()),
+        codec::encode(&examples::image()),
+        codec::encode(&examples::audio()),
+        codec::encode(&examples::event()),
+        codec::encode(&examples::agent_info()),
+        codec::encode(&examples::sim_tick()),
+    ]
+}
+
+fn mutate(rng: &mut ChaCha8Rng, seed: &[u8]) -> Vec<u8> {
+    let mut bytes = seed.to_vec();
+    for _ in 0..rng.random_range(1..=4) {
+        match rng.random_range(0..5) {
+            0 if !bytes.is_empty() => {
+                let i = rng.random_range(0..bytes.len());
+                bytes[i] ^= 1 << rng.random_range(0..8);
+            }
+            1 if !bytes.is_empty() => {
+                let i = rng.random_range(0..bytes.len());
+                bytes[i] = rng.random();
+            }
+            2 => bytes.truncate(rng.random_range(0..=bytes.len())),
+            3 => {
+                let i = rng.random_range(0..=bytes.len());
+                bytes.insert(i, rng.random());
+            }
+            _ => {
+                // A huge definite length: tries to make the decoder allocate.
+                let i = rng.random_range(0..=bytes.len());
+                bytes.splice(i..i, [0x5b, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xf0]);
+            }
+        }
+    }
+    bytes
+}
+
+#[test]
+fn decoding_a_million_random_and_mutated_inputs_never_panics() {
+    let schemas: Vec<String> = schema::all().into_iter().map(|(name, _)| name).collect();
+    let seeds = valid_encodings();
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
+    let (mut accepted, mut rejected) = (0usize, 0usize);
+    for i in 0..INPUTS {
+        let input = if i % 4 == 0 {
+            let len = rng.random_range(0..256);
+            (0..len).map(|_| rng.random()).collect()
+        } else {
+            let seed = &seeds[rng.random_range(0..seeds.len())];
+            mutate(&mut rng, seed)
+        };
+        for schema in &schemas {
+            match AnySample::decode(schema, &input) {
+                Ok(_) => accepted += 1,
+                Err(_) => rejected += 1,
+            }
+        }
+    }
+    assert_eq!(accepted + rejected, INPUTS * schemas.len());
+    // Mutations that keep a valid sample exist, but most inputs are garbage.
+    assert!(rejected > INPUTS, "only {rejected} rejected");
+    assert!(accepted > 0, "no mutated input was still valid");
+}

@@ -1,0 +1,137 @@
+//! One realistic value of every message type, shared by the protocol tests.
+
+use pwf_protocol::messages::*;
+use pwf_protocol::Sample;
+
+pub fn trial() -> Trial {
+    Trial {
+        id: "bell-pepper/s03/t1".into(),
+        food: "bell pepper".into(),
+        cooked: false,
+        slice_type: 3,
+        trial: 1,
+        hardness: Hardness::Medium,
+        juiciness: Juiciness::Juicy,
+        thickness_mm: 12.5,
+        angle_deg: -15.0,
+        in_hand: false,
+    }
+}
+
+pub fn arm_state() -> Sample<ArmState> {
+    Sample {
+        seq: 41,
+        t_ns: 1_700_000_000_123_456_789,
+        body: ArmState {
+            joint_position_rad: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+            joint_velocity_rad_s: [0.01; 7],
+            joint_torque_nm: [-1.5, 2.0, 0.3, 4.1, 0.0, 0.2, 0.1],
+            ee_position_m: [0.5, 0.0, 0.031],
+            ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+            wrench: [0.1, -0.2, 9.99, 0.0, 0.01, 0.0],
+            gripper_width_m: 0.08,
+            gripper_force_n: 0.0,
+        },
+    }
+}
+
+pub fn image() -> Sample<Image> {
+    Sample {
+        seq: 2,
+        t_ns: 5,
+        body: Image {
+            width: 4,
+            height: 2,
+            encoding: ImageEncoding::Mono16,
+            frame_id: "cam-overhead_depth".into(),
+            data: (0..16).collect(),
+        },
+    }
+}
+
+pub fn audio() -> Sample<AudioChunk> {
+    Sample {
+        seq: 7,
+        t_ns: 6,
+        body: AudioChunk {
+            sample_rate_hz: 48_000,
+            channels: 1,
+            format: SampleFormat::F32le,
+            first_frame: 3360,
+            data: [0.5f32, -0.25, 0.0]
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        },
+    }
+}
+
+pub fn event() -> Sample<Event> {
+    Sample {
+        seq: 3,
+        t_ns: 7,
+        body: Event {
+            kind: EventKind::ActionStart,
+            trial: Some(trial()),
+            action: Some(Action::Grasp),
+            detail: Some("until 60 N".into()),
+        },
+    }
+}
+
+pub fn agent_info() -> Sample<AgentInfo> {
+    Sample {
+        seq: 0,
+        t_ns: 8,
+        body: AgentInfo {
+            name: "mic-board".into(),
+            kind: "microphone".into(),
+            backend: "sim".into(),
+            version: "0.1.0".into(),
+            host: "rig-pc".into(),
+            pid: 4242,
+            streams: vec![StreamInfo {
+                key: "pwf/lab1/mic-board/audio".into(),
+                schema: "pwf.AudioChunk/1".into(),
+                rate_hz: 100.0,
+                units: "f32 PCM".into(),
+                lossless: true,
+                published: 12,
+            }],
+            calibration: [("gain_db".to_string(), "0".to_string())].into(),
+        },
+    }
+}
+
+pub fn sim_tick() -> Sample<SimTick> {
+    Sample {
+        seq: 9,
+        t_ns: 10,
+        body: SimTick {
+            until_ns: 10,
+            scene: Some(Scene {
+                trial: trial(),
+                phase: Some(ActionPhase {
+                    action: Action::Push,
+                    start_ns: 3,
+                }),
+            }),
+        },
+    }
+}
+
+pub fn commands() -> Vec<Command> {
+    vec![
+        Command::Skill {
+            action: Action::Push,
+            trial: trial(),
+            start_ns: 11,
+        },
+        Command::Capture {
+            trial: trial(),
+            action: Action::CaptureAfter,
+            t_ns: 12,
+        },
+        Command::Status,
+    ]
+}
