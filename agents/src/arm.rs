@@ -1,0 +1,130 @@
+//! The simulated arm agent: 1 kHz `state` and the playing skills on `@cmd`.
+//!
+//! Skills (push until 10 N, grasp until 60 N, lift 15 cm and release) are
+//! planned by [`ActionPlan`]; the reply says when the skill ends on the rig
+//! clock. The state stream samples the plan of the tick's scene, with
+//! sensor noise on the force/torque readings. Joint values come from a
+//! smooth map of the end-effector pose (a stand-in for the arm's inverse
+//! kinematics, adequate for the features pwf computes, which use the pose).
+
+use anyhow::Result;
+use pwf_protocol::messages::{ArmState, Command, CommandReply};
+
+use crate::connect::ConnectArgs;
+use crate::runtime::{Agent, Stream, StreamSpec};
+use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
+use crate::world::noise;
+use crate::world::plan::{ActionPlan, Kinematics};
+
+/// Arm state rate, Hz.
+pub const STATE_RATE_HZ: u32 = 1000;
+const FORCE_NOISE_N: f64 = 0.03;
+
+/// Options of `pwf agent arm`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ArmArgs {
+    /// Agent name.
+    #[arg(long, default_value = "arm")]
+    pub name: String,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+struct SimArm {
+    seed: u64,
+    state: Stream<ArmState>,
+    grid: Grid,
+}
+
+/// The arm's full state for kinematics `k`, sample `n` of the stream.
+pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
+    let [x, y, z] = k.ee_m;
+    let q = [
+        y.atan2(x),
+        -0.6 + 1.8 * (0.25 - z),
+        0.0,
+        -2.2 + 1.2 * (x - 0.5) + 2.0 * (0.25 - z),
+        0.0,
+        1.6 + 0.8 * (0.25 - z),
+        0.785,
+    ];
+    let qd = [
+        0.0,
+        -1.8 * k.ee_vz_m_s,
+        0.0,
+        -2.0 * k.ee_vz_m_s,
+        0.0,
+        -0.8 * k.ee_vz_m_s,
+        0.0,
+    ];
+    let fz = k.force_z_n + FORCE_NOISE_N * noise::gaussian(seed, 0xa2f, n);
+    let fx = FORCE_NOISE_N * noise::gaussian(seed, 0xa2f0, n);
+    let fy = FORCE_NOISE_N * noise::gaussian(seed, 0xa2f1, n);
+    let lever = [0.0, 0.45, 0.0, 0.3, 0.0, 0.1, 0.0];
+    let gravity = [0.0, -12.0, 0.5, 8.0, 0.2, 1.5, 0.0];
+    let tau: Vec<f64> = (0..7).map(|j| gravity[j] + lever[j] * fz).collect();
+    ArmState {
+        joint_position_rad: q,
+        joint_velocity_rad_s: qd,
+        joint_torque_nm: tau.try_into().expect("7 joints"),
+        ee_position_m: k.ee_m,
+        ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+        wrench: [fx, fy, fz, 0.0, 0.0, 0.0],
+        gripper_width_m: k.gripper_width_m,
+        gripper_force_n: k.gripper_force_n,
+    }
+}
+
+impl SimAgent for SimArm {
+    async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+        for (n, t_ns) in self.grid.take_until(to_ns) {
+            let body = arm_state(state.seed(), n, &state.kinematics_at(t_ns));
+            self.state.publish(t_ns, &body).await?;
+        }
+        Ok(())
+    }
+
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+        match command {
+            Command::Skill {
+                action,
+                trial,
+                start_ns,
+            } => {
+                // The plan is a pure function of the skill and slice: the
+                // same one the ticks will replay, so its end is known now.
+                let plan = ActionPlan::new(self.seed, &trial, action);
+                Ok(CommandReply::done(start_ns + plan.duration_ns()))
+            }
+            other => Ok(CommandReply::refused(format!(
+                "the arm does not take {other:?}"
+            ))),
+        }
+    }
+}
+
+/// Runs the simulated arm until SIGINT/SIGTERM.
+pub async fn run(args: ArmArgs) -> Result<()> {
+    let agent = Agent::start(&args.connect, &args.name, "arm", "sim").await?;
+    agent.calibrate("joints", 7);
+    agent.calibrate("frame", "base: x forward, y left, z up, z = 0 on the board");
+    let state = agent
+        .stream::<ArmState>(
+            "state",
+            StreamSpec {
+                rate_hz: f64::from(STATE_RATE_HZ),
+                units: "rad, rad/s, N·m, m, N",
+                lossless: true,
+            },
+        )
+        .await?;
+    let arm = SimArm {
+        seed: args.sim.seed,
+        state,
+        grid: Grid::new(args.sim.epoch_ns, STATE_RATE_HZ),
+    };
+    sim::serve(&agent, &args.sim, true, arm).await?;
+    agent.close().await
+}

@@ -1,0 +1,200 @@
+//! The simulated cameras: the overhead RGB-D camera, which captures colour
+//! and 16-bit depth on `@cmd`, and the side camera, which streams JPEG at a
+//! fixed rate on the rig clock.
+
+use std::io::Cursor;
+
+use anyhow::{Context, Result};
+use image::ImageFormat;
+use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding};
+
+use crate::connect::ConnectArgs;
+use crate::runtime::{Agent, Stream, StreamSpec};
+use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
+use crate::world::render;
+
+/// How long an overhead capture takes (exposure and readout), ns.
+pub const CAPTURE_NS: i64 = 33_000_000;
+
+/// Which camera an agent simulates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraRole {
+    /// Overhead RGB-D: colour + depth, captured on command.
+    Overhead,
+    /// Side view: colour streamed at `--fps`.
+    Side,
+}
+
+/// Colour encoding of a camera's `color` stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ColorFormat {
+    /// Lossy, small.
+    Jpeg,
+    /// Lossless.
+    Png,
+}
+
+/// Options of `pwf agent camera`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CameraArgs {
+    /// Agent name.
+    #[arg(long, default_value = "cam-overhead")]
+    pub name: String,
+    /// Which camera.
+    #[arg(long, value_enum, default_value = "overhead")]
+    pub role: CameraRole,
+    /// Image width, px.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Image height, px.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Frames per second (side camera).
+    #[arg(long, default_value_t = 15)]
+    pub fps: u32,
+    /// Colour encoding.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub format: ColorFormat,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+fn encode(img: &image::DynamicImage, format: ImageFormat) -> Result<Vec<u8>> {
+    let mut out = Cursor::new(Vec::new());
+    match format {
+        ImageFormat::Jpeg => {
+            let encoder = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 85);
+            img.write_with_encoder(encoder)?;
+        }
+        other => img.write_to(&mut out, other)?,
+    }
+    Ok(out.into_inner())
+}
+
+struct SimCamera {
+    args: CameraArgs,
+    color: Stream<Image>,
+    depth: Option<Stream<Image>>,
+    grid: Grid,
+}
+
+impl SimCamera {
+    fn color_image(&self, rgb: image::RgbImage) -> Result<Image> {
+        let (format, encoding) = match self.args.format {
+            ColorFormat::Jpeg => (ImageFormat::Jpeg, ImageEncoding::Jpeg),
+            ColorFormat::Png => (ImageFormat::Png, ImageEncoding::Png),
+        };
+        Ok(Image {
+            width: rgb.width(),
+            height: rgb.height(),
+            encoding,
+            frame_id: format!("{}_color", self.args.name),
+            data: encode(&rgb.into(), format).context("encoding colour image")?,
+        })
+    }
+}
+
+impl SimAgent for SimCamera {
+    async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+        for (frame, t_ns) in self.grid.take_until(to_ns) {
+            let arm = state.kinematics_at(t_ns);
+            let trial = state.scene().map(|s| &s.trial);
+            let rgb = render::side(
+                state.seed(),
+                frame,
+                trial,
+                &arm,
+                self.args.width,
+                self.args.height,
+            );
+            let image = self.color_image(rgb)?;
+            self.color.publish(t_ns, &image).await?;
+        }
+        Ok(())
+    }
+
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+        let Command::Capture {
+            trial,
+            action,
+            t_ns,
+        } = command
+        else {
+            return Ok(CommandReply::refused("cameras take only Capture"));
+        };
+        let Some(depth_stream) = &self.depth else {
+            return Ok(CommandReply::refused(
+                "this camera streams; it takes no captures",
+            ));
+        };
+        let after = action == Action::CaptureAfter;
+        let (rgb, depth) = render::overhead(
+            self.args.sim.seed,
+            &trial,
+            after,
+            self.args.width,
+            self.args.height,
+        );
+        let image = self.color_image(rgb)?;
+        let depth = Image {
+            width: depth.width(),
+            height: depth.height(),
+            encoding: ImageEncoding::Png,
+            frame_id: format!("{}_depth", self.args.name),
+            data: encode(&image::DynamicImage::ImageLuma16(depth), ImageFormat::Png)?,
+        };
+        self.color.publish(t_ns, &image).await?;
+        depth_stream.publish(t_ns, &depth).await?;
+        Ok(CommandReply::done(t_ns + CAPTURE_NS))
+    }
+}
+
+/// Runs a simulated camera until SIGINT/SIGTERM.
+pub async fn run(args: CameraArgs) -> Result<()> {
+    let agent = Agent::start(&args.connect, &args.name, "camera", "sim").await?;
+    agent.calibrate("width_px", args.width);
+    agent.calibrate("height_px", args.height);
+    let overhead = args.role == CameraRole::Overhead;
+    if overhead {
+        agent.calibrate("height_above_board_mm", render::OVERHEAD_HEIGHT_MM);
+        agent.calibrate("depth_units", "mm");
+    }
+    let rate = if overhead { 0.0 } else { f64::from(args.fps) };
+    // Images are large: a lost frame is counted, never worth stalling the arm.
+    let color = agent
+        .stream::<Image>(
+            "color",
+            StreamSpec {
+                rate_hz: rate,
+                units: "sRGB",
+                lossless: overhead,
+            },
+        )
+        .await?;
+    let depth = if overhead {
+        Some(
+            agent
+                .stream::<Image>(
+                    "depth",
+                    StreamSpec {
+                        rate_hz: 0.0,
+                        units: "mm",
+                        lossless: true,
+                    },
+                )
+                .await?,
+        )
+    } else {
+        None
+    };
+    let camera = SimCamera {
+        grid: Grid::new(args.sim.epoch_ns, args.fps),
+        args: args.clone(),
+        color,
+        depth,
+    };
+    sim::serve(&agent, &args.sim, !overhead, camera).await?;
+    agent.close().await
+}

@@ -1,0 +1,496 @@
+//! The conductor: runs the playing protocol and drives the simulated clock.
+//!
+//! For each food, slice and trial it announces the trial, has the overhead
+//! camera capture, commands push, reset, grasp and release on the arm,
+//! captures again, and publishes trial and action start/end events that
+//! bracket each action on the rig clock. Between commands it advances the
+//! rig clock in lock-step ticks (see [`crate::sim`]), paced at `--speed`
+//! times real time or as fast as the agents go (`--speed max`).
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use pwf_protocol::codec;
+use pwf_protocol::keys::{AgentName, ControlKey};
+use pwf_protocol::messages::{
+    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial,
+};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+
+use crate::connect::ConnectArgs;
+use crate::runtime::{encoding_of, Agent, Stream, StreamSpec};
+use crate::sim::SimArgs;
+use crate::world::catalog::{self, Food};
+
+/// Rig-clock step of one tick, ns.
+pub const TICK_NS: i64 = 10_000_000;
+/// Rig-clock pause between trials, ns.
+pub const BETWEEN_TRIALS_NS: i64 = 200_000_000;
+/// How long an agent may take to answer a tick or command.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// How fast the rig clock runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    /// `N` times real time.
+    Factor(f64),
+    /// As fast as the agents keep up.
+    Max,
+}
+
+impl std::str::FromStr for Speed {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "max" {
+            return Ok(Speed::Max);
+        }
+        match s.parse::<f64>() {
+            Ok(f) if f > 0.0 && f.is_finite() => Ok(Speed::Factor(f)),
+            _ => Err(format!(
+                "speed {s:?} is neither a positive number nor 'max'"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Speed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Speed::Factor(x) => write!(f, "{x}"),
+            Speed::Max => f.write_str("max"),
+        }
+    }
+}
+
+/// Which foods, slices and trials a run covers.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProtocolArgs {
+    /// Foods, comma-separated (`apple,bell-pepper`), or `all` for the paper's 21.
+    #[arg(long, default_value = "apple,carrot")]
+    pub foods: String,
+    /// Slice numbers 1–10, comma-separated, or `all`.
+    #[arg(long, default_value = "1")]
+    pub slices: String,
+    /// Trials per slice.
+    #[arg(long, default_value_t = 1)]
+    pub trials: u32,
+    /// Add the boiled variant of every chosen food that has one.
+    #[arg(long)]
+    pub cooked: bool,
+    /// Rig clock speed: a factor of real time (`1`, `10`) or `max`.
+    #[arg(long, default_value = "1")]
+    pub speed: Speed,
+}
+
+impl ProtocolArgs {
+    /// These options as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = vec![
+            "--foods".into(),
+            self.foods.clone(),
+            "--slices".into(),
+            self.slices.clone(),
+            "--trials".into(),
+            self.trials.to_string(),
+            "--speed".into(),
+            self.speed.to_string(),
+        ];
+        if self.cooked {
+            args.push("--cooked".into());
+        }
+        args
+    }
+
+    /// The trials of the run, in protocol order: food, then slice, then trial.
+    pub fn trials(&self) -> Result<Vec<Trial>> {
+        let mut foods: Vec<Food> = if self.foods == "all" {
+            catalog::raw_foods()
+        } else {
+            self.foods
+                .split(',')
+                .map(|name| {
+                    catalog::food(name.trim(), false).ok_or_else(|| {
+                        let known: Vec<String> =
+                            catalog::raw_foods().into_iter().map(|f| f.slug()).collect();
+                        anyhow!("unknown food {name:?}; known foods: {}", known.join(", "))
+                    })
+                })
+                .collect::<Result<_>>()?
+        };
+        if self.cooked {
+            let boiled: Vec<Food> = foods
+                .iter()
+                .filter_map(|f| catalog::food(&f.name, true))
+                .collect();
+            foods.extend(boiled);
+        }
+        let slices: Vec<u8> = if self.slices == "all" {
+            (1..=catalog::SLICES_PER_FOOD).collect()
+        } else {
+            self.slices
+                .split(',')
+                .map(|s| match s.trim().parse::<u8>() {
+                    Ok(n) if (1..=catalog::SLICES_PER_FOOD).contains(&n) => Ok(n),
+                    _ => Err(anyhow!(
+                        "slice {s:?} is not a number from 1 to {}",
+                        catalog::SLICES_PER_FOOD
+                    )),
+                })
+                .collect::<Result<_>>()?
+        };
+        if self.trials == 0 {
+            bail!("--trials must be at least 1");
+        }
+        let mut trials = Vec::new();
+        for food in &foods {
+            for &slice in &slices {
+                for trial in 0..self.trials {
+                    trials.push(catalog::trial(food, slice, trial));
+                }
+            }
+        }
+        Ok(trials)
+    }
+}
+
+/// Options of `pwf agent conductor`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConductorArgs {
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
+    /// The arm agent to command.
+    #[arg(long, default_value = "arm")]
+    pub arm: String,
+    /// The overhead camera agent to command.
+    #[arg(long, default_value = "cam-overhead")]
+    pub overhead: String,
+    /// Agents that follow the rig clock (serve `@tick`), comma-separated.
+    #[arg(long, default_value = "arm,cam-side,mic-board,mic-hand")]
+    pub clocked: String,
+    /// Other agents to wait for before starting (the recorder), comma-separated.
+    #[arg(long, default_value = "")]
+    pub wait_for: String,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+fn names(list: &str) -> Result<Vec<AgentName>> {
+    list.split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| Ok(AgentName::new(s.trim())?))
+        .collect()
+}
+
+/// The rig clock as the conductor runs it.
+struct RigClock<'a> {
+    agent: &'a Agent,
+    clock: Stream<SimTick>,
+    clocked: BTreeSet<String>,
+    speed: Speed,
+    epoch_ns: i64,
+    now_ns: i64,
+    wall_start: Instant,
+}
+
+impl RigClock<'_> {
+    /// Advances the clock to `target_ns` in ticks, with `scene` throughout.
+    async fn advance_to(&mut self, target_ns: i64, scene: Option<&Scene>) -> Result<()> {
+        while self.now_ns < target_ns {
+            let next = (self.now_ns + TICK_NS).min(target_ns);
+            if let Speed::Factor(factor) = self.speed {
+                let due = Duration::from_secs_f64((next - self.epoch_ns) as f64 * 1e-9 / factor);
+                tokio::time::sleep_until((self.wall_start + due).into()).await;
+            }
+            let tick = SimTick {
+                until_ns: next,
+                scene: scene.cloned(),
+            };
+            self.tick(&tick).await?;
+            self.clock.publish(next, &tick).await?;
+            self.now_ns = next;
+        }
+        Ok(())
+    }
+
+    /// Sends one tick to every clocked agent and waits for all of them.
+    async fn tick(&self, tick: &SimTick) -> Result<()> {
+        let selector = self.agent.rig().all_control(ControlKey::Tick);
+        let replies = self
+            .agent
+            .session()
+            .get(&selector)
+            .payload(codec::encode(tick))
+            .encoding(encoding_of::<SimTick>())
+            .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
+            .timeout(ANSWER_TIMEOUT)
+            .await
+            .map_err(|e| anyhow!("sending tick: {e}"))?;
+        let mut missing = self.clocked.clone();
+        while let Ok(reply) = replies.recv_async().await {
+            let sample = reply
+                .result()
+                .map_err(|e| anyhow!("an agent failed a tick: {e:?}"))?;
+            let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
+            let agent = sample
+                .key_expr()
+                .as_str()
+                .split('/')
+                .nth(2)
+                .unwrap_or_default()
+                .to_owned();
+            if !body.ok {
+                bail!(
+                    "agent {agent} failed the tick to {}: {}",
+                    tick.until_ns,
+                    body.detail.unwrap_or_default()
+                );
+            }
+            missing.remove(&agent);
+        }
+        if !missing.is_empty() {
+            let list: Vec<String> = missing.into_iter().collect();
+            bail!(
+                "agents {} did not answer the tick to {}: are they running?",
+                list.join(", "),
+                tick.until_ns
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Sends a command to one agent's `@cmd` and returns when its action ends.
+async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
+    let key = ControlKey::Cmd.key(agent.rig(), target);
+    let replies = agent
+        .session()
+        .get(&key)
+        .payload(codec::encode(command))
+        .encoding(encoding_of::<Command>())
+        .timeout(ANSWER_TIMEOUT)
+        .await
+        .map_err(|e| anyhow!("querying {key}: {e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|_| anyhow!("{target} did not answer {key}: is it running?"))?;
+    let sample = reply
+        .result()
+        .map_err(|e| anyhow!("{target} failed: {e:?}"))?;
+    let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
+    match (body.ok, body.end_ns) {
+        (true, Some(end)) => Ok(end),
+        _ => bail!(
+            "{target} refused {command:?}: {}",
+            body.detail.unwrap_or_default()
+        ),
+    }
+}
+
+/// Waits until every agent in `names` has a liveliness token.
+async fn wait_for_agents(agent: &Agent, names: &[AgentName]) -> Result<()> {
+    let deadline = Instant::now() + ANSWER_TIMEOUT;
+    loop {
+        let replies = agent
+            .session()
+            .liveliness()
+            .get(agent.rig().all_liveliness())
+            .await
+            .map_err(|e| anyhow!("liveliness query: {e}"))?;
+        let mut alive = BTreeSet::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                alive.insert(
+                    sample
+                        .key_expr()
+                        .as_str()
+                        .rsplit('/')
+                        .next()
+                        .unwrap_or_default()
+                        .to_owned(),
+                );
+            }
+        }
+        let missing: Vec<&str> = names
+            .iter()
+            .map(|n| n.as_str())
+            .filter(|n| !alive.contains(*n))
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            bail!("agents {} never came up", missing.join(", "));
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+fn event(kind: EventKind, trial: Option<&Trial>, action: Option<Action>) -> Event {
+    Event {
+        kind,
+        trial: trial.cloned(),
+        action,
+        detail: None,
+    }
+}
+
+/// Runs the protocol once and returns; the agents keep running.
+pub async fn run(args: ConductorArgs) -> Result<()> {
+    let trials = args.protocol.trials()?;
+    let arm = AgentName::new(&args.arm)?;
+    let overhead = AgentName::new(&args.overhead)?;
+    let clocked = names(&args.clocked)?;
+    let mut required = clocked.clone();
+    required.extend([arm.clone(), overhead.clone()]);
+    required.extend(names(&args.wait_for)?);
+
+    let agent = Agent::start(&args.connect, "conductor", "conductor", "sim").await?;
+    let lossless = StreamSpec {
+        rate_hz: 0.0,
+        units: "",
+        lossless: true,
+    };
+    let events = agent
+        .stream_on_key::<Event>(agent.rig().events_key(), lossless.clone())
+        .await?;
+    let clock = agent
+        .stream_on_key::<SimTick>(
+            agent.rig().clock_key(),
+            StreamSpec {
+                rate_hz: 1e9 / TICK_NS as f64,
+                ..lossless
+            },
+        )
+        .await?;
+    wait_for_agents(&agent, &required)
+        .await
+        .context("waiting for the rig")?;
+
+    let mut clock = RigClock {
+        agent: &agent,
+        clock,
+        clocked: clocked.iter().map(|n| n.to_string()).collect(),
+        speed: args.protocol.speed,
+        epoch_ns: args.sim.epoch_ns,
+        now_ns: args.sim.epoch_ns,
+        wall_start: Instant::now(),
+    };
+    let mut run_start = Event::run_start();
+    run_start.detail = Some(format!(
+        "{} trials, speed {}",
+        trials.len(),
+        args.protocol.speed
+    ));
+    events.publish(clock.now_ns, &run_start).await?;
+    for trial in &trials {
+        tracing::info!("trial {}", trial.id);
+        events
+            .publish(
+                clock.now_ns,
+                &event(EventKind::TrialStart, Some(trial), None),
+            )
+            .await?;
+        for action in Action::PROTOCOL {
+            let start_ns = clock.now_ns;
+            events
+                .publish(
+                    start_ns,
+                    &event(EventKind::ActionStart, Some(trial), Some(action)),
+                )
+                .await?;
+            let end_ns = match action {
+                Action::CaptureBefore | Action::CaptureAfter => {
+                    let capture = Command::Capture {
+                        trial: trial.clone(),
+                        action,
+                        t_ns: start_ns,
+                    };
+                    command(&agent, &overhead, &capture).await?
+                }
+                _ => {
+                    let skill = Command::Skill {
+                        action,
+                        trial: trial.clone(),
+                        start_ns,
+                    };
+                    command(&agent, &arm, &skill).await?
+                }
+            };
+            let scene = Scene {
+                trial: trial.clone(),
+                phase: Some(ActionPhase { action, start_ns }),
+            };
+            clock.advance_to(end_ns, Some(&scene)).await?;
+            events
+                .publish(
+                    clock.now_ns,
+                    &event(EventKind::ActionEnd, Some(trial), Some(action)),
+                )
+                .await?;
+        }
+        events
+            .publish(clock.now_ns, &event(EventKind::TrialEnd, Some(trial), None))
+            .await?;
+        let next = clock.now_ns + BETWEEN_TRIALS_NS;
+        clock.advance_to(next, None).await?;
+    }
+    events
+        .publish(clock.now_ns, &event(EventKind::RunEnd, None, None))
+        .await?;
+    tracing::info!(
+        "run done: {} trials, {:.1} s of rig time",
+        trials.len(),
+        (clock.now_ns - clock.epoch_ns) as f64 * 1e-9
+    );
+    // Give late heartbeats a moment to go out before the session closes.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    agent.close().await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn protocol(foods: &str, slices: &str, trials: u32, cooked: bool) -> ProtocolArgs {
+        ProtocolArgs {
+            foods: foods.into(),
+            slices: slices.into(),
+            trials,
+            cooked,
+            speed: Speed::Max,
+        }
+    }
+
+    #[test]
+    fn the_full_playing_set_is_1050_trials_and_1330_with_boiled_foods() {
+        assert_eq!(
+            protocol("all", "all", 5, false).trials().unwrap().len(),
+            1050
+        );
+        assert_eq!(
+            protocol("all", "all", 5, true).trials().unwrap().len(),
+            1050 + 7 * 50
+        );
+    }
+
+    #[test]
+    fn bad_protocol_options_are_clear_errors() {
+        let err = protocol("apple,durian", "1", 1, false)
+            .trials()
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("unknown food \"durian\""), "{err}");
+        let err = protocol("apple", "11", 1, false)
+            .trials()
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("not a number from 1 to 10"), "{err}");
+        assert!("0".parse::<Speed>().is_err());
+        assert_eq!("max".parse::<Speed>(), Ok(Speed::Max));
+    }
+}

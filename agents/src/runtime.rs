@@ -1,0 +1,331 @@
+//! The agent runtime: what every pwf agent is, whatever it senses.
+//!
+//! An [`Agent`] owns one Zenoh session. Starting it declares the agent's
+//! liveliness token (`pwf/<rig>/@live/<agent>`) and its `@info` queryable,
+//! which answers the manifest with live per-stream counters. Streams are
+//! declared with [`Agent::stream`]: each is a zenoh-ext advanced publisher
+//! with a history cache and sample-miss heartbeats, so an advanced subscriber
+//! (the recorder) detects what it missed and recovers it from the cache
+//! instead of losing it silently. Lossless streams are reliable with
+//! congestion control *Block*: a slow subscriber slows the publisher rather
+//! than dropping data.
+//!
+//! [`shutdown_signal`] resolves on SIGINT or SIGTERM; agents finish their
+//! current step, drop their publishers and close the session.
+
+use std::marker::PhantomData;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{anyhow, Context, Result};
+use pwf_protocol::codec;
+use pwf_protocol::keys::{liveliness_key, AgentName, ControlKey, RigName, StreamKey};
+use pwf_protocol::messages::{AgentInfo, CommandReply, Message, StreamInfo};
+use pwf_protocol::Sample;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::qos::{CongestionControl, Reliability};
+use zenoh::query::{Query, Queryable};
+use zenoh::Session;
+use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
+
+use crate::connect::ConnectArgs;
+
+/// How many samples each stream keeps for subscribers that missed some.
+/// At 1 kHz this is 10 s of arm state: longer than a router restart.
+pub const HISTORY_SAMPLES: usize = 10_000;
+
+/// How often publishers announce their last sequence number, so a
+/// subscriber notices a loss even when no newer sample follows it.
+pub const MISS_HEARTBEAT: Duration = Duration::from_millis(500);
+
+/// The Zenoh encoding of samples of type `T`: CBOR with its schema name.
+pub fn encoding_of<T: Message>() -> Encoding {
+    Encoding::APPLICATION_CBOR.with_schema(T::wire_schema())
+}
+
+/// What a stream promises: its nominal rate, units and whether it may drop.
+#[derive(Debug, Clone)]
+pub struct StreamSpec {
+    /// Nominal rate in Hz, 0 for on-demand.
+    pub rate_hz: f64,
+    /// Units of the values, free text for the manifest.
+    pub units: &'static str,
+    /// Reliable + Block: never dropped (arm state, audio, events).
+    pub lossless: bool,
+}
+
+/// A running agent: one Zenoh session on the rig.
+pub struct Agent {
+    session: Session,
+    rig: RigName,
+    name: AgentName,
+    manifest: Arc<Manifest>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+struct Manifest {
+    info: Mutex<AgentInfo>,
+    counters: Mutex<Vec<Arc<AtomicU64>>>,
+}
+
+impl Manifest {
+    fn snapshot(&self) -> AgentInfo {
+        let mut info = self.info.lock().expect("manifest lock").clone();
+        let counters = self.counters.lock().expect("manifest lock");
+        for (stream, counter) in info.streams.iter_mut().zip(counters.iter()) {
+            stream.published = counter.load(Ordering::Relaxed);
+        }
+        info
+    }
+}
+
+impl Agent {
+    /// Opens the session, declares liveliness and `@info`.
+    pub async fn start(
+        connect: &ConnectArgs,
+        name: &str,
+        kind: &str,
+        backend: &str,
+    ) -> Result<Self> {
+        let name = AgentName::new(name)?;
+        let rig = connect.rig.clone();
+        let session = zenoh::open(connect.zenoh_config()?)
+            .await
+            .map_err(|e| anyhow!("opening Zenoh session for agent {name}: {e}"))?;
+        let manifest = Arc::new(Manifest {
+            info: Mutex::new(AgentInfo {
+                name: name.to_string(),
+                kind: kind.to_owned(),
+                backend: backend.to_owned(),
+                version: env!("CARGO_PKG_VERSION").to_owned(),
+                host: host_name(),
+                pid: std::process::id(),
+                streams: Vec::new(),
+                calibration: Default::default(),
+            }),
+            counters: Mutex::new(Vec::new()),
+        });
+        let info_manifest = manifest.clone();
+        let info_key = ControlKey::Info.key(&rig, &name);
+        session
+            .declare_queryable(&info_key)
+            .callback(move |query| {
+                let info = info_manifest.snapshot();
+                let payload = codec::encode(&Sample {
+                    seq: 0,
+                    t_ns: pwf_protocol::time::now_ns(),
+                    body: info,
+                });
+                reply_in_background(query, payload, encoding_of::<AgentInfo>());
+            })
+            .background()
+            .await
+            .map_err(|e| anyhow!("declaring {info_key}: {e}"))?;
+        let token = session
+            .liveliness()
+            .declare_token(liveliness_key(&rig, &name))
+            .await
+            .map_err(|e| anyhow!("declaring liveliness of {name}: {e}"))?;
+        Ok(Self {
+            session,
+            rig,
+            name,
+            manifest,
+            _token: token,
+        })
+    }
+
+    /// The agent's Zenoh session, for what the runtime does not wrap.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// The rig this agent is part of.
+    pub fn rig(&self) -> &RigName {
+        &self.rig
+    }
+
+    /// The agent's name.
+    pub fn name(&self) -> &AgentName {
+        &self.name
+    }
+
+    /// Adds a calibration or configuration entry to the manifest.
+    pub fn calibrate(&self, key: &str, value: impl ToString) {
+        let mut info = self.manifest.info.lock().expect("manifest lock");
+        info.calibration.insert(key.to_owned(), value.to_string());
+    }
+
+    /// Declares a stream `pwf/<rig>/<agent>/<stream>` of samples of type `T`.
+    pub async fn stream<T: Message>(&self, stream: &str, spec: StreamSpec) -> Result<Stream<T>> {
+        let key = StreamKey::new(self.rig.clone(), self.name.clone(), stream)?.to_string();
+        self.stream_on_key(key, spec).await
+    }
+
+    /// Declares a stream on a rig-level key such as `pwf/<rig>/events`.
+    pub async fn stream_on_key<T: Message>(
+        &self,
+        key: String,
+        spec: StreamSpec,
+    ) -> Result<Stream<T>> {
+        let congestion = if spec.lossless {
+            CongestionControl::Block
+        } else {
+            CongestionControl::Drop
+        };
+        let publisher = self
+            .session
+            .declare_publisher(key.clone())
+            .encoding(encoding_of::<T>())
+            .reliability(Reliability::Reliable)
+            .congestion_control(congestion)
+            .cache(CacheConfig::default().max_samples(HISTORY_SAMPLES))
+            .sample_miss_detection(MissDetectionConfig::default().heartbeat(MISS_HEARTBEAT))
+            .publisher_detection()
+            .await
+            .map_err(|e| anyhow!("declaring publisher on {key}: {e}"))?;
+        let published = Arc::new(AtomicU64::new(0));
+        {
+            let mut info = self.manifest.info.lock().expect("manifest lock");
+            info.streams.push(StreamInfo {
+                key: key.clone(),
+                schema: T::wire_schema(),
+                rate_hz: spec.rate_hz,
+                units: spec.units.to_owned(),
+                lossless: spec.lossless,
+                published: 0,
+            });
+            self.manifest
+                .counters
+                .lock()
+                .expect("manifest lock")
+                .push(published.clone());
+        }
+        Ok(Stream {
+            publisher,
+            key,
+            published,
+            _type: PhantomData,
+        })
+    }
+
+    /// Declares one of the agent's control queryables (`@cmd`, `@tick`).
+    pub async fn control(
+        &self,
+        control: ControlKey,
+    ) -> Result<Queryable<FifoChannelHandler<Query>>> {
+        let key = control.key(&self.rig, &self.name);
+        self.session
+            .declare_queryable(&key)
+            .await
+            .map_err(|e| anyhow!("declaring {key}: {e}"))
+    }
+
+    /// The `Status` reply: samples published so far, per stream key.
+    pub fn status(&self) -> CommandReply {
+        let info = self.manifest.snapshot();
+        CommandReply {
+            ok: true,
+            end_ns: None,
+            counts: info
+                .streams
+                .into_iter()
+                .map(|s| (s.key, s.published))
+                .collect(),
+            detail: None,
+        }
+    }
+
+    /// Closes the session: the liveliness token and every declaration go.
+    pub async fn close(self) -> Result<()> {
+        self.session
+            .close()
+            .await
+            .map_err(|e| anyhow!("closing session of {}: {e}", self.name))
+    }
+}
+
+/// Replies to a query with a CBOR payload, from a task, so callbacks never block.
+pub fn reply_in_background(query: Query, payload: Vec<u8>, encoding: Encoding) {
+    let key = query.key_expr().clone().into_owned();
+    let send = async move {
+        if let Err(e) = query.reply(key, payload).encoding(encoding).await {
+            tracing::warn!("reply failed: {e}");
+        }
+    };
+    match tokio::runtime::Handle::try_current() {
+        Ok(handle) => {
+            handle.spawn(send);
+        }
+        Err(_) => tracing::warn!("no runtime to reply on"),
+    }
+}
+
+/// Replies to a control query with a [`CommandReply`].
+pub async fn reply(query: &Query, body: &CommandReply) -> Result<()> {
+    query
+        .reply(query.key_expr().clone(), codec::encode(body))
+        .encoding(encoding_of::<CommandReply>())
+        .await
+        .map_err(|e| anyhow!("replying on {}: {e}", query.key_expr()))
+}
+
+/// Decodes the payload of a control query as `T`.
+pub fn query_body<T: Message>(query: &Query) -> Result<T> {
+    let payload = query
+        .payload()
+        .ok_or_else(|| anyhow!("query on {} has no payload", query.key_expr()))?;
+    Ok(codec::decode_message(&payload.to_bytes())?)
+}
+
+/// One stream of typed samples with its own sequence counter.
+pub struct Stream<T> {
+    publisher: AdvancedPublisher<'static>,
+    key: String,
+    published: Arc<AtomicU64>,
+    _type: PhantomData<fn(&T)>,
+}
+
+impl<T: Message> Stream<T> {
+    /// Publishes `body` captured at `t_ns`, with the next sequence number.
+    pub async fn publish(&self, t_ns: i64, body: &T) -> Result<()> {
+        let seq = self.published.load(Ordering::Relaxed);
+        let payload = codec::encode(&Sample { seq, t_ns, body });
+        self.publisher
+            .put(payload)
+            .await
+            .map_err(|e| anyhow!("publishing on {}: {e}", self.key))
+            .context("the Zenoh session is gone")?;
+        self.published.store(seq + 1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// Samples published so far.
+    pub fn published(&self) -> u64 {
+        self.published.load(Ordering::Relaxed)
+    }
+
+    /// The stream's key.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// Resolves when the process receives SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).expect("installing SIGTERM handler");
+    let mut int = signal(SignalKind::interrupt()).expect("installing SIGINT handler");
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = int.recv() => {}
+    }
+}
+
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_owned())
+        .unwrap_or_else(|_| "unknown".to_owned())
+}
