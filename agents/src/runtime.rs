@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{liveliness_key, AgentName, ControlKey, RigName, StreamKey};
 use pwf_protocol::messages::{AgentInfo, CommandReply, Message, StreamInfo};
@@ -170,6 +170,20 @@ impl Agent {
         key: String,
         spec: StreamSpec,
     ) -> Result<Stream<T>> {
+        Ok(Stream {
+            raw: self.raw_stream(key, &T::wire_schema(), spec).await?,
+            _type: PhantomData,
+        })
+    }
+
+    /// Declares a stream of already-encoded samples of schema `schema`
+    /// (`pwf.<Type>/<major>`): what replay uses to republish recorded bytes.
+    pub async fn raw_stream(
+        &self,
+        key: String,
+        schema: &str,
+        spec: StreamSpec,
+    ) -> Result<RawStream> {
         let congestion = if spec.lossless {
             CongestionControl::Block
         } else {
@@ -178,7 +192,7 @@ impl Agent {
         let publisher = self
             .session
             .declare_publisher(key.clone())
-            .encoding(encoding_of::<T>())
+            .encoding(Encoding::APPLICATION_CBOR.with_schema(schema))
             .reliability(Reliability::Reliable)
             .congestion_control(congestion)
             .cache(CacheConfig::default().max_samples(HISTORY_SAMPLES))
@@ -187,27 +201,24 @@ impl Agent {
             .await
             .map_err(|e| anyhow!("declaring publisher on {key}: {e}"))?;
         let published = Arc::new(AtomicU64::new(0));
-        {
-            let mut info = self.manifest.info.lock().expect("manifest lock");
-            info.streams.push(StreamInfo {
-                key: key.clone(),
-                schema: T::wire_schema(),
-                rate_hz: spec.rate_hz,
-                units: spec.units.to_owned(),
-                lossless: spec.lossless,
-                published: 0,
-            });
-            self.manifest
-                .counters
-                .lock()
-                .expect("manifest lock")
-                .push(published.clone());
-        }
-        Ok(Stream {
+        let mut info = self.manifest.info.lock().expect("manifest lock");
+        info.streams.push(StreamInfo {
+            key: key.clone(),
+            schema: schema.to_owned(),
+            rate_hz: spec.rate_hz,
+            units: spec.units.to_owned(),
+            lossless: spec.lossless,
+            published: 0,
+        });
+        self.manifest
+            .counters
+            .lock()
+            .expect("manifest lock")
+            .push(published.clone());
+        Ok(RawStream {
             publisher,
             key,
             published,
-            _type: PhantomData,
         })
     }
 
@@ -221,6 +232,23 @@ impl Agent {
             .declare_queryable(&key)
             .await
             .map_err(|e| anyhow!("declaring {key}: {e}"))
+    }
+
+    /// Replies to a query on one of this agent's control queryables. The
+    /// reply carries the agent's own key, so a caller that asked many agents
+    /// at once (`pwf/<rig>/*/@tick`) knows who answered.
+    pub async fn reply(
+        &self,
+        query: &Query,
+        control: ControlKey,
+        body: &CommandReply,
+    ) -> Result<()> {
+        let key = control.key(&self.rig, &self.name);
+        query
+            .reply(key.clone(), codec::encode(body))
+            .encoding(encoding_of::<CommandReply>())
+            .await
+            .map_err(|e| anyhow!("replying on {key}: {e}"))
     }
 
     /// The `Status` reply: samples published so far, per stream key.
@@ -263,15 +291,6 @@ pub fn reply_in_background(query: Query, payload: Vec<u8>, encoding: Encoding) {
     }
 }
 
-/// Replies to a control query with a [`CommandReply`].
-pub async fn reply(query: &Query, body: &CommandReply) -> Result<()> {
-    query
-        .reply(query.key_expr().clone(), codec::encode(body))
-        .encoding(encoding_of::<CommandReply>())
-        .await
-        .map_err(|e| anyhow!("replying on {}: {e}", query.key_expr()))
-}
-
 /// Decodes the payload of a control query as `T`.
 pub fn query_body<T: Message>(query: &Query) -> Result<T> {
     let payload = query
@@ -282,34 +301,51 @@ pub fn query_body<T: Message>(query: &Query) -> Result<T> {
 
 /// One stream of typed samples with its own sequence counter.
 pub struct Stream<T> {
-    publisher: AdvancedPublisher<'static>,
-    key: String,
-    published: Arc<AtomicU64>,
+    raw: RawStream,
     _type: PhantomData<fn(&T)>,
 }
 
 impl<T: Message> Stream<T> {
     /// Publishes `body` captured at `t_ns`, with the next sequence number.
     pub async fn publish(&self, t_ns: i64, body: &T) -> Result<()> {
-        let seq = self.published.load(Ordering::Relaxed);
-        let payload = codec::encode(&Sample { seq, t_ns, body });
-        self.publisher
-            .put(payload)
+        let seq = self.raw.published();
+        self.raw
+            .put(codec::encode(&Sample { seq, t_ns, body }))
             .await
-            .map_err(|e| anyhow!("publishing on {}: {e}", self.key))
-            .context("the Zenoh session is gone")?;
-        self.published.store(seq + 1, Ordering::Relaxed);
-        Ok(())
     }
 
     /// Samples published so far.
     pub fn published(&self) -> u64 {
-        self.published.load(Ordering::Relaxed)
+        self.raw.published()
     }
 
     /// The stream's key.
     pub fn key(&self) -> &str {
-        &self.key
+        &self.raw.key
+    }
+}
+
+/// A stream of pre-encoded payloads, published as they are.
+pub struct RawStream {
+    publisher: AdvancedPublisher<'static>,
+    key: String,
+    published: Arc<AtomicU64>,
+}
+
+impl RawStream {
+    /// Publishes one encoded sample.
+    pub async fn put(&self, payload: Vec<u8>) -> Result<()> {
+        self.publisher
+            .put(payload)
+            .await
+            .map_err(|e| anyhow!("publishing on {}: {e}", self.key))?;
+        self.published.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// Payloads published so far.
+    pub fn published(&self) -> u64 {
+        self.published.load(Ordering::Relaxed)
     }
 }
 

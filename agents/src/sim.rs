@@ -191,7 +191,7 @@ pub async fn serve<A: SimAgent>(
                     Ok(()) => CommandReply::done(to),
                     Err(e) => CommandReply::refused(format!("{e:#}")),
                 };
-                runtime::reply(&query, &reply).await?;
+                agent.reply(&query, ControlKey::Tick, &reply).await?;
             }
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow::anyhow!("command queryable closed: {e}"))?;
@@ -200,7 +200,7 @@ pub async fn serve<A: SimAgent>(
                     Ok(command) => sim.on_command(command).await.unwrap_or_else(|e| CommandReply::refused(format!("{e:#}"))),
                     Err(e) => CommandReply::refused(format!("{e:#}")),
                 };
-                runtime::reply(&query, &reply).await?;
+                agent.reply(&query, ControlKey::Cmd, &reply).await?;
             }
         }
     }

@@ -1,0 +1,27 @@
+//! pwf's recorder: the rig's key space into MCAP files, and back.
+//!
+//! - [`stats`]: per-stream loss accounting from the envelope's `seq`;
+//! - [`sink`]: MCAP writing (one channel per key, CBOR messages with their
+//!   JSON Schema, compressed chunks flushed every second, size/time splits);
+//! - [`record`]: the recorder agent that subscribes to `pwf/<rig>/**`;
+//! - [`read`]: what a file holds, for `pwf info` and for tests;
+//! - [`recover`]: turning a file cut off by a crash into a complete one;
+//! - [`replay`]: publishing a file back on its keys at the recorded pace.
+//!
+//! The recorder never loses a sample silently: everything it receives is
+//! either written to its data channel or counted as malformed, and gaps in
+//! `seq` are counted as missed (and as recovered when the publisher's
+//! history fills them in later).
+//!
+//! It depends on `pwf-protocol` for the wire format and on the agent runtime
+//! of `pwf-agents` for connection options and its own liveliness/`@cmd`.
+
+mod error;
+pub mod read;
+pub mod record;
+pub mod recover;
+pub mod replay;
+pub mod sink;
+pub mod stats;
+
+pub use error::Error;

@@ -1,0 +1,155 @@
+//! Replay: a recording published back on its original keys (or on another
+//! rig), so that anything downstream treats it exactly like a live rig.
+//!
+//! Payloads are republished byte for byte — same `seq`, same capture time —
+//! paced by the recorded receive times (`log_time`), scaled by `--rate` or
+//! as fast as possible with `--max`.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use globset::{Glob, GlobMatcher};
+use pwf_agents::connect::ConnectArgs;
+use pwf_agents::runtime::{shutdown_signal, Agent, RawStream, StreamSpec};
+use pwf_protocol::keys::{RigName, StreamKey};
+
+use crate::read;
+
+/// Options of `pwf play`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlayArgs {
+    /// The recording to play.
+    pub file: PathBuf,
+    /// Pace: this many times the recorded speed.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// As fast as possible, ignoring the recorded pace.
+    #[arg(long)]
+    pub max: bool,
+    /// Start again from the beginning at the end, until interrupted.
+    #[arg(long = "loop")]
+    pub repeat: bool,
+    /// Only topics matching this glob, e.g. `pwf/*/arm/**`.
+    #[arg(long)]
+    pub topics: Option<String>,
+    /// Publish rig A's keys under rig B: `A=B`.
+    #[arg(long, value_name = "A=B")]
+    pub remap_rig: Option<String>,
+    /// Agent name of the player.
+    #[arg(long, default_value = "player")]
+    pub name: String,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// What a replay published.
+#[derive(Debug, Clone, Default)]
+pub struct PlaySummary {
+    /// Messages published, over all loops.
+    pub messages: u64,
+    /// Topics published on.
+    pub topics: usize,
+}
+
+fn parse_remap(spec: &str) -> Result<(RigName, RigName)> {
+    let (from, to) = spec
+        .split_once('=')
+        .ok_or_else(|| anyhow!("--remap-rig {spec:?} is not of the form A=B"))?;
+    Ok((RigName::new(from)?, RigName::new(to)?))
+}
+
+fn target_key(topic: &str, remap: Option<&(RigName, RigName)>) -> Result<String> {
+    let Some((from, to)) = remap else {
+        return Ok(topic.to_owned());
+    };
+    let key = StreamKey::parse(topic)?;
+    Ok(if &key.rig == from {
+        key.with_rig(to.clone()).to_string()
+    } else {
+        topic.to_owned()
+    })
+}
+
+/// Plays the file; returns when it is done (or interrupted while looping).
+pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
+    if !(args.rate > 0.0 && args.rate.is_finite()) {
+        bail!("--rate {} must be a positive number", args.rate);
+    }
+    let recording = read::read(&args.file)?;
+    let matcher: Option<GlobMatcher> = args
+        .topics
+        .as_deref()
+        .map(|g| Glob::new(g).map(|g| g.compile_matcher()))
+        .transpose()
+        .with_context(|| {
+            format!(
+                "--topics {:?} is not a glob",
+                args.topics.as_deref().unwrap_or("")
+            )
+        })?;
+    let remap = args.remap_rig.as_deref().map(parse_remap).transpose()?;
+    let messages: Vec<&read::Message> = recording
+        .messages
+        .iter()
+        .filter(|m| matcher.as_ref().is_none_or(|g| g.is_match(&m.topic)))
+        .collect();
+    if messages.is_empty() {
+        bail!(
+            "{}: no messages to play{}",
+            args.file.display(),
+            if matcher.is_some() {
+                " on the chosen topics"
+            } else {
+                ""
+            }
+        );
+    }
+
+    let agent = Agent::start(&args.connect, &args.name, "player", "mcap").await?;
+    let mut streams: HashMap<&str, RawStream> = HashMap::new();
+    for m in &messages {
+        if !streams.contains_key(m.topic.as_str()) {
+            let key = target_key(&m.topic, remap.as_ref())?;
+            let spec = StreamSpec {
+                rate_hz: 0.0,
+                units: "replayed",
+                lossless: true,
+            };
+            streams.insert(&m.topic, agent.raw_stream(key, &m.schema, spec).await?);
+        }
+    }
+    // Let subscribers discover the new publishers before the first put.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    let mut summary = PlaySummary {
+        messages: 0,
+        topics: streams.len(),
+    };
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    'outer: loop {
+        let started = Instant::now();
+        let first_log = messages[0].log_time_ns;
+        for m in &messages {
+            if !args.max {
+                let offset = (m.log_time_ns.saturating_sub(first_log)) as f64 * 1e-9 / args.rate;
+                let due = started + Duration::from_secs_f64(offset);
+                tokio::select! {
+                    _ = tokio::time::sleep_until(due.into()) => {}
+                    _ = &mut shutdown => break 'outer,
+                }
+            }
+            streams[m.topic.as_str()].put(m.data.clone()).await?;
+            summary.messages += 1;
+        }
+        if !args.repeat {
+            break;
+        }
+    }
+    // Give the last samples and heartbeats time to leave before closing.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    agent.close().await?;
+    Ok(summary)
+}

@@ -1,0 +1,252 @@
+//! Writing MCAP: one channel per key, CBOR messages described by their JSON
+//! Schema, compressed chunks, metadata, and splitting by size or duration.
+//!
+//! Chunks are closed and flushed to the OS at least every
+//! [`FLUSH_INTERVAL`]: that bounds what a `kill -9` loses to the last
+//! interval, and `pwf recover` rebuilds a complete file from the rest.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use mcap::{records::MessageHeader, Compression, WriteOptions, Writer};
+
+use crate::stats::Stats;
+use crate::Error;
+
+/// Longest time a received sample waits in memory before reaching the OS.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+/// Message encoding of every pwf channel.
+pub const MESSAGE_ENCODING: &str = "cbor";
+/// MCAP profile: none of the registered ones fits CBOR samples.
+pub const PROFILE: &str = "pwf";
+/// Name of the metadata record that holds the loss counters.
+pub const STATS_METADATA: &str = "pwf.stats";
+
+/// Chunk compression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ChunkCompression {
+    /// Best ratio.
+    Zstd,
+    /// Fastest.
+    Lz4,
+    /// None.
+    None,
+}
+
+/// How to write and split recordings.
+#[derive(Debug, Clone)]
+pub struct SinkOptions {
+    /// Chunk compression.
+    pub compression: ChunkCompression,
+    /// Start a new file past this many bytes of messages.
+    pub split_bytes: Option<u64>,
+    /// Start a new file past this much receive time.
+    pub split_duration: Option<Duration>,
+}
+
+/// The MCAP file(s) of one recording.
+pub struct McapSink {
+    base: PathBuf,
+    options: SinkOptions,
+    writer: Writer<BufWriter<File>>,
+    path: PathBuf,
+    files: Vec<PathBuf>,
+    schemas: HashMap<String, u16>,
+    channels: HashMap<String, u16>,
+    /// Metadata repeated at the start of every split file.
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+    bytes_in_file: u64,
+    file_opened: Instant,
+    last_flush: Instant,
+}
+
+fn split_path(base: &Path, index: usize) -> PathBuf {
+    if index == 0 {
+        return base.to_owned();
+    }
+    let stem = base
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("recording");
+    base.with_file_name(format!("{stem}-{index:03}.mcap"))
+}
+
+fn open(path: &Path, options: &SinkOptions) -> Result<Writer<BufWriter<File>>, Error> {
+    let file = File::create(path).map_err(Error::io(path))?;
+    let compression = match options.compression {
+        ChunkCompression::Zstd => Some(Compression::Zstd),
+        ChunkCompression::Lz4 => Some(Compression::Lz4),
+        ChunkCompression::None => None,
+    };
+    WriteOptions::new()
+        .profile(PROFILE)
+        .library(concat!("pwf-recorder ", env!("CARGO_PKG_VERSION")))
+        .compression(compression)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(Error::mcap(path))
+}
+
+impl McapSink {
+    /// Creates the first file at `base` (splits go beside it: `base-001.mcap`, …).
+    pub fn create(base: &Path, options: SinkOptions) -> Result<Self, Error> {
+        if let Some(dir) = base.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(Error::io(dir))?;
+        }
+        let writer = open(base, &options)?;
+        Ok(Self {
+            base: base.to_owned(),
+            options,
+            writer,
+            path: base.to_owned(),
+            files: vec![base.to_owned()],
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            metadata: Vec::new(),
+            bytes_in_file: 0,
+            file_opened: Instant::now(),
+            last_flush: Instant::now(),
+        })
+    }
+
+    /// Writes a metadata record now, and again at the start of later splits.
+    pub fn add_metadata(&mut self, name: &str, map: BTreeMap<String, String>) -> Result<(), Error> {
+        self.write_metadata(name, &map)?;
+        self.metadata.push((name.to_owned(), map));
+        Ok(())
+    }
+
+    fn write_metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> Result<(), Error> {
+        let record = mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: map.clone(),
+        };
+        self.writer
+            .write_metadata(&record)
+            .map_err(Error::mcap(&self.path))
+    }
+
+    fn channel(&mut self, key: &str, schema_name: &str, schema_json: &str) -> Result<u16, Error> {
+        if let Some(&id) = self.channels.get(key) {
+            return Ok(id);
+        }
+        let schema_id = match self.schemas.get(schema_name) {
+            Some(&id) => id,
+            None => {
+                let id = self
+                    .writer
+                    .add_schema(
+                        schema_name,
+                        pwf_protocol::schema::ENCODING,
+                        schema_json.as_bytes(),
+                    )
+                    .map_err(Error::mcap(&self.path))?;
+                self.schemas.insert(schema_name.to_owned(), id);
+                id
+            }
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, key, MESSAGE_ENCODING, &BTreeMap::new())
+            .map_err(Error::mcap(&self.path))?;
+        self.channels.insert(key.to_owned(), id);
+        Ok(id)
+    }
+
+    /// Writes one sample on channel `key`. `log_time_ns` is the receive
+    /// time, `publish_time_ns` the capture time from the envelope.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write(
+        &mut self,
+        key: &str,
+        schema_name: &str,
+        schema_json: &str,
+        seq: u64,
+        log_time_ns: i64,
+        publish_time_ns: i64,
+        data: &[u8],
+    ) -> Result<(), Error> {
+        let channel_id = self.channel(key, schema_name, schema_json)?;
+        let header = MessageHeader {
+            channel_id,
+            // MCAP sequences are 32-bit; the full seq is in the payload.
+            sequence: seq as u32,
+            log_time: log_time_ns.max(0) as u64,
+            publish_time: publish_time_ns.max(0) as u64,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(Error::mcap(&self.path))?;
+        self.bytes_in_file += data.len() as u64;
+        Ok(())
+    }
+
+    /// Flushes if the flush interval has passed, and splits if the file is
+    /// over its size or duration. Call it after every write and on idle.
+    pub fn tick(&mut self, stats: &Stats) -> Result<(), Error> {
+        let over_size = self
+            .options
+            .split_bytes
+            .is_some_and(|b| self.bytes_in_file >= b);
+        let over_time = self
+            .options
+            .split_duration
+            .is_some_and(|d| self.file_opened.elapsed() >= d);
+        if (over_size || over_time) && self.bytes_in_file > 0 {
+            return self.split(stats);
+        }
+        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
+            self.writer.flush().map_err(Error::mcap(&self.path))?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn split(&mut self, stats: &Stats) -> Result<(), Error> {
+        let next = split_path(&self.base, self.files.len());
+        let writer = open(&next, &self.options)?;
+        let mut old = std::mem::replace(&mut self.writer, writer);
+        let old_path = std::mem::replace(&mut self.path, next.clone());
+        write_stats(&mut old, stats, &old_path)?;
+        old.finish().map_err(Error::mcap(&old_path))?;
+        self.files.push(next);
+        self.schemas.clear();
+        self.channels.clear();
+        self.bytes_in_file = 0;
+        self.file_opened = Instant::now();
+        for (name, map) in self.metadata.clone() {
+            self.write_metadata(&name, &map)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the final counters and the summary; returns every file written.
+    pub fn finish(mut self, stats: &Stats) -> Result<Vec<PathBuf>, Error> {
+        write_stats(&mut self.writer, stats, &self.path)?;
+        self.writer.finish().map_err(Error::mcap(&self.path))?;
+        Ok(self.files)
+    }
+}
+
+fn write_stats(
+    writer: &mut Writer<BufWriter<File>>,
+    stats: &Stats,
+    path: &Path,
+) -> Result<(), Error> {
+    let metadata = mcap::records::Metadata {
+        name: STATS_METADATA.to_owned(),
+        metadata: stats
+            .iter()
+            .map(|(key, s)| {
+                (
+                    key.clone(),
+                    serde_json::to_string(s).expect("stats serialise"),
+                )
+            })
+            .collect(),
+    };
+    writer.write_metadata(&metadata).map_err(Error::mcap(path))
+}

@@ -1,0 +1,192 @@
+//! Looking at a live rig: `pwf ls` and `pwf tap`.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use pwf_agents::connect::ConnectArgs;
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::messages::AgentInfo;
+
+/// Options of `pwf ls`.
+#[derive(Debug, clap::Args)]
+pub struct LsArgs {
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+/// Options of `pwf tap`.
+#[derive(Debug, clap::Args)]
+pub struct TapArgs {
+    /// Key expression to tap, e.g. `pwf/lab1/arm/state` or `pwf/lab1/**`.
+    key_expr: String,
+    /// Stop after this many samples.
+    #[arg(long)]
+    count: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Print only the per-stream statistics, once a second.
+    #[arg(long)]
+    stats_only: bool,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+async fn open(connect: &ConnectArgs) -> Result<zenoh::Session> {
+    zenoh::open(connect.zenoh_config()?)
+        .await
+        .map_err(|e| anyhow!("opening Zenoh session: {e}"))
+}
+
+/// Lists live agents (liveliness tokens) with their manifests.
+pub async fn ls(args: LsArgs) -> Result<()> {
+    let session = open(&args.connect).await?;
+    let rig = &args.connect.rig;
+    let tokens = session
+        .liveliness()
+        .get(rig.all_liveliness())
+        .await
+        .map_err(|e| anyhow!("liveliness query: {e}"))?;
+    let mut names = Vec::new();
+    while let Ok(reply) = tokens.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            names.push(
+                sample
+                    .key_expr()
+                    .as_str()
+                    .rsplit('/')
+                    .next()
+                    .unwrap_or_default()
+                    .to_owned(),
+            );
+        }
+    }
+    names.sort();
+    if names.is_empty() {
+        println!("no live agents on rig {rig}");
+    }
+    for name in names {
+        let replies = session
+            .get(format!("pwf/{rig}/{name}/@info"))
+            .timeout(Duration::from_secs(3))
+            .await
+            .map_err(|e| anyhow!("querying {name}/@info: {e}"))?;
+        let info = match replies
+            .recv_async()
+            .await
+            .ok()
+            .and_then(|r| r.result().ok().cloned())
+        {
+            Some(sample) => codec::decode::<AgentInfo>(&sample.payload().to_bytes()).ok(),
+            None => None,
+        };
+        match info {
+            Some(info) => {
+                let i = info.body;
+                println!(
+                    "{} ({} {}) on {} pid {}",
+                    i.name, i.kind, i.backend, i.host, i.pid
+                );
+                for s in i.streams {
+                    println!(
+                        "    {:<36} {:<18} {:>8.1} Hz  {:>9} published{}",
+                        s.key,
+                        s.schema,
+                        s.rate_hz,
+                        s.published,
+                        if s.lossless { "" } else { "  (may drop)" }
+                    );
+                }
+            }
+            None => println!("{name} (no @info)"),
+        }
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow!("closing session: {e}"))
+}
+
+#[derive(Default)]
+struct TapStream {
+    count: u64,
+    window_count: u64,
+    next_seq: Option<u64>,
+    gaps: u64,
+    malformed: u64,
+}
+
+/// Prints decoded samples live, and per-stream rate and gap counts.
+pub async fn tap(args: TapArgs) -> Result<()> {
+    let session = open(&args.connect).await?;
+    let subscriber = session
+        .declare_subscriber(&args.key_expr)
+        .await
+        .map_err(|e| anyhow!("subscribing to {}: {e}", args.key_expr))?;
+    let mut streams: BTreeMap<String, TapStream> = BTreeMap::new();
+    let started = Instant::now();
+    let mut window = Instant::now();
+    let mut total = 0u64;
+    let deadline = args
+        .duration_s
+        .map(|s| started + Duration::from_secs_f64(s));
+    loop {
+        let timeout = tokio::time::sleep(Duration::from_millis(200));
+        tokio::select! {
+            sample = subscriber.recv_async() => {
+                let sample = sample.map_err(|e| anyhow!("subscriber closed: {e}"))?;
+                let key = sample.key_expr().as_str().to_owned();
+                let encoding = sample.encoding().to_string();
+                let schema = encoding.split_once(';').map(|(_, s)| s.to_owned()).unwrap_or_default();
+                let stream = streams.entry(key.clone()).or_default();
+                match AnySample::decode(&schema, &sample.payload().to_bytes()) {
+                    Ok(decoded) => {
+                        stream.count += 1;
+                        stream.window_count += 1;
+                        if let Some(expected) = stream.next_seq {
+                            stream.gaps += decoded.seq().saturating_sub(expected);
+                        }
+                        stream.next_seq = Some(decoded.seq() + 1);
+                        if !args.stats_only {
+                            println!("{key} #{} t={} {}", decoded.seq(), decoded.t_ns(), decoded.summary());
+                        }
+                    }
+                    Err(e) => {
+                        stream.malformed += 1;
+                        println!("{key} malformed: {e}");
+                    }
+                }
+                total += 1;
+            }
+            _ = timeout => {}
+        }
+        if window.elapsed() >= Duration::from_secs(1) {
+            let secs = window.elapsed().as_secs_f64();
+            for (key, s) in streams.iter_mut() {
+                println!(
+                    "[stats] {key}: {:.1} Hz, {} samples, {} gaps, {} malformed",
+                    s.window_count as f64 / secs,
+                    s.count,
+                    s.gaps,
+                    s.malformed
+                );
+                s.window_count = 0;
+            }
+            window = Instant::now();
+        }
+        if args.count.is_some_and(|n| total >= n) || deadline.is_some_and(|d| Instant::now() >= d) {
+            break;
+        }
+    }
+    for (key, s) in &streams {
+        println!(
+            "[total] {key}: {} samples, {} gaps, {} malformed",
+            s.count, s.gaps, s.malformed
+        );
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow!("closing session: {e}"))
+}

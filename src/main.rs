@@ -1,0 +1,133 @@
+//! `pwf`: the command line of the sensing fabric.
+//!
+//! Every subcommand is a thin layer over the library crates: `pwf agent …`
+//! runs one agent process, `pwf record`/`play`/`info`/`recover` work with
+//! MCAP files, `pwf ls`/`tap` look at a live rig, and `pwf rig up` starts a
+//! whole simulated rig, runs the protocol and writes the recording.
+
+mod info;
+mod live;
+mod rig;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// A distributed sensing fabric for robots that learn food by playing with it.
+#[derive(Parser)]
+#[command(name = "pwf", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Commands,
+}
+
+#[derive(Subcommand)]
+enum Commands {
+    /// Start a rig, run the protocol, and record it.
+    Rig {
+        #[command(subcommand)]
+        command: RigCommand,
+    },
+    /// Run one agent process.
+    Agent {
+        #[command(subcommand)]
+        agent: AgentCommand,
+    },
+    /// Record the rig's key space to MCAP until interrupted.
+    Record(pwf_recorder::record::RecordArgs),
+    /// Publish a recording back on its keys.
+    Play(pwf_recorder::replay::PlayArgs),
+    /// Show a recording's channels, counts, rates, duration and gaps.
+    Info(info::InfoArgs),
+    /// Rebuild a complete recording from one cut off by a crash.
+    Recover {
+        /// The damaged file.
+        input: std::path::PathBuf,
+        /// Where to write the complete one.
+        output: std::path::PathBuf,
+    },
+    /// List live agents and their streams.
+    Ls(live::LsArgs),
+    /// Decode and print samples live, with per-stream rate and gaps.
+    Tap(live::TapArgs),
+}
+
+#[derive(Subcommand)]
+enum RigCommand {
+    /// Start the agents and the recorder, run the protocol, write the MCAP.
+    Up(rig::UpArgs),
+}
+
+#[derive(Subcommand)]
+enum AgentCommand {
+    /// A simulated 7-DoF arm with the playing skills.
+    Arm(pwf_agents::arm::ArmArgs),
+    /// A simulated camera (overhead RGB-D or side view).
+    Camera(pwf_agents::camera::CameraArgs),
+    /// A simulated contact microphone.
+    Mic(pwf_agents::microphone::MicArgs),
+    /// The conductor: runs the playing protocol once.
+    Conductor(pwf_agents::conductor::ConductorArgs),
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("PWF_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,pwf=info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}
+
+async fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Commands::Rig {
+            command: RigCommand::Up(args),
+        } => rig::up(args).await,
+        Commands::Agent { agent } => match agent {
+            AgentCommand::Arm(args) => pwf_agents::arm::run(args).await,
+            AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,
+            AgentCommand::Mic(args) => pwf_agents::microphone::run(args).await,
+            AgentCommand::Conductor(args) => pwf_agents::conductor::run(args).await,
+        },
+        Commands::Record(args) => {
+            let summary = pwf_recorder::record::run(args).await?;
+            pwf_recorder::record::print_summary(&summary);
+            Ok(())
+        }
+        Commands::Play(args) => {
+            let summary = pwf_recorder::replay::run(args).await?;
+            println!(
+                "played {} messages on {} topics",
+                summary.messages, summary.topics
+            );
+            Ok(())
+        }
+        Commands::Info(args) => info::run(&args),
+        Commands::Recover { input, output } => {
+            let recovered = pwf_recorder::recover::recover(&input, &output)?;
+            println!(
+                "recovered {} messages into {}{}",
+                recovered.messages,
+                output.display(),
+                if recovered.truncated {
+                    " (the input ended in a torn record)"
+                } else {
+                    ""
+                }
+            );
+            Ok(())
+        }
+        Commands::Ls(args) => live::ls(args).await,
+        Commands::Tap(args) => live::tap(args).await,
+    }
+}
+
+#[tokio::main]
+async fn main() {
+    init_logging();
+    let cli = Cli::parse();
+    if let Err(e) = dispatch(cli).await {
+        eprintln!("pwf: {e:#}");
+        std::process::exit(1);
+    }
+}

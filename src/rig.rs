@@ -1,0 +1,352 @@
+//! `pwf rig up`: a whole rig on this machine, one process per agent.
+//!
+//! By default (`--sim`, no `--connect`) it opens its own Zenoh router on
+//! `127.0.0.1` — no zenohd needed — and spawns the recorder, the arm, the
+//! overhead and side cameras, the two contact microphones and the conductor
+//! as separate processes connected to it. When the conductor has run the
+//! protocol, it waits until the recorder has received every sample each
+//! agent reports having published, stops the recorder (which finishes the
+//! MCAP), stops the agents and prints a summary. With `--connect` the
+//! processes join an existing router instead.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use pwf_agents::conductor::ProtocolArgs;
+use pwf_agents::connect::{ConnectArgs, Mode};
+use pwf_agents::runtime::encoding_of;
+use pwf_agents::sim::SimArgs;
+use pwf_protocol::codec;
+use pwf_protocol::keys::{AgentName, ControlKey, RigName};
+use pwf_protocol::messages::{Command, CommandReply};
+use tokio::process::{Child, Command as Process};
+
+/// How long to wait for the recorder to catch up after the protocol.
+const DRAIN_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// Options of `pwf rig up`.
+#[derive(Debug, clap::Args)]
+pub struct UpArgs {
+    /// Run the simulated rig (the only rig this build can start by itself).
+    #[arg(long)]
+    pub sim: bool,
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
+    #[command(flatten)]
+    pub world: SimArgs,
+    /// Directory for the recording and the agents' logs.
+    #[arg(long, default_value = "recordings")]
+    pub out: PathBuf,
+    /// Rig name.
+    #[arg(long, default_value = "lab1", value_parser = |s: &str| RigName::new(s).map_err(|e| e.to_string()))]
+    pub rig: RigName,
+    /// Join this router (e.g. a zenohd) instead of opening one on 127.0.0.1.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// Side camera rate, frames per second.
+    #[arg(long, default_value_t = 15)]
+    pub side_fps: u32,
+    /// Side camera resolution, WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480")]
+    pub side_size: String,
+}
+
+/// One spawned agent process.
+struct Running {
+    name: String,
+    child: Child,
+}
+
+fn free_local_port() -> Result<u16> {
+    let listener =
+        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port on 127.0.0.1")?;
+    Ok(listener.local_addr()?.port())
+}
+
+fn spawn(name: &str, args: Vec<String>, logs: &Path) -> Result<Running> {
+    let exe = std::env::current_exe().context("locating the pwf binary")?;
+    let log_path = logs.join(format!("{name}.log"));
+    let log = std::fs::File::create(&log_path)
+        .with_context(|| format!("creating {}", log_path.display()))?;
+    let child = Process::new(exe)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {name}"))?;
+    Ok(Running {
+        name: name.to_owned(),
+        child,
+    })
+}
+
+fn terminate(process: &Running) {
+    if let Some(pid) = process.child.id() {
+        // SAFETY: kill(2) on a child we own; at worst it is already gone.
+        unsafe {
+            libc::kill(pid as libc::pid_t, libc::SIGTERM);
+        }
+    }
+}
+
+async fn stop(mut process: Running) -> Result<()> {
+    terminate(&process);
+    match tokio::time::timeout(Duration::from_secs(15), process.child.wait()).await {
+        Ok(status) => {
+            let status = status?;
+            if !status.success() {
+                bail!("{} exited with {status}", process.name);
+            }
+            Ok(())
+        }
+        Err(_) => {
+            process.child.kill().await?;
+            bail!("{} did not stop within 15 s of SIGTERM", process.name)
+        }
+    }
+}
+
+async fn status(
+    session: &zenoh::Session,
+    rig: &RigName,
+    agent: &str,
+) -> Result<BTreeMap<String, u64>> {
+    let key = ControlKey::Cmd.key(rig, &AgentName::new(agent)?);
+    let replies = session
+        .get(&key)
+        .payload(codec::encode(&Command::Status))
+        .encoding(encoding_of::<Command>())
+        .timeout(Duration::from_secs(10))
+        .await
+        .map_err(|e| anyhow!("querying {key}: {e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|_| anyhow!("{agent} did not answer Status"))?;
+    let sample = reply
+        .result()
+        .map_err(|e| anyhow!("{agent} failed Status: {e:?}"))?;
+    let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
+    Ok(body.counts)
+}
+
+/// Waits until the recorder has every sample the agents published.
+async fn drain(
+    session: &zenoh::Session,
+    rig: &RigName,
+    agents: &[&str],
+) -> Result<BTreeMap<String, u64>> {
+    let mut published = BTreeMap::new();
+    for agent in agents {
+        published.extend(status(session, rig, agent).await?);
+    }
+    let deadline = Instant::now() + DRAIN_TIMEOUT;
+    loop {
+        let received = status(session, rig, "recorder").await?;
+        let behind: Vec<String> = published
+            .iter()
+            .filter(|(key, &n)| received.get(*key).copied().unwrap_or(0) < n)
+            .map(|(key, n)| format!("{key} {}/{n}", received.get(key).copied().unwrap_or(0)))
+            .collect();
+        if behind.is_empty() {
+            return Ok(published);
+        }
+        if Instant::now() > deadline {
+            bail!(
+                "the recorder is still missing samples after {DRAIN_TIMEOUT:?}: {}",
+                behind.join(", ")
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// Runs `pwf rig up`.
+pub async fn up(args: UpArgs) -> Result<()> {
+    if !args.sim {
+        bail!("only the simulated rig can be started here: add --sim");
+    }
+    let (width, height) = args
+        .side_size
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+        .ok_or_else(|| anyhow!("--side-size {:?} is not WIDTHxHEIGHT", args.side_size))?;
+    let trials = args.protocol.trials()?;
+    let logs = args.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let recording = args.out.join(format!("{}.mcap", args.rig));
+
+    // The hub every process connects to: ours, or the router given.
+    let endpoint = match &args.connect {
+        Some(endpoint) => endpoint.clone(),
+        None => format!("tcp/127.0.0.1:{}", free_local_port()?),
+    };
+    let hub = ConnectArgs {
+        mode: Some(if args.connect.is_some() {
+            Mode::Client
+        } else {
+            Mode::Router
+        }),
+        connect: args.connect.iter().cloned().collect(),
+        listen: if args.connect.is_some() {
+            Vec::new()
+        } else {
+            vec![endpoint.clone()]
+        },
+        ..ConnectArgs::client_of(args.rig.clone(), &endpoint)
+    };
+    let session = zenoh::open(hub.zenoh_config()?)
+        .await
+        .map_err(|e| anyhow!("opening the rig's Zenoh endpoint {endpoint}: {e}"))?;
+    let client = ConnectArgs::client_of(args.rig.clone(), &endpoint).to_args();
+    let world = args.world.to_args();
+    let with = |mut head: Vec<&str>, extra: &[String]| -> Vec<String> {
+        let mut v: Vec<String> = head.drain(..).map(str::to_owned).collect();
+        v.extend(client.iter().cloned());
+        v.extend(extra.iter().cloned());
+        v
+    };
+
+    let started = Instant::now();
+    let recorder = spawn(
+        "recorder",
+        with(
+            vec![
+                "record",
+                "--out",
+                recording.to_str().context("--out is not UTF-8")?,
+            ],
+            &[],
+        ),
+        &logs,
+    )?;
+    let fps = args.side_fps.to_string();
+    let (w, h) = (width.to_string(), height.to_string());
+    let mut agents = vec![
+        spawn("arm", with(vec!["agent", "arm"], &world), &logs)?,
+        spawn(
+            "cam-overhead",
+            with(
+                vec![
+                    "agent",
+                    "camera",
+                    "--name",
+                    "cam-overhead",
+                    "--role",
+                    "overhead",
+                ],
+                &world,
+            ),
+            &logs,
+        )?,
+        spawn(
+            "cam-side",
+            with(
+                vec![
+                    "agent", "camera", "--name", "cam-side", "--role", "side", "--fps", &fps,
+                    "--width", &w, "--height", &h,
+                ],
+                &world,
+            ),
+            &logs,
+        )?,
+        spawn(
+            "mic-board",
+            with(
+                vec!["agent", "mic", "--name", "mic-board", "--mount", "board"],
+                &world,
+            ),
+            &logs,
+        )?,
+        spawn(
+            "mic-hand",
+            with(
+                vec!["agent", "mic", "--name", "mic-hand", "--mount", "hand"],
+                &world,
+            ),
+            &logs,
+        )?,
+    ];
+    let mut conductor_args = with(vec!["agent", "conductor", "--wait-for", "recorder"], &world);
+    conductor_args.extend(args.protocol.to_args());
+    let mut conductor = spawn("conductor", conductor_args, &logs)?;
+    println!(
+        "rig {} up on {endpoint}: {} trials at speed {}",
+        args.rig,
+        trials.len(),
+        args.protocol.speed
+    );
+
+    // Run the protocol, failing fast if any agent dies meanwhile.
+    let outcome: Result<()> = loop {
+        tokio::select! {
+            status = conductor.child.wait() => {
+                let status = status?;
+                break if status.success() { Ok(()) } else {
+                    Err(anyhow!("the conductor failed ({status}); see {}", logs.join("conductor.log").display()))
+                };
+            }
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+                let mut died = None;
+                for process in agents.iter_mut() {
+                    if let Some(status) = process.child.try_wait()? {
+                        died = Some(format!("{} exited early ({status}); see {}", process.name, logs.join(format!("{}.log", process.name)).display()));
+                    }
+                }
+                if let Some(message) = died {
+                    break Err(anyhow!(message));
+                }
+            }
+        }
+    };
+    let protocol_s = started.elapsed().as_secs_f64();
+    let drained = match outcome {
+        Ok(()) => {
+            drain(
+                &session,
+                &args.rig,
+                &["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"],
+            )
+            .await
+        }
+        Err(e) => Err(e),
+    };
+    let recorder_stopped = stop(recorder).await;
+    for agent in agents.drain(..) {
+        if let Err(e) = stop(agent).await {
+            tracing::warn!("{e:#}");
+        }
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow!("closing the rig endpoint: {e}"))?;
+    let published = drained?;
+    recorder_stopped.context("stopping the recorder")?;
+
+    let file = pwf_recorder::read::read(&recording)?;
+    let stats = file.stats();
+    println!(
+        "protocol done in {protocol_s:.1} s; wrote {} ({} messages, {:.1} MB)",
+        recording.display(),
+        file.messages.len(),
+        std::fs::metadata(&recording)?.len() as f64 / 1e6
+    );
+    print!("{}", pwf_recorder::stats::table(&stats));
+    let lost: u64 = stats.values().map(|s| s.missed + s.malformed).sum();
+    let short: Vec<&String> = published
+        .iter()
+        .filter(|(k, &n)| stats.get(*k).map_or(0, |s| s.received) < n)
+        .map(|(k, _)| k)
+        .collect();
+    if lost > 0 || !short.is_empty() {
+        bail!("the recording is incomplete: {lost} samples missed or malformed, short streams: {short:?}");
+    }
+    println!("complete: every published sample is in the recording");
+    Ok(())
+}
