@@ -381,11 +381,8 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
         wall_start: Instant::now(),
     };
     let mut run_start = Event::run_start();
-    run_start.detail = Some(format!(
-        "{} trials, speed {}",
-        trials.len(),
-        args.protocol.speed
-    ));
+    // Nothing speed-dependent goes into the data: a run is the same at any speed.
+    run_start.detail = Some(format!("{} trials", trials.len()));
     events.publish(clock.now_ns, &run_start).await?;
     for trial in &trials {
         tracing::info!("trial {}", trial.id);

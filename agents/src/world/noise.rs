@@ -35,6 +35,15 @@ pub fn gaussian(seed: u64, stream: u64, n: u64) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// Cheap zero-mean noise of unit variance (sum of three uniforms, scaled):
+/// for per-pixel sensor noise, where Box–Muller's `ln` and `cos` cost more
+/// than the rendering itself.
+pub fn dither(seed: u64, stream: u64, n: u64) -> f64 {
+    let h = hash3(seed, stream, n);
+    let third = |shift: u32| ((h >> shift) & 0x1f_ffff) as f64 / (1u64 << 21) as f64;
+    (third(0) + third(21) + third(42) - 1.5) * 2.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

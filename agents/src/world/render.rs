@@ -106,15 +106,15 @@ pub fn overhead(
             let (u, v) = (cos * x + sin * y, -sin * x + cos * y);
             let r = outline(&food, seed, trial, u, v);
             let pixel_id = u64::from(py) * u64::from(width) + u64::from(px);
-            let grain = noise::gaussian(seed, capture_stream, pixel_id);
+            let grain = noise::dither(seed, capture_stream, pixel_id);
             let (rgb, surface_mm) = if r < 1.0 {
                 let base = if r > 0.93 {
                     food.rim_rgb
                 } else {
                     food.face_rgb
                 };
-                let texture = 1.0
-                    + 0.05 * noise::gaussian(seed, noise::hash_str(&food.name), pixel_id % 4099);
+                let texture =
+                    1.0 + 0.05 * noise::dither(seed, noise::hash_str(&food.name), pixel_id % 4099);
                 (base.map(|c| f64::from(c) * texture), thickness_mm)
             } else {
                 let wood = 1.0
@@ -158,7 +158,7 @@ pub fn side(
         let fy = f64::from(py);
         for px in 0..width {
             let fx = f64::from(px);
-            let n = noise::gaussian(
+            let n = noise::dither(
                 seed,
                 0x51de ^ frame,
                 u64::from(py) * u64::from(width) + u64::from(px),

@@ -1,0 +1,177 @@
+//! What the multi-process tests share: the `pwf` binary, a real zenohd from
+//! PATH, the Python venv, and reading recordings back.
+#![allow(dead_code)] // each test binary uses its own part of this module
+
+use std::collections::BTreeMap;
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use pwf_protocol::codec::AnySample;
+use pwf_recorder::read::Recording;
+
+/// The `pwf` binary under test.
+pub fn pwf() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pwf"))
+}
+
+/// Runs a command to completion, failing the test with its output on error.
+pub fn run_ok(command: &mut Command) -> Output {
+    let output = command
+        .stdin(Stdio::null())
+        .output()
+        .expect("spawning the command");
+    assert!(
+        output.status.success(),
+        "{command:?} failed with {}\nstdout:\n{}\nstderr:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// A free TCP port on 127.0.0.1.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pwf-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A real zenohd on a free loopback port, killed when dropped.
+pub struct Zenohd {
+    child: Child,
+    /// `tcp/127.0.0.1:<port>`.
+    pub endpoint: String,
+}
+
+impl Zenohd {
+    /// Starts zenohd with the loopback config of `deploy/`.
+    pub fn start() -> Self {
+        let port = free_port();
+        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-loopback.json5");
+        let child = Command::new("zenohd")
+            .arg("-c")
+            .arg(&config)
+            .arg(format!("--cfg=listen/endpoints:[\"tcp/127.0.0.1:{port}\"]"))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("zenohd is not on PATH: .ci/run installs it (cargo install zenohd --version 1.10.2 --locked)");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(
+                Instant::now() < deadline,
+                "zenohd did not listen on port {port} within 20 s"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Self {
+            child,
+            endpoint: format!("tcp/127.0.0.1:{port}"),
+        }
+    }
+}
+
+impl Drop for Zenohd {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Sends SIGTERM to a child and waits for it, asserting a clean exit.
+pub fn terminate(child: &mut Child) -> std::process::ExitStatus {
+    // SAFETY: kill(2) on our own child process.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+    }
+    child.wait().expect("waiting for child")
+}
+
+/// The Python interpreter of the interop venv; fails loudly without it.
+pub fn python() -> PathBuf {
+    let venv = std::env::var_os("PWF_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/pwf-venv"));
+    let python = venv.join("bin/python");
+    let ok = Command::new(&python)
+        .args(["-c", "import zenoh, cbor2, mcap"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{} lacks eclipse-zenoh, cbor2 or mcap: run .ci/run, which creates the venv",
+        python.display()
+    );
+    python
+}
+
+/// A Python test script of `tests/python/`.
+pub fn python_script(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/python")
+        .join(name)
+}
+
+/// Reads a recording, failing the test if it is not a complete MCAP file.
+pub fn read(path: &Path) -> Recording {
+    pwf_recorder::read::read(path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every message decoded, per topic, in file order.
+pub fn decoded(recording: &Recording) -> BTreeMap<String, Vec<AnySample>> {
+    let mut out: BTreeMap<String, Vec<AnySample>> = BTreeMap::new();
+    for m in &recording.messages {
+        let sample = AnySample::decode(&m.schema, &m.data)
+            .unwrap_or_else(|e| panic!("{} message does not decode: {e}", m.topic));
+        out.entry(m.topic.clone()).or_default().push(sample);
+    }
+    out
+}
+
+/// Payloads per topic, in file order: what "identical bodies" compares.
+pub fn payloads(recording: &Recording) -> BTreeMap<String, Vec<Vec<u8>>> {
+    let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for m in &recording.messages {
+        out.entry(m.topic.clone()).or_default().push(m.data.clone());
+    }
+    out
+}
+
+/// The streams every simulated playing run records.
+pub const SIM_TOPICS: [&str; 8] = [
+    "pwf/lab1/arm/state",
+    "pwf/lab1/cam-overhead/color",
+    "pwf/lab1/cam-overhead/depth",
+    "pwf/lab1/cam-side/color",
+    "pwf/lab1/clock",
+    "pwf/lab1/events",
+    "pwf/lab1/mic-board/audio",
+    "pwf/lab1/mic-hand/audio",
+];
+
+/// `pwf rig up --sim` with a protocol, writing into `out`; joins `connect` if given.
+pub fn rig_up(out: &Path, protocol: &[&str], connect: Option<&str>) -> Output {
+    let mut command = pwf();
+    command
+        .args(["rig", "up", "--sim", "--out"])
+        .arg(out)
+        .args(protocol);
+    if let Some(endpoint) = connect {
+        command.args(["--connect", endpoint]);
+    }
+    run_ok(&mut command)
+}

@@ -1,0 +1,207 @@
+//! The fabric end to end: every agent, the recorder and the conductor as
+//! separate processes through a real zenohd, then the recording checked.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use common::*;
+use pwf_protocol::codec::AnySample;
+use pwf_protocol::messages::{Action, EventKind};
+use pwf_recorder::read::Recording;
+
+/// One 2 foods × 2 slices × 2 trials run at `--speed max` through zenohd,
+/// shared by the tests of this file.
+fn recorded_run() -> &'static (PathBuf, Recording) {
+    static RUN: OnceLock<(PathBuf, Recording)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let dir = scratch("fabric");
+        let zenohd = Zenohd::start();
+        let protocol = [
+            "--foods",
+            "apple,carrot",
+            "--slices",
+            "1,2",
+            "--trials",
+            "2",
+            "--speed",
+            "max",
+        ];
+        let output = rig_up(&dir, &protocol, Some(&zenohd.endpoint));
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            stdout.contains("complete: every published sample is in the recording"),
+            "{stdout}"
+        );
+        let path = dir.join("lab1.mcap");
+        let recording = read(&path);
+        (path, recording)
+    })
+}
+
+#[test]
+fn every_stream_is_recorded_with_contiguous_seq_from_zero_and_nothing_missed() {
+    let (_, recording) = recorded_run();
+    let streams = decoded(recording);
+    let topics: Vec<&str> = streams.keys().map(String::as_str).collect();
+    assert_eq!(topics, SIM_TOPICS);
+    for (topic, samples) in &streams {
+        let mut seqs: Vec<u64> = samples.iter().map(AnySample::seq).collect();
+        seqs.sort_unstable();
+        let expected: Vec<u64> = (0..samples.len() as u64).collect();
+        assert_eq!(seqs, expected, "{topic}: seq not contiguous from 0");
+    }
+    for (topic, stats) in recording.stats() {
+        assert_eq!(
+            (stats.missed, stats.malformed),
+            (0, 0),
+            "{topic}: {stats:?}"
+        );
+        assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
+    }
+}
+
+fn run_span_ns(streams: &BTreeMap<String, Vec<AnySample>>) -> (i64, i64) {
+    let events = &streams["pwf/lab1/events"];
+    let at = |kind| {
+        events
+            .iter()
+            .find_map(|e| match e {
+                AnySample::Event(s) if s.body.kind == kind => Some(s.t_ns),
+                _ => None,
+            })
+            .unwrap()
+    };
+    (at(EventKind::RunStart), at(EventKind::RunEnd))
+}
+
+#[test]
+fn arm_state_is_1_khz_and_audio_48_khz_over_the_whole_run() {
+    let (_, recording) = recorded_run();
+    let streams = decoded(recording);
+    let (start, end) = run_span_ns(&streams);
+    let run_ms = (end - start) / 1_000_000;
+    let arm = &streams["pwf/lab1/arm/state"];
+    assert_eq!(
+        arm.len() as i64,
+        run_ms + 1,
+        "one arm sample per ms, both ends included"
+    );
+    for pair in arm.windows(2) {
+        assert_eq!(pair[1].t_ns() - pair[0].t_ns(), 1_000_000);
+    }
+    for mic in ["pwf/lab1/mic-board/audio", "pwf/lab1/mic-hand/audio"] {
+        let mut next_frame = 0;
+        let mut frames = 0i64;
+        for chunk in &streams[mic] {
+            let AnySample::AudioChunk(s) = chunk else {
+                panic!("{mic} holds {chunk:?}")
+            };
+            assert_eq!(s.body.sample_rate_hz, 48_000);
+            assert_eq!(
+                s.body.first_frame, next_frame,
+                "{mic}: frames not contiguous"
+            );
+            next_frame += s.body.frames() as u64;
+            frames += s.body.frames() as i64;
+        }
+        let expected = 48_000 * (end - start) / 1_000_000_000;
+        assert!(
+            (frames - expected).abs() <= 480,
+            "{mic}: {frames} frames, expected {expected} ± 480"
+        );
+    }
+}
+
+#[test]
+fn every_action_is_bracketed_by_start_and_end_inside_its_trial() {
+    let (_, recording) = recorded_run();
+    let streams = decoded(recording);
+    let mut trials: BTreeMap<String, Vec<(EventKind, Option<Action>, i64)>> = BTreeMap::new();
+    for e in &streams["pwf/lab1/events"] {
+        let AnySample::Event(s) = e else { panic!() };
+        if let Some(trial) = &s.body.trial {
+            trials
+                .entry(trial.id.clone())
+                .or_default()
+                .push((s.body.kind, s.body.action, s.t_ns));
+        }
+    }
+    assert_eq!(trials.len(), 8, "2 foods × 2 slices × 2 trials");
+    for (id, events) in &trials {
+        assert_eq!(events.first().unwrap().0, EventKind::TrialStart, "{id}");
+        assert_eq!(events.last().unwrap().0, EventKind::TrialEnd, "{id}");
+        let (trial_start, trial_end) = (events.first().unwrap().2, events.last().unwrap().2);
+        let inner = &events[1..events.len() - 1];
+        assert_eq!(inner.len(), 2 * Action::PROTOCOL.len(), "{id}");
+        for (pair, action) in inner.chunks(2).zip(Action::PROTOCOL) {
+            assert_eq!(
+                (pair[0].0, pair[0].1),
+                (EventKind::ActionStart, Some(action)),
+                "{id}"
+            );
+            assert_eq!(
+                (pair[1].0, pair[1].1),
+                (EventKind::ActionEnd, Some(action)),
+                "{id}"
+            );
+            assert!(
+                trial_start <= pair[0].2 && pair[0].2 < pair[1].2 && pair[1].2 <= trial_end,
+                "{id} {action:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn channels_carry_json_schemas_and_the_file_carries_rig_and_run_metadata() {
+    let (_, recording) = recorded_run();
+    for name in [
+        "pwf.ArmState/1",
+        "pwf.Image/1",
+        "pwf.AudioChunk/1",
+        "pwf.Event/1",
+        "pwf.SimTick/1",
+    ] {
+        let schema = recording
+            .schemas
+            .get(name)
+            .unwrap_or_else(|| panic!("no schema {name}"));
+        let json: serde_json::Value = serde_json::from_str(schema).unwrap();
+        assert!(json["properties"]["body"].is_object(), "{name}");
+    }
+    for name in [
+        "pwf.run",
+        "pwf.stats",
+        "pwf.agent.arm",
+        "pwf.agent.mic-board",
+        "pwf.agent.conductor",
+    ] {
+        assert!(
+            recording.metadata.contains_key(name),
+            "no metadata {name}: {:?}",
+            recording.metadata.keys()
+        );
+    }
+    let manifest = &recording.metadata["pwf.agent.arm"]["manifest"];
+    assert!(manifest.contains("pwf/lab1/arm/state"), "{manifest}");
+}
+
+#[test]
+fn python_mcap_reader_decodes_every_message_with_cbor2() {
+    let (path, recording) = recorded_run();
+    let output = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("read_mcap.py"))
+            .arg(path),
+    );
+    let counts: BTreeMap<String, u64> = serde_json::from_slice(&output.stdout).unwrap();
+    let expected: BTreeMap<String, u64> = recording
+        .channels()
+        .into_iter()
+        .map(|(k, c)| (k, c.count))
+        .collect();
+    assert_eq!(counts, expected);
+}
