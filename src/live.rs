@@ -1,6 +1,7 @@
 //! Looking at a live rig: `pwf ls` and `pwf tap`.
 
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
@@ -125,6 +126,8 @@ pub async fn tap(args: TapArgs) -> Result<()> {
         .await
         .map_err(|e| anyhow!("subscribing to {}: {e}", args.key_expr))?;
     let mut streams: BTreeMap<String, TapStream> = BTreeMap::new();
+    // Buffered: a tap must drain its subscriber faster than the rig publishes.
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     let started = Instant::now();
     let mut window = Instant::now();
     let mut total = 0u64;
@@ -149,12 +152,12 @@ pub async fn tap(args: TapArgs) -> Result<()> {
                         }
                         stream.next_seq = Some(decoded.seq() + 1);
                         if !args.stats_only {
-                            println!("{key} #{} t={} {}", decoded.seq(), decoded.t_ns(), decoded.summary());
+                            writeln!(out, "{key} #{} t={} {}", decoded.seq(), decoded.t_ns(), decoded.summary())?;
                         }
                     }
                     Err(e) => {
                         stream.malformed += 1;
-                        println!("{key} malformed: {e}");
+                        writeln!(out, "{key} malformed: {e}")?;
                     }
                 }
                 total += 1;
@@ -164,15 +167,17 @@ pub async fn tap(args: TapArgs) -> Result<()> {
         if window.elapsed() >= Duration::from_secs(1) {
             let secs = window.elapsed().as_secs_f64();
             for (key, s) in streams.iter_mut() {
-                println!(
+                writeln!(
+                    out,
                     "[stats] {key}: {:.1} Hz, {} samples, {} gaps, {} malformed",
                     s.window_count as f64 / secs,
                     s.count,
                     s.gaps,
                     s.malformed
-                );
+                )?;
                 s.window_count = 0;
             }
+            out.flush()?;
             window = Instant::now();
         }
         if args.count.is_some_and(|n| total >= n) || deadline.is_some_and(|d| Instant::now() >= d) {
@@ -180,11 +185,13 @@ pub async fn tap(args: TapArgs) -> Result<()> {
         }
     }
     for (key, s) in &streams {
-        println!(
+        writeln!(
+            out,
             "[total] {key}: {} samples, {} gaps, {} malformed",
             s.count, s.gaps, s.malformed
-        );
+        )?;
     }
+    out.flush()?;
     session
         .close()
         .await
