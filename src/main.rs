@@ -5,6 +5,7 @@
 //! MCAP files, `pwf ls`/`tap` look at a live rig, and `pwf rig up` starts a
 //! whole simulated rig, runs the protocol and writes the recording.
 
+mod bench;
 mod info;
 mod live;
 mod rig;
@@ -49,6 +50,8 @@ enum Commands {
     Ls(live::LsArgs),
     /// Decode and print samples live, with per-stream rate and gaps.
     Tap(live::TapArgs),
+    /// Measure pwf against its baselines (`pwf bench fabric`).
+    Bench(bench::BenchArgs),
 }
 
 #[derive(Subcommand)]
@@ -119,6 +122,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         }
         Commands::Ls(args) => live::ls(args).await,
         Commands::Tap(args) => live::tap(args).await,
+        Commands::Bench(args) => bench::run(args).await,
     }
 }
 

@@ -85,6 +85,30 @@ fn spawn(name: &str, args: Vec<String>, logs: &Path) -> Result<Running> {
     })
 }
 
+/// CPU time (user + system) a live child has used so far, s.
+fn cpu_seconds(process: &Running) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", process.child.id()?)).ok()?;
+    // Fields after the command name, which is in parentheses and may hold spaces.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let per_s = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some(ticks / per_s)
+}
+
+/// What a finished `rig up` measured.
+#[derive(Debug, Clone)]
+pub struct RigReport {
+    /// Wall time of the protocol, s.
+    pub protocol_s: f64,
+    /// Rig-clock time covered, s.
+    pub rig_time_s: f64,
+    /// CPU time per process over the run, s.
+    pub cpu_s: BTreeMap<String, f64>,
+    /// The recording's loss counters.
+    pub stats: pwf_recorder::stats::Stats,
+}
+
 fn terminate(process: &Running) {
     if let Some(pid) = process.child.id() {
         // SAFETY: kill(2) on a child we own; at worst it is already gone.
@@ -166,8 +190,13 @@ async fn drain(
     }
 }
 
-/// Runs `pwf rig up`.
+/// Runs `pwf rig up` and prints its summary.
 pub async fn up(args: UpArgs) -> Result<()> {
+    up_with_report(args).await.map(|_| ())
+}
+
+/// Runs `pwf rig up`, prints its summary and returns what it measured.
+pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     if !args.sim {
         bail!("only the simulated rig can be started here: add --sim");
     }
@@ -316,6 +345,11 @@ pub async fn up(args: UpArgs) -> Result<()> {
         }
         Err(e) => Err(e),
     };
+    let cpu_s: BTreeMap<String, f64> = agents
+        .iter()
+        .chain(std::iter::once(&recorder))
+        .filter_map(|p| Some((p.name.clone(), cpu_seconds(p)?)))
+        .collect();
     let recorder_stopped = stop(recorder).await;
     for agent in agents.drain(..) {
         if let Err(e) = stop(agent).await {
@@ -338,6 +372,28 @@ pub async fn up(args: UpArgs) -> Result<()> {
         std::fs::metadata(&recording)?.len() as f64 / 1e6
     );
     print!("{}", pwf_recorder::stats::table(&stats));
+    let channels = file.channels();
+    let rig_time_s = channels
+        .values()
+        .map(|c| c.last_capture_ns)
+        .max()
+        .unwrap_or(0)
+        .saturating_sub(
+            channels
+                .values()
+                .map(|c| c.first_capture_ns)
+                .min()
+                .unwrap_or(0),
+        ) as f64
+        * 1e-9;
+    let cpu_line: Vec<String> = cpu_s
+        .iter()
+        .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))
+        .collect();
+    println!(
+        "rig time {rig_time_s:.1} s; CPU (share of one core over the run): {}",
+        cpu_line.join(", ")
+    );
     let lost: u64 = stats.values().map(|s| s.missed + s.malformed).sum();
     let short: Vec<&String> = published
         .iter()
@@ -348,5 +404,10 @@ pub async fn up(args: UpArgs) -> Result<()> {
         bail!("the recording is incomplete: {lost} samples missed or malformed, short streams: {short:?}");
     }
     println!("complete: every published sample is in the recording");
-    Ok(())
+    Ok(RigReport {
+        protocol_s,
+        rig_time_s,
+        cpu_s,
+        stats,
+    })
 }

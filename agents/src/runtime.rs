@@ -32,9 +32,14 @@ use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, Mis
 
 use crate::connect::ConnectArgs;
 
-/// How many samples each stream keeps for subscribers that missed some.
-/// At 1 kHz this is 10 s of arm state: longer than a router restart.
-pub const HISTORY_SAMPLES: usize = 10_000;
+/// How much of its past a stream keeps for subscribers that missed some:
+/// longer than a router restart or a short network partition.
+pub const HISTORY_S: f64 = 10.0;
+/// Fewest samples a stream keeps, whatever its rate (on-demand streams).
+pub const MIN_HISTORY_SAMPLES: usize = 256;
+/// Most samples a stream keeps: a deeper cache costs publish throughput
+/// (see `pwf bench fabric`) and memory.
+pub const MAX_HISTORY_SAMPLES: usize = 10_000;
 
 /// How often publishers announce their last sequence number, so a
 /// subscriber notices a loss even when no newer sample follows it.
@@ -54,6 +59,14 @@ pub struct StreamSpec {
     pub units: &'static str,
     /// Reliable + Block: never dropped (arm state, audio, events).
     pub lossless: bool,
+}
+
+impl StreamSpec {
+    /// Samples of history the stream keeps: [`HISTORY_S`] at its rate,
+    /// within [`MIN_HISTORY_SAMPLES`]..=[`MAX_HISTORY_SAMPLES`].
+    pub fn history_samples(&self) -> usize {
+        ((self.rate_hz * HISTORY_S).ceil() as usize).clamp(MIN_HISTORY_SAMPLES, MAX_HISTORY_SAMPLES)
+    }
 }
 
 /// A running agent: one Zenoh session on the rig.
@@ -195,7 +208,7 @@ impl Agent {
             .encoding(Encoding::APPLICATION_CBOR.with_schema(schema))
             .reliability(Reliability::Reliable)
             .congestion_control(congestion)
-            .cache(CacheConfig::default().max_samples(HISTORY_SAMPLES))
+            .cache(CacheConfig::default().max_samples(spec.history_samples()))
             .sample_miss_detection(MissDetectionConfig::default().heartbeat(MISS_HEARTBEAT))
             .publisher_detection()
             .await

@@ -1,0 +1,550 @@
+//! `pwf bench fabric`: pwf's publish path and recorder against their
+//! baselines, measured in one run on this machine.
+//!
+//! - throughput through a loopback zenohd: pwf streams (CBOR envelope,
+//!   advanced publisher with history and miss detection, reliable + Block)
+//!   against raw Zenoh puts of the same payload bytes, with the ratio;
+//! - one-way 64 B latency (p50, p99) for both, paced so queues stay empty;
+//! - recorder write rate (`McapSink`) against the plain `mcap` crate writing
+//!   the same bytes with the same chunking and compression.
+//!
+//! The machine is shared and noisy: read the ratios, not the absolute times.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use pwf_agents::connect::ConnectArgs;
+use pwf_agents::runtime::{Agent, StreamSpec};
+use pwf_protocol::codec;
+use pwf_protocol::messages::{Image, ImageEncoding};
+use pwf_protocol::Sample;
+use pwf_recorder::sink::{ChunkCompression, McapSink, SinkOptions};
+use zenoh::qos::{CongestionControl, Reliability};
+use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
+
+/// Options of `pwf bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// What to measure: `fabric`.
+    pub what: String,
+    /// Scale every message count by this factor (smaller is quicker, noisier).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// Also run the simulated rig in real time (1 kHz arm, overhead RGB-D,
+    /// side camera 30 fps 1280×720, two 48 kHz microphones) for about this
+    /// many seconds, and report losses and CPU; 0 skips it.
+    #[arg(long, default_value_t = 60)]
+    pub rig_seconds: u32,
+}
+
+struct Router {
+    child: Child,
+    endpoint: String,
+}
+
+impl Drop for Router {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_zenohd() -> Result<Router> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let child = Command::new("zenohd")
+        .args([
+            "--no-multicast-scouting",
+            &format!("--cfg=listen/endpoints:[\"tcp/127.0.0.1:{port}\"]"),
+        ])
+        .arg("--cfg=scouting/gossip/enabled:false")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .context(
+            "starting zenohd (is it on PATH? cargo install zenohd --version 1.10.2 --locked)",
+        )?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        if Instant::now() > deadline {
+            bail!("zenohd did not listen on 127.0.0.1:{port}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(Router {
+        child,
+        endpoint: format!("tcp/127.0.0.1:{port}"),
+    })
+}
+
+fn client(endpoint: &str) -> ConnectArgs {
+    ConnectArgs::client_of("bench".parse().expect("valid rig"), endpoint)
+}
+
+async fn open(endpoint: &str) -> Result<zenoh::Session> {
+    zenoh::open(client(endpoint).zenoh_config()?)
+        .await
+        .map_err(|e| anyhow!("{e}"))
+}
+
+/// Messages per second and bytes per second over a run.
+#[derive(Debug, Clone, Copy)]
+struct Rate {
+    msgs_s: f64,
+    bytes_s: f64,
+}
+
+fn rate(count: u64, bytes: u64, elapsed: Duration) -> Rate {
+    let s = elapsed.as_secs_f64().max(1e-9);
+    Rate {
+        msgs_s: count as f64 / s,
+        bytes_s: bytes as f64 / s,
+    }
+}
+
+/// A subscriber that counts arrivals and remembers when the n-th came.
+struct Counter {
+    count: Arc<AtomicU64>,
+}
+
+impl Counter {
+    async fn wait_for(&self, n: u64) -> Result<()> {
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while self.count.load(Ordering::Relaxed) < n {
+            if Instant::now() > deadline {
+                bail!(
+                    "only {} of {n} messages arrived",
+                    self.count.load(Ordering::Relaxed)
+                );
+            }
+            tokio::time::sleep(Duration::from_micros(200)).await;
+        }
+        Ok(())
+    }
+}
+
+async fn raw_throughput(endpoint: &str, size: usize, n: u64) -> Result<Rate> {
+    let publisher_session = open(endpoint).await?;
+    let subscriber_session = open(endpoint).await?;
+    let count = Arc::new(AtomicU64::new(0));
+    let seen = count.clone();
+    let _sub = subscriber_session
+        .declare_subscriber("bench/raw")
+        .callback(move |_| {
+            seen.fetch_add(1, Ordering::Relaxed);
+        })
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let publisher = publisher_session
+        .declare_publisher("bench/raw")
+        .reliability(Reliability::Reliable)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let payload = zenoh::bytes::ZBytes::from(vec![0xa5u8; size]);
+    let started = Instant::now();
+    for _ in 0..n {
+        publisher
+            .put(payload.clone())
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    Counter { count }.wait_for(n).await?;
+    let elapsed = started.elapsed();
+    publisher_session
+        .close()
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    subscriber_session
+        .close()
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok(rate(n, n * size as u64, elapsed))
+}
+
+fn blob(size: usize) -> Image {
+    Image {
+        width: 0,
+        height: 0,
+        encoding: ImageEncoding::Rgb8,
+        frame_id: String::new(),
+        data: vec![0xa5; size],
+    }
+}
+
+async fn pwf_throughput(endpoint: &str, size: usize, n: u64, advanced: bool) -> Result<Rate> {
+    let agent = Agent::start(&client(endpoint), "bench-pub", "bench", "bench").await?;
+    let subscriber_session = open(endpoint).await?;
+    let count = Arc::new(AtomicU64::new(0));
+    let seen = count.clone();
+    let count_it = move |_: zenoh::sample::Sample| {
+        seen.fetch_add(1, Ordering::Relaxed);
+    };
+    if advanced {
+        subscriber_session
+            .declare_subscriber("pwf/bench/**")
+            .history(HistoryConfig::default().detect_late_publishers())
+            .recovery(RecoveryConfig::default().heartbeat())
+            .subscriber_detection()
+            .callback(count_it)
+            .background()
+            .await
+    } else {
+        subscriber_session
+            .declare_subscriber("pwf/bench/**")
+            .callback(count_it)
+            .background()
+            .await
+    }
+    .map_err(|e| anyhow!("{e}"))?;
+    let stream = agent
+        .stream::<Image>(
+            "blob",
+            StreamSpec {
+                rate_hz: 0.0,
+                units: "bytes",
+                lossless: true,
+            },
+        )
+        .await?;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let body = blob(size);
+    let started = Instant::now();
+    for i in 0..n {
+        stream.publish(i as i64, &body).await?;
+    }
+    Counter { count }.wait_for(n).await?;
+    let elapsed = started.elapsed();
+    agent.close().await?;
+    subscriber_session
+        .close()
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok(rate(n, n * size as u64, elapsed))
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// One-way latency of 64 B messages at 1 kHz: (p50, p99) in µs.
+async fn latency(endpoint: &str, pwf_path: bool, n: usize) -> Result<(f64, f64)> {
+    let origin = Instant::now();
+    let latencies = Arc::new(Mutex::new(Vec::with_capacity(n)));
+    let sink = latencies.clone();
+    let subscriber_session = open(endpoint).await?;
+    let key = if pwf_path {
+        "pwf/bench/latency/ping"
+    } else {
+        "bench/latency"
+    };
+    let on_sample = move |sample: zenoh::sample::Sample| {
+        let bytes = sample.payload().to_bytes();
+        let sent_ns = if pwf_path {
+            codec::decode::<Image>(&bytes).map(|s| s.t_ns).unwrap_or(0)
+        } else {
+            i64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"))
+        };
+        let now_ns = origin.elapsed().as_nanos() as i64;
+        sink.lock()
+            .expect("lock")
+            .push((now_ns - sent_ns) as f64 / 1e3);
+    };
+    if pwf_path {
+        subscriber_session
+            .declare_subscriber(key)
+            .history(HistoryConfig::default().detect_late_publishers())
+            .recovery(RecoveryConfig::default().heartbeat())
+            .callback(on_sample)
+            .background()
+            .await
+    } else {
+        subscriber_session
+            .declare_subscriber(key)
+            .callback(on_sample)
+            .background()
+            .await
+    }
+    .map_err(|e| anyhow!("{e}"))?;
+    let mut ticker = tokio::time::interval(Duration::from_millis(1));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    if pwf_path {
+        let agent = Agent::start(&client(endpoint), "latency", "bench", "bench").await?;
+        let stream = agent
+            .stream::<Image>(
+                "ping",
+                StreamSpec {
+                    rate_hz: 1000.0,
+                    units: "bytes",
+                    lossless: true,
+                },
+            )
+            .await?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        // 64 B on the wire: the envelope and an empty-ish body.
+        let body = blob(
+            64usize.saturating_sub(
+                codec::encode(&Sample {
+                    seq: 0,
+                    t_ns: 0,
+                    body: blob(0),
+                })
+                .len(),
+            ),
+        );
+        for _ in 0..n {
+            ticker.tick().await;
+            stream
+                .publish(origin.elapsed().as_nanos() as i64, &body)
+                .await?;
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        agent.close().await?;
+    } else {
+        let session = open(endpoint).await?;
+        let publisher = session
+            .declare_publisher(key)
+            .reliability(Reliability::Reliable)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        for _ in 0..n {
+            ticker.tick().await;
+            let mut payload = vec![0u8; 64];
+            payload[..8].copy_from_slice(&(origin.elapsed().as_nanos() as i64).to_le_bytes());
+            publisher.put(payload).await.map_err(|e| anyhow!("{e}"))?;
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        session.close().await.map_err(|e| anyhow!("{e}"))?;
+    }
+    subscriber_session
+        .close()
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut values = latencies.lock().expect("lock").clone();
+    if values.len() < n * 9 / 10 {
+        bail!("only {} of {n} latency probes arrived", values.len());
+    }
+    values.sort_by(f64::total_cmp);
+    Ok((percentile(&values, 0.5), percentile(&values, 0.99)))
+}
+
+fn recorder_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
+    let path = dir.join(format!("sink-{size}.mcap"));
+    let options = SinkOptions {
+        compression: ChunkCompression::Zstd,
+        split_bytes: None,
+        split_duration: None,
+    };
+    let mut sink = McapSink::create(&path, options)?;
+    let payload = codec::encode(&Sample {
+        seq: 0,
+        t_ns: 0,
+        body: blob(size),
+    });
+    let stats = Default::default();
+    let started = Instant::now();
+    for i in 0..n {
+        sink.write(
+            "pwf/bench/blob/data",
+            "pwf.Image/1",
+            "{}",
+            i,
+            i as i64,
+            i as i64,
+            &payload,
+        )?;
+        sink.tick(&stats)?;
+    }
+    sink.finish(&stats)?;
+    Ok(rate(n, n * payload.len() as u64, started.elapsed()))
+}
+
+fn plain_mcap_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
+    let path = dir.join(format!("plain-{size}.mcap"));
+    let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&path)?);
+    let mut writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(4 * 1024 * 1024))
+        .create(file)?;
+    let schema = writer.add_schema("pwf.Image/1", "jsonschema", b"{}")?;
+    let channel = writer.add_channel(schema, "pwf/bench/blob/data", "cbor", &Default::default())?;
+    let payload = codec::encode(&Sample {
+        seq: 0,
+        t_ns: 0,
+        body: blob(size),
+    });
+    let started = Instant::now();
+    for i in 0..n {
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: i as u32,
+            log_time: i,
+            publish_time: i,
+        };
+        writer.write_to_known_channel(&header, &payload)?;
+    }
+    writer.finish()?;
+    Ok(rate(n, n * payload.len() as u64, started.elapsed()))
+}
+
+/// Runs per measurement; the median is reported.
+const REPEATS: usize = 3;
+
+fn median(mut rates: Vec<Rate>) -> Rate {
+    rates.sort_by(|a, b| a.msgs_s.total_cmp(&b.msgs_s));
+    rates[rates.len() / 2]
+}
+
+fn human_rate(r: Rate) -> String {
+    format!("{:>10.0} msg/s {:>9.1} MB/s", r.msgs_s, r.bytes_s / 1e6)
+}
+
+/// Runs `pwf bench`.
+pub async fn run(args: BenchArgs) -> Result<()> {
+    if args.what != "fabric" {
+        bail!("unknown benchmark {:?}: try `pwf bench fabric`", args.what);
+    }
+    let scaled = |n: u64| ((n as f64 * args.scale) as u64).max(10);
+    let router = start_zenohd()?;
+    println!(
+        "pwf bench fabric — through zenohd on {}, {} cores",
+        router.endpoint,
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
+    println!();
+    println!(
+        "Median of {REPEATS} alternating runs. \"pwf stream\" is an agent stream (CBOR envelope,"
+    );
+    println!(
+        "advanced publisher with history and miss detection) read by a plain subscriber, like the"
+    );
+    println!(
+        "raw baseline; \"+ recovery sub\" is read by the recorder's advanced subscriber instead."
+    );
+    println!();
+    println!("| publish, reliable + Block | raw zenoh | pwf stream | pwf / raw | + recovery sub | / raw |");
+    println!("|---|---|---|---|---|---|");
+    for (size, n) in [
+        (64usize, scaled(200_000)),
+        (4096, scaled(100_000)),
+        (1 << 20, scaled(1_000)),
+    ] {
+        let (mut raw, mut ours, mut full) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..REPEATS {
+            raw.push(raw_throughput(&router.endpoint, size, n).await?);
+            ours.push(pwf_throughput(&router.endpoint, size, n, false).await?);
+            full.push(pwf_throughput(&router.endpoint, size, n, true).await?);
+        }
+        let (raw, ours, full) = (median(raw), median(ours), median(full));
+        let label = match size {
+            64 => "64 B".to_owned(),
+            4096 => "4 KiB".to_owned(),
+            _ => "1 MiB".to_owned(),
+        };
+        println!(
+            "| {label} ({n} msgs) | {} | {} | {:.2}× | {} | {:.2}× |",
+            human_rate(raw),
+            human_rate(ours),
+            ours.msgs_s / raw.msgs_s,
+            human_rate(full),
+            full.msgs_s / raw.msgs_s
+        );
+    }
+    println!();
+    let probes = scaled(5_000) as usize;
+    let (raw50, raw99) = latency(&router.endpoint, false, probes).await?;
+    let (pwf50, pwf99) = latency(&router.endpoint, true, probes).await?;
+    println!("| 64 B one-way latency at 1 kHz ({probes} probes) | p50 µs | p99 µs |");
+    println!("|---|---|---|");
+    println!("| raw zenoh | {raw50:.0} | {raw99:.0} |");
+    println!("| pwf stream | {pwf50:.0} | {pwf99:.0} |");
+    println!();
+    let dir = std::env::temp_dir().join(format!("pwf-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    println!("| recorder write, zstd chunks | plain mcap crate | pwf McapSink | pwf / plain |");
+    println!("|---|---|---|---|");
+    for (size, n) in [(100usize, scaled(500_000)), (1 << 20, scaled(500))] {
+        let (mut plain, mut ours) = (Vec::new(), Vec::new());
+        for _ in 0..REPEATS {
+            plain.push(plain_mcap_rate(&dir, size, n)?);
+            ours.push(recorder_rate(&dir, size, n)?);
+        }
+        let (plain, ours) = (median(plain), median(ours));
+        let label = if size == 100 { "100 B" } else { "1 MiB" };
+        println!(
+            "| {label} ({n} msgs) | {} | {} | {:.2}× |",
+            human_rate(plain),
+            human_rate(ours),
+            ours.msgs_s / plain.msgs_s
+        );
+    }
+    if args.rig_seconds > 0 {
+        real_time_rig(&dir, args.rig_seconds).await?;
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// The simulated rig at `--speed 1`: zero missed samples, recorder CPU.
+async fn real_time_rig(dir: &Path, seconds: u32) -> Result<()> {
+    use clap::Parser;
+    // A trial takes about 10 s of rig time.
+    let trials = seconds.div_ceil(10).max(1).to_string();
+    #[derive(Parser)]
+    struct Wrapper {
+        #[command(flatten)]
+        up: crate::rig::UpArgs,
+    }
+    let out = dir.join("rig");
+    let up = Wrapper::try_parse_from([
+        "rig-up",
+        "--sim",
+        "--foods",
+        "apple",
+        "--slices",
+        "1",
+        "--trials",
+        &trials,
+        "--speed",
+        "1",
+        "--side-fps",
+        "30",
+        "--side-size",
+        "1280x720",
+        "--out",
+        out.to_str().context("temp dir is not UTF-8")?,
+    ])?
+    .up;
+    println!();
+    let report = crate::rig::up_with_report(up).await?;
+    let missed: u64 = report.stats.values().map(|s| s.missed + s.malformed).sum();
+    let recorder = report.cpu_s.get("recorder").copied().unwrap_or(f64::NAN) / report.protocol_s;
+    println!();
+    println!("| simulated rig at real time | value | target |");
+    println!("|---|---|---|");
+    println!(
+        "| rig time / wall time | {:.1} s / {:.1} s | 1.0 |",
+        report.rig_time_s, report.protocol_s
+    );
+    println!("| missed + malformed samples | {missed} | 0 |");
+    println!(
+        "| recorder CPU | {:.0}% of a core | < 50% |",
+        100.0 * recorder
+    );
+    for (name, cpu) in &report.cpu_s {
+        println!(
+            "| {name} CPU | {:.0}% of a core | |",
+            100.0 * cpu / report.protocol_s
+        );
+    }
+    Ok(())
+}
