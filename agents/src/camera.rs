@@ -61,20 +61,34 @@ pub struct CameraArgs {
     pub sim: SimArgs,
 }
 
-fn encode(img: &image::DynamicImage, format: ImageFormat) -> Result<Vec<u8>> {
+/// JPEG quality of colour streams.
+const JPEG_QUALITY: u8 = 85;
+
+/// Encodes a colour frame as JPEG with `jpeg-encoder`, whose AVX2 path is
+/// several times faster than `image`'s encoder: what lets a 1280×720 side
+/// camera keep 30 fps.
+fn encode_jpeg(rgb: &image::RgbImage) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(rgb.as_raw().len() / 8);
+    let (width, height) = (u16::try_from(rgb.width())?, u16::try_from(rgb.height())?);
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(
+        rgb.as_raw(),
+        width,
+        height,
+        jpeg_encoder::ColorType::Rgb,
+    )?;
+    Ok(out)
+}
+
+/// Encodes an image as PNG (8-bit colour or 16-bit depth).
+fn encode_png(img: &image::DynamicImage) -> Result<Vec<u8>> {
     let mut out = Cursor::new(Vec::new());
-    match format {
-        ImageFormat::Jpeg => {
-            let encoder = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 85);
-            img.write_with_encoder(encoder)?;
-        }
-        other => img.write_to(&mut out, other)?,
-    }
+    img.write_to(&mut out, ImageFormat::Png)?;
     Ok(out.into_inner())
 }
 
 struct SimCamera {
     args: CameraArgs,
+    side: render::SideRenderer,
     color: Stream<Image>,
     depth: Option<Stream<Image>>,
     grid: Grid,
@@ -82,16 +96,17 @@ struct SimCamera {
 
 impl SimCamera {
     fn color_image(&self, rgb: image::RgbImage) -> Result<Image> {
-        let (format, encoding) = match self.args.format {
-            ColorFormat::Jpeg => (ImageFormat::Jpeg, ImageEncoding::Jpeg),
-            ColorFormat::Png => (ImageFormat::Png, ImageEncoding::Png),
+        let (width, height) = (rgb.width(), rgb.height());
+        let (encoding, data) = match self.args.format {
+            ColorFormat::Jpeg => (ImageEncoding::Jpeg, encode_jpeg(&rgb)),
+            ColorFormat::Png => (ImageEncoding::Png, encode_png(&rgb.into())),
         };
         Ok(Image {
-            width: rgb.width(),
-            height: rgb.height(),
+            width,
+            height,
             encoding,
             frame_id: format!("{}_color", self.args.name),
-            data: encode(&rgb.into(), format).context("encoding colour image")?,
+            data: data.context("encoding colour image")?,
         })
     }
 }
@@ -101,14 +116,7 @@ impl SimAgent for SimCamera {
         for (frame, t_ns) in self.grid.take_until(to_ns) {
             let arm = state.kinematics_at(t_ns);
             let trial = state.scene().map(|s| &s.trial);
-            let rgb = render::side(
-                state.seed(),
-                frame,
-                trial,
-                &arm,
-                self.args.width,
-                self.args.height,
-            );
+            let rgb = self.side.render(state.seed(), frame, trial, &arm);
             let image = self.color_image(rgb)?;
             self.color.publish(t_ns, &image).await?;
         }
@@ -143,7 +151,8 @@ impl SimAgent for SimCamera {
             height: depth.height(),
             encoding: ImageEncoding::Png,
             frame_id: format!("{}_depth", self.args.name),
-            data: encode(&image::DynamicImage::ImageLuma16(depth), ImageFormat::Png)?,
+            data: encode_png(&image::DynamicImage::ImageLuma16(depth))
+                .context("encoding depth image")?,
         };
         self.color.publish(t_ns, &image).await?;
         depth_stream.publish(t_ns, &depth).await?;
@@ -190,6 +199,7 @@ pub async fn run(args: CameraArgs) -> Result<()> {
         None
     };
     let camera = SimCamera {
+        side: render::SideRenderer::new(args.sim.seed, args.width, args.height),
         grid: Grid::new(args.sim.epoch_ns, args.fps),
         args: args.clone(),
         color,

@@ -8,7 +8,7 @@
 
 use anyhow::Result;
 use pwf_protocol::keys::ControlKey;
-use pwf_protocol::messages::{ActionPhase, Command, CommandReply, Scene, SimTick};
+use pwf_protocol::messages::{ActionPhase, Command, CommandReply, Scene, SimTick, Trial};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
@@ -95,21 +95,23 @@ impl SimState {
 
     /// The arm's kinematics at capture time `t_ns` within the current window.
     pub fn kinematics_at(&self, t_ns: i64) -> Kinematics {
-        if let Some((phase, plan)) = &self.plan {
-            return plan.at((t_ns - phase.start_ns) as f64 * 1e-9);
+        match &self.plan {
+            Some((phase, plan)) => plan.at((t_ns - phase.start_ns) as f64 * 1e-9),
+            None => home_kinematics(self.seed, self.scene.as_ref().map(|s| &s.trial)),
         }
-        let [x, y] = self
-            .scene
-            .as_ref()
-            .map_or([0.5, 0.0], |s| slice_position_m(self.seed, &s.trial));
-        Kinematics {
-            ee_m: [x, y, HOME_Z_M],
-            ee_vz_m_s: 0.0,
-            gripper_width_m: OPEN_WIDTH_M,
-            force_z_n: 0.0,
-            gripper_force_n: 0.0,
-            slice_bottom_m: 0.0,
-        }
+    }
+}
+
+/// The arm at home above the trial's slice (or the board's centre), gripper open.
+pub fn home_kinematics(seed: u64, trial: Option<&Trial>) -> Kinematics {
+    let [x, y] = trial.map_or([0.5, 0.0], |t| slice_position_m(seed, t));
+    Kinematics {
+        ee_m: [x, y, HOME_Z_M],
+        ee_vz_m_s: 0.0,
+        gripper_width_m: OPEN_WIDTH_M,
+        force_z_n: 0.0,
+        gripper_force_n: 0.0,
+        slice_bottom_m: 0.0,
     }
 }
 

@@ -250,3 +250,78 @@ fn write_stats(
     };
     writer.write_metadata(&metadata).map_err(Error::mcap(path))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::read;
+
+    fn options(split_bytes: Option<u64>) -> SinkOptions {
+        SinkOptions {
+            compression: ChunkCompression::Lz4,
+            split_bytes,
+            split_duration: None,
+        }
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pwf-sink-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir.join("run.mcap")
+    }
+
+    #[test]
+    fn splitting_by_size_spreads_messages_over_files_with_metadata_in_each() {
+        let base = scratch("split");
+        let mut sink = McapSink::create(&base, options(Some(10_000))).unwrap();
+        sink.add_metadata("pwf.run", [("rig".to_owned(), "lab1".to_owned())].into())
+            .unwrap();
+        let stats = Stats::new();
+        for seq in 0..100u64 {
+            sink.write(
+                "pwf/lab1/arm/state",
+                "pwf.ArmState/1",
+                "{}",
+                seq,
+                seq as i64,
+                seq as i64,
+                &[7u8; 1000],
+            )
+            .unwrap();
+            sink.tick(&stats).unwrap();
+        }
+        let files = sink.finish(&stats).unwrap();
+        assert!(files.len() >= 9, "{} files", files.len());
+        assert_eq!(files[1].file_name().unwrap(), "run-001.mcap");
+        let mut total = 0;
+        for file in &files {
+            let recording = read::read(file).unwrap();
+            assert_eq!(recording.metadata["pwf.run"]["rig"], "lab1");
+            assert!(recording.metadata.contains_key(STATS_METADATA));
+            total += recording.messages.len();
+        }
+        assert_eq!(total, 100, "no message lost across splits");
+    }
+
+    #[test]
+    fn log_time_is_receive_time_and_publish_time_is_capture_time() {
+        let base = scratch("times");
+        let mut sink = McapSink::create(&base, options(None)).unwrap();
+        sink.write(
+            "pwf/lab1/events",
+            "pwf.Event/1",
+            "{}",
+            0,
+            2_000,
+            1_000,
+            b"x",
+        )
+        .unwrap();
+        sink.finish(&Stats::new()).unwrap();
+        let message = &read::read(&base).unwrap().messages[0];
+        assert_eq!(
+            (message.log_time_ns, message.publish_time_ns),
+            (2_000, 1_000)
+        );
+    }
+}

@@ -130,78 +130,135 @@ pub fn overhead(
     (color, depth)
 }
 
-/// Renders the side camera's view of the arm and slice at one instant.
-pub fn side(
-    seed: u64,
-    frame: u64,
-    trial: Option<&Trial>,
-    arm: &Kinematics,
+/// The side camera's renderer. The static scene (wall and board) is drawn
+/// once; each frame copies it, draws the slice and gripper in their boxes,
+/// and adds sensor noise from a table offset per frame, so a 1280×720 frame
+/// costs a few milliseconds.
+pub struct SideRenderer {
     width: u32,
     height: u32,
-) -> RgbImage {
-    // Scale so the view spans 320 mm of board whatever the resolution.
-    let mm_per_px = 320.0 / f64::from(width);
-    let board_top = f64::from(height) * 0.85;
-    let to_px_x = |x_m: f64| f64::from(width) / 2.0 + (x_m - 0.5) * 1e3 / mm_per_px;
-    let to_px_z = |z_m: f64| board_top - z_m * 1e3 / mm_per_px;
-    let slice = trial.map(|t| {
-        let food = food_of(t);
-        let (half_len, _) = face_half_extents_mm(&food, t);
-        let centre = slice_position_m(seed, t)[0];
-        (food, half_len, t.thickness_mm, centre)
-    });
-    let finger_half_gap = arm.gripper_width_m * 0.5;
-    let finger_w = 0.008;
-    let finger_h = 0.045;
-    let mut img = RgbImage::new(width, height);
-    for py in 0..height {
-        let fy = f64::from(py);
-        for px in 0..width {
-            let fx = f64::from(px);
-            let n = noise::dither(
-                seed,
-                0x51de ^ frame,
-                u64::from(py) * u64::from(width) + u64::from(px),
-            );
-            let mut rgb = if fy > board_top {
+    background: Vec<u8>,
+    noise: Vec<i8>,
+}
+
+/// Entries of the sensor-noise table (a power of two).
+const NOISE_TABLE: usize = 1 << 16;
+
+impl SideRenderer {
+    /// A renderer for `width`×`height` frames of a world with `seed`.
+    pub fn new(seed: u64, width: u32, height: u32) -> Self {
+        let board_top = f64::from(height) * 0.85;
+        let mut background = Vec::with_capacity(width as usize * height as usize * 3);
+        for py in 0..height {
+            let fy = f64::from(py);
+            let rgb = if fy > board_top {
                 BOARD_RGB
             } else {
                 let shade = 205.0 - 30.0 * fy / f64::from(height);
                 [shade, shade + 3.0, shade + 8.0]
             };
-            if let Some((food, half_len, thickness_mm, centre_x)) = &slice {
-                let left = to_px_x(centre_x - half_len * 1e-3);
-                let right = to_px_x(centre_x + half_len * 1e-3);
-                let bottom = to_px_z(arm.slice_bottom_m);
-                let top = to_px_z(arm.slice_bottom_m + thickness_mm * 1e-3);
-                if fx >= left && fx <= right && fy >= top && fy <= bottom {
-                    rgb = food.rim_rgb.map(f64::from);
-                }
+            for _ in 0..width {
+                background.extend(rgb.map(|c| c as u8));
             }
-            let ee_x = to_px_x(arm.ee_m[0]);
-            let finger_bottom = to_px_z(arm.ee_m[2]);
-            let finger_top = to_px_z(arm.ee_m[2] + finger_h);
-            let gap_px = finger_half_gap * 1e3 / mm_per_px;
-            let fw = finger_w * 1e3 / mm_per_px;
-            let in_finger = fy >= finger_top
-                && fy <= finger_bottom
-                && ((fx - ee_x).abs() >= gap_px && (fx - ee_x).abs() <= gap_px + fw);
-            let hand_half = (OPEN_WIDTH_M * 0.5 + finger_w) * 1e3 / mm_per_px;
-            let in_hand = fy < finger_top
-                && fy >= finger_top - 30.0 / mm_per_px
-                && (fx - ee_x).abs() <= hand_half;
-            let in_link =
-                fy < finger_top - 30.0 / mm_per_px && (fx - ee_x).abs() <= 25.0 / mm_per_px;
-            if in_finger {
-                rgb = [60.0, 60.0, 65.0];
-            } else if in_hand || in_link {
-                rgb = [232.0, 232.0, 228.0];
-            }
-            let [r8, g8, b8] = rgb.map(|c| (c + 2.0 * n).clamp(0.0, 255.0) as u8);
-            img.put_pixel(px, py, Rgb([r8, g8, b8]));
+        }
+        let noise = (0..NOISE_TABLE as u64)
+            .map(|n| {
+                (2.0 * noise::dither(seed, 0x51de, n))
+                    .round()
+                    .clamp(-8.0, 8.0) as i8
+            })
+            .collect();
+        Self {
+            width,
+            height,
+            background,
+            noise,
         }
     }
-    img
+
+    /// Renders the view of the arm and slice at one instant, frame `frame`.
+    pub fn render(
+        &self,
+        seed: u64,
+        frame: u64,
+        trial: Option<&Trial>,
+        arm: &Kinematics,
+    ) -> RgbImage {
+        let (width, height) = (self.width, self.height);
+        // Scale so the view spans 320 mm of board whatever the resolution.
+        let px_per_m = f64::from(width) / 0.320;
+        let board_top = f64::from(height) * 0.85;
+        let to_px_x = |x_m: f64| f64::from(width) / 2.0 + (x_m - 0.5) * px_per_m;
+        let to_px_z = |z_m: f64| board_top - z_m * px_per_m;
+        let mut pixels = self.background.clone();
+        let mut fill = |left: f64, right: f64, top: f64, bottom: f64, rgb: [u8; 3]| {
+            let x0 = left.max(0.0).round() as u32;
+            let x1 = right.min(f64::from(width)).round() as u32;
+            let y0 = top.max(0.0).round() as u32;
+            let y1 = bottom.min(f64::from(height)).round() as u32;
+            for y in y0..y1 {
+                let row = (y * width) as usize * 3;
+                for x in x0..x1 {
+                    pixels[row + x as usize * 3..row + x as usize * 3 + 3].copy_from_slice(&rgb);
+                }
+            }
+        };
+        if let Some(t) = trial {
+            let food = food_of(t);
+            let (half_len, _) = face_half_extents_mm(&food, t);
+            let centre = slice_position_m(seed, t)[0];
+            fill(
+                to_px_x(centre - half_len * 1e-3),
+                to_px_x(centre + half_len * 1e-3),
+                to_px_z(arm.slice_bottom_m + t.thickness_mm * 1e-3),
+                to_px_z(arm.slice_bottom_m),
+                food.rim_rgb,
+            );
+        }
+        let finger_w_m = 0.008;
+        let finger_h_m = 0.045;
+        let ee_x = arm.ee_m[0];
+        let half_gap = arm.gripper_width_m * 0.5;
+        let finger_top = to_px_z(arm.ee_m[2] + finger_h_m);
+        let finger_bottom = to_px_z(arm.ee_m[2]);
+        let dark = [60, 60, 65];
+        let light = [232, 232, 228];
+        for side in [-1.0, 1.0] {
+            let inner = ee_x + side * half_gap;
+            let outer = inner + side * finger_w_m;
+            fill(
+                to_px_x(inner.min(outer)),
+                to_px_x(inner.max(outer)),
+                finger_top,
+                finger_bottom,
+                dark,
+            );
+        }
+        let hand_half_m = OPEN_WIDTH_M * 0.5 + finger_w_m;
+        let hand_top = finger_top - 0.030 * px_per_m;
+        fill(
+            to_px_x(ee_x - hand_half_m),
+            to_px_x(ee_x + hand_half_m),
+            hand_top,
+            finger_top,
+            light,
+        );
+        fill(
+            to_px_x(ee_x - 0.025),
+            to_px_x(ee_x + 0.025),
+            0.0,
+            hand_top,
+            light,
+        );
+        let offset = (noise::mix(seed ^ frame) as usize) & (NOISE_TABLE - 1);
+        for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
+            let n = self.noise[(i + offset) & (NOISE_TABLE - 1)];
+            for channel in pixel {
+                *channel = channel.saturating_add_signed(n);
+            }
+        }
+        RgbImage::from_raw(width, height, pixels).expect("buffer matches the frame size")
+    }
 }
 
 #[cfg(test)]
@@ -220,6 +277,24 @@ mod tests {
         assert!((f64::from(corner_depth - centre_depth) - t.thickness_mm).abs() <= 3.0);
         let [r, g, b] = color.get_pixel(160, 120).0;
         assert!(r > g && g > b, "carrot orange, got {r},{g},{b}");
+    }
+
+    #[test]
+    fn the_side_view_follows_the_gripper_down() {
+        let t = trial(&food("apple", false).unwrap(), 1, 0);
+        let renderer = SideRenderer::new(1, 320, 240);
+        let mut arm = crate::sim::home_kinematics(1, Some(&t));
+        let high = renderer.render(1, 0, Some(&t), &arm);
+        arm.ee_m[2] = 0.02;
+        let low = renderer.render(1, 0, Some(&t), &arm);
+        // Dark finger pixels appear lower in the frame when the arm descends.
+        let lowest_dark_row = |img: &RgbImage| {
+            (0..img.height())
+                .rev()
+                .find(|&y| (0..img.width()).any(|x| img.get_pixel(x, y).0[0] < 80))
+                .unwrap()
+        };
+        assert!(lowest_dark_row(&low) > lowest_dark_row(&high) + 50);
     }
 
     #[test]
