@@ -540,7 +540,11 @@ async fn real_time_rig(dir: &Path, seconds: u32) -> Result<()> {
         "| recorder CPU | {:.0}% of a core | < 50% |",
         100.0 * recorder
     );
-    for (name, cpu) in &report.cpu_s {
+    for (name, cpu) in report
+        .cpu_s
+        .iter()
+        .filter(|(name, _)| name.as_str() != "recorder")
+    {
         println!(
             "| {name} CPU | {:.0}% of a core | |",
             100.0 * cpu / report.protocol_s

@@ -14,7 +14,7 @@
 //! current step, drop their publishers and close the session.
 
 use std::marker::PhantomData;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -185,6 +185,7 @@ impl Agent {
     ) -> Result<Stream<T>> {
         Ok(Stream {
             raw: self.raw_stream(key, &T::wire_schema(), spec).await?,
+            last_len: AtomicUsize::new(0),
             _type: PhantomData,
         })
     }
@@ -315,6 +316,8 @@ pub fn query_body<T: Message>(query: &Query) -> Result<T> {
 /// One stream of typed samples with its own sequence counter.
 pub struct Stream<T> {
     raw: RawStream,
+    /// Size of the last encoded sample: the next buffer's capacity.
+    last_len: AtomicUsize,
     _type: PhantomData<fn(&T)>,
 }
 
@@ -322,9 +325,10 @@ impl<T: Message> Stream<T> {
     /// Publishes `body` captured at `t_ns`, with the next sequence number.
     pub async fn publish(&self, t_ns: i64, body: &T) -> Result<()> {
         let seq = self.raw.published();
-        self.raw
-            .put(codec::encode(&Sample { seq, t_ns, body }))
-            .await
+        let capacity = self.last_len.load(Ordering::Relaxed) + 64;
+        let payload = codec::encode_with_capacity(&Sample { seq, t_ns, body }, capacity);
+        self.last_len.store(payload.len(), Ordering::Relaxed);
+        self.raw.put(payload).await
     }
 
     /// Samples published so far.

@@ -16,7 +16,14 @@ pub const ENCODING: &str = "application/cbor";
 
 /// Encodes any serialisable value (a [`Sample`], a command) as CBOR.
 pub fn encode<T: Serialize>(value: &T) -> Vec<u8> {
-    let mut out = Vec::with_capacity(128);
+    encode_with_capacity(value, 128)
+}
+
+/// Encodes into a buffer of `capacity` bytes: publishers of large samples
+/// pass the previous sample's size, so a 1 MiB image is not copied through
+/// a chain of doubling reallocations.
+pub fn encode_with_capacity<T: Serialize>(value: &T, capacity: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(capacity);
     ciborium::into_writer(value, &mut out).expect("writing CBOR into a Vec cannot fail");
     out
 }

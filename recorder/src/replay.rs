@@ -153,3 +153,27 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     agent.close().await?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn remapping_moves_only_the_named_rig() {
+        let remap = parse_remap("lab1=lab2").unwrap();
+        assert_eq!(
+            target_key("pwf/lab1/arm/state", Some(&remap)).unwrap(),
+            "pwf/lab2/arm/state"
+        );
+        assert_eq!(
+            target_key("pwf/lab1/events", Some(&remap)).unwrap(),
+            "pwf/lab2/events"
+        );
+        assert_eq!(
+            target_key("pwf/lab3/arm/state", Some(&remap)).unwrap(),
+            "pwf/lab3/arm/state"
+        );
+        assert!(parse_remap("lab1").is_err());
+        assert!(parse_remap("lab1=Lab 2").is_err());
+    }
+}

@@ -1,0 +1,140 @@
+//! The CLI as a user meets it: listing live agents, inspecting files, and
+//! one clear error line for bad input.
+
+mod common;
+
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+#[test]
+fn pwf_ls_lists_live_agents_with_their_streams() {
+    let zenohd = Zenohd::start();
+    let mut mic = pwf()
+        .args([
+            "agent",
+            "mic",
+            "--name",
+            "mic-board",
+            "--rig",
+            "lab1",
+            "--mode",
+            "client",
+            "--connect",
+            &zenohd.endpoint,
+        ])
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let listing = loop {
+        let output = run_ok(pwf().args([
+            "ls",
+            "--rig",
+            "lab1",
+            "--mode",
+            "client",
+            "--connect",
+            &zenohd.endpoint,
+        ]));
+        let text = String::from_utf8_lossy(&output.stdout).into_owned();
+        if text.contains("mic-board") || Instant::now() > deadline {
+            break text;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(
+        terminate(&mut mic).code(),
+        Some(0),
+        "the agent stops cleanly on SIGTERM"
+    );
+    assert!(listing.contains("mic-board (microphone sim)"), "{listing}");
+    assert!(listing.contains("pwf/lab1/mic-board/audio"), "{listing}");
+    assert!(listing.contains("pwf.AudioChunk/1"), "{listing}");
+}
+
+#[test]
+fn pwf_info_shows_channels_counts_rates_and_recorder_counters() {
+    let dir = scratch("info");
+    rig_up(
+        &dir,
+        &[
+            "--foods", "pear", "--slices", "1", "--trials", "1", "--speed", "max",
+        ],
+        None,
+    );
+    let output = run_ok(pwf().arg("info").arg(dir.join("lab1.mcap")));
+    let text = String::from_utf8_lossy(&output.stdout);
+    let arm = text
+        .lines()
+        .find(|l| l.starts_with("pwf/lab1/arm/state"))
+        .expect("no arm channel line");
+    let columns: Vec<&str> = arm.split_whitespace().collect();
+    assert_eq!(columns[1], "pwf.ArmState/1");
+    assert_eq!(columns[4], "1000.00", "arm rate: {arm}");
+    assert_eq!(columns[6], "0", "arm gaps: {arm}");
+    assert!(text.contains("recorder counters:"), "{text}");
+}
+
+#[test]
+fn bad_input_gets_one_clear_error_line() {
+    let dir = scratch("bad-input");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "info".into(),
+                dir.join("missing.mcap").display().to_string(),
+            ],
+            "missing.mcap",
+        ),
+        (
+            vec![
+                "rig".into(),
+                "up".into(),
+                "--sim".into(),
+                "--foods".into(),
+                "durian".into(),
+                "--out".into(),
+                dir.display().to_string(),
+            ],
+            "unknown food \"durian\"",
+        ),
+        (
+            vec!["rig".into(), "up".into(), "--foods".into(), "apple".into()],
+            "add --sim",
+        ),
+        (
+            vec![
+                "tap".into(),
+                "pwf/lab1/**".into(),
+                "--connect".into(),
+                "nonsense".into(),
+            ],
+            "invalid endpoint \"nonsense\"",
+        ),
+    ];
+    std::fs::write(dir.join("garbage.mcap"), b"not an mcap file").unwrap();
+    let garbage = vec![
+        "info".into(),
+        dir.join("garbage.mcap").display().to_string(),
+    ];
+    for (args, needle) in cases
+        .into_iter()
+        .chain([(garbage, "not a readable MCAP file")])
+    {
+        let output = pwf().args(&args).stdin(Stdio::null()).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(
+            lines.len(),
+            1,
+            "{args:?} printed more than one line: {stderr}"
+        );
+        assert!(
+            lines[0].starts_with("pwf: ") && lines[0].contains(needle),
+            "{args:?}: {stderr}"
+        );
+    }
+}
