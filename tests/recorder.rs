@@ -308,3 +308,59 @@ fn replaying_a_recording_into_a_second_recorder_gives_the_same_bodies_counts_and
         .values()
         .all(|s| s.missed == 0 && s.malformed == 0));
 }
+
+#[test]
+fn a_late_recorder_gets_what_was_published_before_it_joined_from_the_publishers_history() {
+    let dir = scratch("late-joiner");
+    let zenohd = Zenohd::start();
+    let session = zenoh_client(&zenohd.endpoint);
+    let mut mic = pwf()
+        .args([
+            "agent",
+            "mic",
+            "--name",
+            "mic-board",
+            "--rig",
+            "lab1",
+            "--mode",
+            "client",
+            "--connect",
+            &zenohd.endpoint,
+        ])
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_until("the microphone", || status(&session, "mic-board").is_some());
+    // Drive the mic's rig clock by hand: 50 ticks of 10 ms, one chunk each,
+    // while nobody records.
+    let epoch = 1_767_225_600_000_000_000i64;
+    for k in 1..=50 {
+        let tick = pwf_protocol::messages::SimTick {
+            until_ns: epoch + k * 10_000_000,
+            scene: None,
+        };
+        let replies = zenoh::Wait::wait(
+            session
+                .get("pwf/lab1/mic-board/@tick")
+                .payload(codec::encode(&tick))
+                .encoding(encoding_of::<pwf_protocol::messages::SimTick>()),
+        )
+        .unwrap();
+        let reply = replies.recv().expect("the mic answers ticks");
+        let body: CommandReply =
+            codec::decode_message(&reply.result().unwrap().payload().to_bytes()).unwrap();
+        assert!(body.ok, "{body:?}");
+    }
+    let out = dir.join("late.mcap");
+    let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
+    let key = "pwf/lab1/mic-board/audio";
+    wait_until("the history", || {
+        status(&session, "recorder").and_then(|c| c.get(key).copied()) == Some(50)
+    });
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+    assert_eq!(terminate(&mut mic).code(), Some(0));
+    let recording = read(&out);
+    let seqs: Vec<u64> = decoded(&recording)[key].iter().map(|s| s.seq()).collect();
+    assert_eq!(seqs, (0..50).collect::<Vec<_>>());
+    assert_eq!(recording.stats()[key].missed, 0);
+}
