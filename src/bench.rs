@@ -129,44 +129,19 @@ impl Counter {
     }
 }
 
-async fn raw_throughput(endpoint: &str, size: usize, n: u64) -> Result<Rate> {
-    let publisher_session = open(endpoint).await?;
-    let subscriber_session = open(endpoint).await?;
-    let count = Arc::new(AtomicU64::new(0));
-    let seen = count.clone();
-    let _sub = subscriber_session
-        .declare_subscriber("bench/raw")
-        .callback(move |_| {
-            seen.fetch_add(1, Ordering::Relaxed);
-        })
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    let publisher = publisher_session
-        .declare_publisher("bench/raw")
-        .reliability(Reliability::Reliable)
-        .congestion_control(CongestionControl::Block)
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    let payload = zenoh::bytes::ZBytes::from(vec![0xa5u8; size]);
-    let started = Instant::now();
-    for _ in 0..n {
-        publisher
-            .put(payload.clone())
-            .await
-            .map_err(|e| anyhow!("{e}"))?;
-    }
-    Counter { count }.wait_for(n).await?;
-    let elapsed = started.elapsed();
-    publisher_session
-        .close()
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    subscriber_session
-        .close()
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    Ok(rate(n, n * size as u64, elapsed))
+/// How a throughput run publishes and subscribes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Route {
+    /// Raw bytes on a plain publisher, plain subscriber: the baseline.
+    Raw,
+    /// pwf's CBOR envelope on a plain publisher, plain subscriber: what the
+    /// envelope alone costs.
+    Envelope,
+    /// An agent stream (envelope + advanced publisher with history and miss
+    /// detection), plain subscriber.
+    Stream,
+    /// An agent stream read by the recorder's advanced subscriber.
+    StreamRecovered,
 }
 
 fn blob(size: usize) -> Image {
@@ -179,17 +154,19 @@ fn blob(size: usize) -> Image {
     }
 }
 
-async fn pwf_throughput(endpoint: &str, size: usize, n: u64, advanced: bool) -> Result<Rate> {
-    let agent = Agent::start(&client(endpoint), "bench-pub", "bench", "bench").await?;
+/// Publishes `n` payloads of `size` bytes along `path`; the rate at which
+/// they all arrive.
+async fn throughput(endpoint: &str, path: Route, size: usize, n: u64) -> Result<Rate> {
     let subscriber_session = open(endpoint).await?;
     let count = Arc::new(AtomicU64::new(0));
     let seen = count.clone();
     let count_it = move |_: zenoh::sample::Sample| {
         seen.fetch_add(1, Ordering::Relaxed);
     };
-    if advanced {
+    let key = "pwf/bench/bench-pub/blob";
+    if path == Route::StreamRecovered {
         subscriber_session
-            .declare_subscriber("pwf/bench/**")
+            .declare_subscriber(key)
             .history(HistoryConfig::default().detect_late_publishers())
             .recovery(RecoveryConfig::default().heartbeat())
             .subscriber_detection()
@@ -198,31 +175,62 @@ async fn pwf_throughput(endpoint: &str, size: usize, n: u64, advanced: bool) -> 
             .await
     } else {
         subscriber_session
-            .declare_subscriber("pwf/bench/**")
+            .declare_subscriber(key)
             .callback(count_it)
             .background()
             .await
     }
     .map_err(|e| anyhow!("{e}"))?;
-    let stream = agent
-        .stream::<Image>(
-            "blob",
-            StreamSpec {
-                rate_hz: 0.0,
-                units: "bytes",
-                lossless: true,
-            },
-        )
-        .await?;
-    tokio::time::sleep(Duration::from_millis(500)).await;
     let body = blob(size);
-    let started = Instant::now();
-    for i in 0..n {
-        stream.publish(i as i64, &body).await?;
-    }
-    Counter { count }.wait_for(n).await?;
-    let elapsed = started.elapsed();
-    agent.close().await?;
+    let elapsed = if matches!(path, Route::Stream | Route::StreamRecovered) {
+        let agent = Agent::start(&client(endpoint), "bench-pub", "bench", "bench").await?;
+        let spec = StreamSpec {
+            rate_hz: 0.0,
+            units: "bytes",
+            lossless: true,
+        };
+        let stream = agent.stream::<Image>("blob", spec).await?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let started = Instant::now();
+        for i in 0..n {
+            stream.publish(i as i64, &body).await?;
+        }
+        Counter { count }.wait_for(n).await?;
+        let elapsed = started.elapsed();
+        agent.close().await?;
+        elapsed
+    } else {
+        let session = open(endpoint).await?;
+        let publisher = session
+            .declare_publisher(key)
+            .encoding(pwf_agents::runtime::encoding_of::<Image>())
+            .reliability(Reliability::Reliable)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let raw = zenoh::bytes::ZBytes::from(vec![0xa5u8; size]);
+        let started = Instant::now();
+        for i in 0..n {
+            let payload = match path {
+                Route::Raw => raw.clone(),
+                _ => codec::encode_with_capacity(
+                    &Sample {
+                        seq: i,
+                        t_ns: i as i64,
+                        body: &body,
+                    },
+                    size + 128,
+                )
+                .into(),
+            };
+            publisher.put(payload).await.map_err(|e| anyhow!("{e}"))?;
+        }
+        Counter { count }.wait_for(n).await?;
+        let elapsed = started.elapsed();
+        session.close().await.map_err(|e| anyhow!("{e}"))?;
+        elapsed
+    };
     subscriber_session
         .close()
         .await
@@ -405,7 +413,7 @@ fn median(mut rates: Vec<Rate>) -> Rate {
 }
 
 fn human_rate(r: Rate) -> String {
-    format!("{:>10.0} msg/s {:>9.1} MB/s", r.msgs_s, r.bytes_s / 1e6)
+    format!("{:.0} msg/s, {:.1} MB/s", r.msgs_s, r.bytes_s / 1e6)
 }
 
 /// Runs `pwf bench`.
@@ -421,42 +429,48 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!();
+    println!("Median of {REPEATS} alternating runs; every path is reliable with congestion control Block.");
     println!(
-        "Median of {REPEATS} alternating runs. \"pwf stream\" is an agent stream (CBOR envelope,"
+        "envelope = pwf's CBOR Sample on a plain publisher; stream = an agent stream (envelope +"
     );
-    println!(
-        "advanced publisher with history and miss detection) read by a plain subscriber, like the"
-    );
-    println!(
-        "raw baseline; \"+ recovery sub\" is read by the recorder's advanced subscriber instead."
-    );
+    println!("zenoh-ext advanced publisher: history, miss detection, HLC timestamp); both read by a plain");
+    println!("subscriber, like the raw baseline. recovered = a stream read by the recorder's advanced subscriber.");
     println!();
-    println!("| publish, reliable + Block | raw zenoh | pwf stream | pwf / raw | + recovery sub | / raw |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| payload | raw zenoh | envelope | stream | stream / raw | recovered | recovered / raw |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let paths = [
+        Route::Raw,
+        Route::Envelope,
+        Route::Stream,
+        Route::StreamRecovered,
+    ];
     for (size, n) in [
         (64usize, scaled(200_000)),
         (4096, scaled(100_000)),
         (1 << 20, scaled(1_000)),
     ] {
-        let (mut raw, mut ours, mut full) = (Vec::new(), Vec::new(), Vec::new());
+        let mut runs: Vec<Vec<Rate>> = vec![Vec::new(); paths.len()];
         for _ in 0..REPEATS {
-            raw.push(raw_throughput(&router.endpoint, size, n).await?);
-            ours.push(pwf_throughput(&router.endpoint, size, n, false).await?);
-            full.push(pwf_throughput(&router.endpoint, size, n, true).await?);
+            for (path, results) in paths.iter().zip(runs.iter_mut()) {
+                results.push(throughput(&router.endpoint, *path, size, n).await?);
+            }
         }
-        let (raw, ours, full) = (median(raw), median(ours), median(full));
+        let [raw, envelope, stream, recovered] = [0, 1, 2, 3].map(|i| median(runs[i].clone()));
         let label = match size {
             64 => "64 B".to_owned(),
             4096 => "4 KiB".to_owned(),
             _ => "1 MiB".to_owned(),
         };
         println!(
-            "| {label} ({n} msgs) | {} | {} | {:.2}× | {} | {:.2}× |",
+            "| {label} ×{n} | {} | {} | {} | {:.2}× | {} | {:.2}× |",
             human_rate(raw),
-            human_rate(ours),
-            ours.msgs_s / raw.msgs_s,
-            human_rate(full),
-            full.msgs_s / raw.msgs_s
+            human_rate(envelope),
+            human_rate(stream),
+            stream.msgs_s / raw.msgs_s,
+            human_rate(recovered),
+            recovered.msgs_s / raw.msgs_s
         );
     }
     println!();
