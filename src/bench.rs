@@ -405,7 +405,7 @@ fn plain_mcap_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
 }
 
 /// Runs per measurement; the median is reported.
-const REPEATS: usize = 3;
+const REPEATS: usize = 5;
 
 fn median(mut rates: Vec<Rate>) -> Rate {
     rates.sort_by(|a, b| a.msgs_s.total_cmp(&b.msgs_s));

@@ -25,6 +25,9 @@ use crate::world::catalog::{self, Food};
 
 /// Rig-clock step of one tick, ns.
 pub const TICK_NS: i64 = 10_000_000;
+/// Rig-clock step at `--speed max`, where pacing needs no fine grain: fewer
+/// round trips, and the data is the same whatever the step.
+pub const MAX_SPEED_TICK_NS: i64 = 100_000_000;
 /// Rig-clock pause between trials, ns.
 pub const BETWEEN_TRIALS_NS: i64 = 200_000_000;
 /// How long an agent may take to answer a tick or command.
@@ -199,7 +202,12 @@ impl RigClock<'_> {
     /// Advances the clock to `target_ns` in ticks, with `scene` throughout.
     async fn advance_to(&mut self, target_ns: i64, scene: Option<&Scene>) -> Result<()> {
         while self.now_ns < target_ns {
-            let next = (self.now_ns + TICK_NS).min(target_ns);
+            let step = if self.speed == Speed::Max {
+                MAX_SPEED_TICK_NS
+            } else {
+                TICK_NS
+            };
+            let next = (self.now_ns + step).min(target_ns);
             if let Speed::Factor(factor) = self.speed {
                 let due = Duration::from_secs_f64((next - self.epoch_ns) as f64 * 1e-9 / factor);
                 tokio::time::sleep_until((self.wall_start + due).into()).await;
@@ -209,7 +217,17 @@ impl RigClock<'_> {
                 scene: scene.cloned(),
             };
             self.tick(&tick).await?;
-            self.clock.publish(next, &tick).await?;
+            // The recorded clock keeps a 10 ms grid whatever the step, so
+            // recordings are identical at any speed.
+            let mut published = self.now_ns;
+            while published < next {
+                published = (published + TICK_NS).min(next);
+                let sample = SimTick {
+                    until_ns: published,
+                    scene: tick.scene.clone(),
+                };
+                self.clock.publish(published, &sample).await?;
+            }
             self.now_ns = next;
         }
         Ok(())
@@ -367,6 +385,7 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
             },
         )
         .await?;
+    agent.announce().await?;
     wait_for_agents(&agent, &required)
         .await
         .context("waiting for the rig")?;

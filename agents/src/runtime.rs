@@ -1,8 +1,9 @@
 //! The agent runtime: what every pwf agent is, whatever it senses.
 //!
 //! An [`Agent`] owns one Zenoh session. Starting it declares the agent's
-//! liveliness token (`pwf/<rig>/@live/<agent>`) and its `@info` queryable,
-//! which answers the manifest with live per-stream counters. Streams are
+//! `@info` queryable, which answers the manifest with live per-stream
+//! counters; [`Agent::announce`] then declares its liveliness token
+//! (`pwf/<rig>/@live/<agent>`) once everything it serves is up. Streams are
 //! declared with [`Agent::stream`]: each is a zenoh-ext advanced publisher
 //! with a history cache and sample-miss heartbeats, so an advanced subscriber
 //! (the recorder) detects what it missed and recovers it from the cache
@@ -75,7 +76,7 @@ pub struct Agent {
     rig: RigName,
     name: AgentName,
     manifest: Arc<Manifest>,
-    _token: zenoh::liveliness::LivelinessToken,
+    token: Mutex<Option<zenoh::liveliness::LivelinessToken>>,
 }
 
 struct Manifest {
@@ -136,18 +137,27 @@ impl Agent {
             .background()
             .await
             .map_err(|e| anyhow!("declaring {info_key}: {e}"))?;
-        let token = session
-            .liveliness()
-            .declare_token(liveliness_key(&rig, &name))
-            .await
-            .map_err(|e| anyhow!("declaring liveliness of {name}: {e}"))?;
         Ok(Self {
             session,
             rig,
             name,
             manifest,
-            _token: token,
+            token: Mutex::new(None),
         })
+    }
+
+    /// Declares the liveliness token: the agent is up and serving. Call it
+    /// once every stream and queryable is declared, so whoever waits for
+    /// the token (the conductor, `pwf ls`) finds them all answering.
+    pub async fn announce(&self) -> Result<()> {
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(liveliness_key(&self.rig, &self.name))
+            .await
+            .map_err(|e| anyhow!("declaring liveliness of {}: {e}", self.name))?;
+        *self.token.lock().expect("token lock") = Some(token);
+        Ok(())
     }
 
     /// The agent's Zenoh session, for what the runtime does not wrap.

@@ -180,6 +180,7 @@ pub async fn serve<A: SimAgent>(
         None
     };
     let commands = agent.control(ControlKey::Cmd).await?;
+    agent.announce().await?;
     let shutdown = runtime::shutdown_signal();
     tokio::pin!(shutdown);
     loop {

@@ -244,6 +244,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .await
         .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
     let commands = agent.control(ControlKey::Cmd).await?;
+    agent.announce().await?;
 
     let shutdown = runtime::shutdown_signal();
     tokio::pin!(shutdown);

@@ -120,6 +120,7 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
             streams.insert(&m.topic, agent.raw_stream(key, &m.schema, spec).await?);
         }
     }
+    agent.announce().await?;
     // Let subscribers discover the new publishers before the first put.
     tokio::time::sleep(Duration::from_millis(500)).await;
 
