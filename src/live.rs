@@ -44,26 +44,7 @@ async fn open(connect: &ConnectArgs) -> Result<zenoh::Session> {
 pub async fn ls(args: LsArgs) -> Result<()> {
     let session = open(&args.connect).await?;
     let rig = &args.connect.rig;
-    let tokens = session
-        .liveliness()
-        .get(rig.all_liveliness())
-        .await
-        .map_err(|e| anyhow!("liveliness query: {e}"))?;
-    let mut names = Vec::new();
-    while let Ok(reply) = tokens.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            names.push(
-                sample
-                    .key_expr()
-                    .as_str()
-                    .rsplit('/')
-                    .next()
-                    .unwrap_or_default()
-                    .to_owned(),
-            );
-        }
-    }
-    names.sort();
+    let names = pwf_agents::runtime::live_agents(&session, rig).await?;
     if names.is_empty() {
         println!("no live agents on rig {rig}");
     }

@@ -11,33 +11,14 @@ use common::*;
 #[test]
 fn pwf_ls_lists_live_agents_with_their_streams() {
     let zenohd = Zenohd::start();
-    let mut mic = pwf()
-        .args([
-            "agent",
-            "mic",
-            "--name",
-            "mic-board",
-            "--rig",
-            "lab1",
-            "--mode",
-            "client",
-            "--connect",
-            &zenohd.endpoint,
-        ])
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut mic = spawn_pwf(
+        &["agent", "mic", "--name", "mic-board"],
+        &zenohd.endpoint,
+        Stdio::inherit(),
+    );
     let deadline = Instant::now() + Duration::from_secs(30);
     let listing = loop {
-        let output = run_ok(pwf().args([
-            "ls",
-            "--rig",
-            "lab1",
-            "--mode",
-            "client",
-            "--connect",
-            &zenohd.endpoint,
-        ]));
+        let output = run_ok(pwf().arg("ls").args(on_router(&zenohd.endpoint)));
         let text = String::from_utf8_lossy(&output.stdout).into_owned();
         if text.contains("mic-board") || Instant::now() > deadline {
             break text;

@@ -60,14 +60,7 @@ fn pwf_tap_prints_decoded_samples_with_rate_and_gap_statistics() {
             "--duration-s",
             "120",
         ])
-        .args([
-            "--rig",
-            "lab1",
-            "--mode",
-            "client",
-            "--connect",
-            &zenohd.endpoint,
-        ])
+        .args(on_router(&zenohd.endpoint))
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();

@@ -20,14 +20,12 @@ fn zenoh_client(endpoint: &str) -> zenoh::Session {
 }
 
 fn start_recorder(out: &Path, endpoint: &str, name: &str) -> Child {
-    pwf()
-        .args(["record", "--name", name, "--out"])
-        .arg(out)
-        .args(["--rig", "lab1", "--mode", "client", "--connect", endpoint])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap()
+    let out = out.to_str().expect("UTF-8 path");
+    spawn_pwf(
+        &["record", "--name", name, "--out", out],
+        endpoint,
+        Stdio::piped(),
+    )
 }
 
 /// Asks an agent's `@cmd` for its Status counts (None while it is not up).
@@ -268,15 +266,13 @@ fn replaying_a_recording_into_a_second_recorder_gives_the_same_bodies_counts_and
     wait_until("the second recorder", || {
         status(&session, "recorder").is_some()
     });
-    run_ok(pwf().arg("play").arg(&original_path).args([
-        "--max",
-        "--rig",
-        "lab1",
-        "--mode",
-        "client",
-        "--connect",
-        &zenohd.endpoint,
-    ]));
+    run_ok(
+        pwf()
+            .arg("play")
+            .arg(&original_path)
+            .args(["--max"])
+            .args(on_router(&zenohd.endpoint)),
+    );
     let original = read(&original_path);
     let total = original.messages.len() as u64;
     wait_until("the replayed samples", || {
@@ -314,22 +310,11 @@ fn a_late_recorder_gets_what_was_published_before_it_joined_from_the_publishers_
     let dir = scratch("late-joiner");
     let zenohd = Zenohd::start();
     let session = zenoh_client(&zenohd.endpoint);
-    let mut mic = pwf()
-        .args([
-            "agent",
-            "mic",
-            "--name",
-            "mic-board",
-            "--rig",
-            "lab1",
-            "--mode",
-            "client",
-            "--connect",
-            &zenohd.endpoint,
-        ])
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut mic = spawn_pwf(
+        &["agent", "mic", "--name", "mic-board"],
+        &zenohd.endpoint,
+        Stdio::inherit(),
+    );
     wait_until("the microphone", || status(&session, "mic-board").is_some());
     // Drive the mic's rig clock by hand: 50 ticks of 10 ms, one chunk each,
     // while nobody records.

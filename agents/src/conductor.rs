@@ -313,26 +313,7 @@ async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result
 async fn wait_for_agents(agent: &Agent, names: &[AgentName]) -> Result<()> {
     let deadline = Instant::now() + ANSWER_TIMEOUT;
     loop {
-        let replies = agent
-            .session()
-            .liveliness()
-            .get(agent.rig().all_liveliness())
-            .await
-            .map_err(|e| anyhow!("liveliness query: {e}"))?;
-        let mut alive = BTreeSet::new();
-        while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                alive.insert(
-                    sample
-                        .key_expr()
-                        .as_str()
-                        .rsplit('/')
-                        .next()
-                        .unwrap_or_default()
-                        .to_owned(),
-                );
-            }
-        }
+        let alive = crate::runtime::live_agents(agent.session(), agent.rig()).await?;
         let missing: Vec<&str> = names
             .iter()
             .map(|n| n.as_str())

@@ -376,6 +376,27 @@ impl RawStream {
     }
 }
 
+/// Names of the agents of `rig` whose liveliness token is up now.
+pub async fn live_agents(
+    session: &Session,
+    rig: &RigName,
+) -> Result<std::collections::BTreeSet<String>> {
+    let replies = session
+        .liveliness()
+        .get(rig.all_liveliness())
+        .await
+        .map_err(|e| anyhow!("liveliness query on rig {rig}: {e}"))?;
+    let mut alive = std::collections::BTreeSet::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some(name) = sample.key_expr().as_str().rsplit('/').next() {
+                alive.insert(name.to_owned());
+            }
+        }
+    }
+    Ok(alive)
+}
+
 /// Resolves when the process receives SIGINT or SIGTERM.
 pub async fn shutdown_signal() {
     use tokio::signal::unix::{signal, SignalKind};

@@ -13,7 +13,7 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
 use crate::runtime::{self, query_body, Agent};
-use crate::world::plan::{slice_position_m, ActionPlan, Kinematics, HOME_Z_M, OPEN_WIDTH_M};
+use crate::world::plan::{slice_position_m, ActionPlan, Kinematics};
 
 /// Options of every simulated agent.
 #[derive(Debug, Clone, clap::Args)]
@@ -104,15 +104,7 @@ impl SimState {
 
 /// The arm at home above the trial's slice (or the board's centre), gripper open.
 pub fn home_kinematics(seed: u64, trial: Option<&Trial>) -> Kinematics {
-    let [x, y] = trial.map_or([0.5, 0.0], |t| slice_position_m(seed, t));
-    Kinematics {
-        ee_m: [x, y, HOME_Z_M],
-        ee_vz_m_s: 0.0,
-        gripper_width_m: OPEN_WIDTH_M,
-        force_z_n: 0.0,
-        gripper_force_n: 0.0,
-        slice_bottom_m: 0.0,
-    }
+    Kinematics::home(trial.map_or([0.5, 0.0], |t| slice_position_m(seed, t)))
 }
 
 /// Capture times on a regular grid: sample `k` at `epoch + k·10⁹/rate`.

@@ -175,3 +175,19 @@ pub fn rig_up(out: &Path, protocol: &[&str], connect: Option<&str>) -> Output {
     }
     run_ok(&mut command)
 }
+
+/// Connection options that put a `pwf` process on rig `lab1` behind `endpoint`.
+pub fn on_router(endpoint: &str) -> [&str; 6] {
+    ["--rig", "lab1", "--mode", "client", "--connect", endpoint]
+}
+
+/// Starts `pwf ARGS` as a client of the router at `endpoint`.
+pub fn spawn_pwf(args: &[&str], endpoint: &str, stdout: Stdio) -> Child {
+    pwf()
+        .args(args)
+        .args(on_router(endpoint))
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .spawn()
+        .expect("spawning pwf")
+}

@@ -52,6 +52,20 @@ pub struct Kinematics {
     pub slice_bottom_m: f64,
 }
 
+impl Kinematics {
+    /// The arm at home above `xy_m`, gripper open, touching nothing.
+    pub fn home(xy_m: [f64; 2]) -> Self {
+        Self {
+            ee_m: [xy_m[0], xy_m[1], HOME_Z_M],
+            ee_vz_m_s: 0.0,
+            gripper_width_m: OPEN_WIDTH_M,
+            force_z_n: 0.0,
+            gripper_force_n: 0.0,
+            slice_bottom_m: 0.0,
+        }
+    }
+}
+
 /// A sound-producing moment of a plan, in seconds since the plan started.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Cue {
@@ -267,16 +281,8 @@ impl ActionPlan {
     /// end pose after it finished).
     pub fn at(&self, t_s: f64) -> Kinematics {
         let t = &self.t;
-        let [x, y] = self.xy_m;
         let h = self.thickness_m;
-        let mut k = Kinematics {
-            ee_m: [x, y, HOME_Z_M],
-            ee_vz_m_s: 0.0,
-            gripper_width_m: OPEN_WIDTH_M,
-            force_z_n: 0.0,
-            gripper_force_n: 0.0,
-            slice_bottom_m: 0.0,
-        };
+        let mut k = Kinematics::home(self.xy_m);
         let phase = |i: usize| ((t_s - t[i]) / (t[i + 1] - t[i]).max(1e-9)).clamp(0.0, 1.0);
         let moving = |k: &mut Kinematics, i: usize, from: f64, to: f64| {
             let (s, ds) = min_jerk(phase(i));
