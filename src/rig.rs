@@ -17,11 +17,11 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use pwf_agents::conductor::ProtocolArgs;
 use pwf_agents::connect::{ConnectArgs, Mode};
-use pwf_agents::runtime::encoding_of;
+use pwf_agents::runtime::send_command;
 use pwf_agents::sim::SimArgs;
-use pwf_protocol::codec;
-use pwf_protocol::keys::{AgentName, ControlKey, RigName};
-use pwf_protocol::messages::{Command, CommandReply};
+
+use pwf_protocol::keys::{AgentName, RigName};
+use pwf_protocol::messages::Command;
 use tokio::process::{Child, Command as Process};
 
 /// How long to wait for the recorder to catch up after the protocol.
@@ -140,22 +140,15 @@ async fn status(
     rig: &RigName,
     agent: &str,
 ) -> Result<BTreeMap<String, u64>> {
-    let key = ControlKey::Cmd.key(rig, &AgentName::new(agent)?);
-    let replies = session
-        .get(&key)
-        .payload(codec::encode(&Command::Status))
-        .encoding(encoding_of::<Command>())
-        .timeout(Duration::from_secs(10))
-        .await
-        .map_err(|e| anyhow!("querying {key}: {e}"))?;
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|_| anyhow!("{agent} did not answer Status"))?;
-    let sample = reply
-        .result()
-        .map_err(|e| anyhow!("{agent} failed Status: {e:?}"))?;
-    let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
+    let agent = AgentName::new(agent)?;
+    let body = send_command(
+        session,
+        rig,
+        &agent,
+        &Command::Status,
+        Duration::from_secs(10),
+    )
+    .await?;
     Ok(body.counts)
 }
 

@@ -19,7 +19,7 @@ use pwf_protocol::messages::{
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
 use crate::connect::ConnectArgs;
-use crate::runtime::{encoding_of, Agent, Stream, StreamSpec};
+use crate::runtime::{encoding_of, send_command, Agent, Stream, StreamSpec};
 use crate::sim::SimArgs;
 use crate::world::catalog::{self, Food};
 
@@ -283,23 +283,14 @@ impl RigClock<'_> {
 
 /// Sends a command to one agent's `@cmd` and returns when its action ends.
 async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
-    let key = ControlKey::Cmd.key(agent.rig(), target);
-    let replies = agent
-        .session()
-        .get(&key)
-        .payload(codec::encode(command))
-        .encoding(encoding_of::<Command>())
-        .timeout(ANSWER_TIMEOUT)
-        .await
-        .map_err(|e| anyhow!("querying {key}: {e}"))?;
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|_| anyhow!("{target} did not answer {key}: is it running?"))?;
-    let sample = reply
-        .result()
-        .map_err(|e| anyhow!("{target} failed: {e:?}"))?;
-    let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
+    let body = send_command(
+        agent.session(),
+        agent.rig(),
+        target,
+        command,
+        ANSWER_TIMEOUT,
+    )
+    .await?;
     match (body.ok, body.end_ns) {
         (true, Some(end)) => Ok(end),
         _ => bail!(

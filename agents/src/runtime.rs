@@ -22,7 +22,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{liveliness_key, AgentName, ControlKey, RigName, StreamKey};
-use pwf_protocol::messages::{AgentInfo, CommandReply, Message, StreamInfo};
+use pwf_protocol::messages::{AgentInfo, Command, CommandReply, Message, StreamInfo};
 use pwf_protocol::Sample;
 use zenoh::bytes::Encoding;
 use zenoh::handlers::FifoChannelHandler;
@@ -374,6 +374,33 @@ impl RawStream {
     pub fn published(&self) -> u64 {
         self.published.load(Ordering::Relaxed)
     }
+}
+
+/// Sends `command` to `agent`'s `@cmd` queryable and returns its reply.
+/// No answer within `timeout` is an error that names the agent.
+pub async fn send_command(
+    session: &Session,
+    rig: &RigName,
+    agent: &AgentName,
+    command: &Command,
+    timeout: Duration,
+) -> Result<CommandReply> {
+    let key = ControlKey::Cmd.key(rig, agent);
+    let replies = session
+        .get(&key)
+        .payload(codec::encode(command))
+        .encoding(encoding_of::<Command>())
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow!("querying {key}: {e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|_| anyhow!("{agent} did not answer {key}: is it running?"))?;
+    let sample = reply
+        .result()
+        .map_err(|e| anyhow!("{agent} failed on {key}: {e:?}"))?;
+    Ok(codec::decode_message(&sample.payload().to_bytes())?)
 }
 
 /// Names of the agents of `rig` whose liveliness token is up now.
