@@ -1,0 +1,75 @@
+//! The Slaney mel filterbank, as `librosa.filters.mel(sr, n_fft, n_mels,
+//! fmin, fmax, htk=False, norm="slaney")`: the Auditory Toolbox mel scale
+//! (linear below 1 kHz, logarithmic above) and triangles scaled to unit area.
+
+/// Hz → mel on the Slaney scale.
+pub fn hz_to_mel(hz: f64) -> f64 {
+    const F_SP: f64 = 200.0 / 3.0;
+    const MIN_LOG_HZ: f64 = 1000.0;
+    let min_log_mel = MIN_LOG_HZ / F_SP;
+    let logstep = 6.4f64.ln() / 27.0;
+    if hz >= MIN_LOG_HZ {
+        min_log_mel + (hz / MIN_LOG_HZ).ln() / logstep
+    } else {
+        hz / F_SP
+    }
+}
+
+/// Mel → Hz on the Slaney scale.
+pub fn mel_to_hz(mel: f64) -> f64 {
+    const F_SP: f64 = 200.0 / 3.0;
+    const MIN_LOG_HZ: f64 = 1000.0;
+    let min_log_mel = MIN_LOG_HZ / F_SP;
+    let logstep = 6.4f64.ln() / 27.0;
+    if mel >= min_log_mel {
+        MIN_LOG_HZ * (logstep * (mel - min_log_mel)).exp()
+    } else {
+        F_SP * mel
+    }
+}
+
+/// The filterbank, `n_mels` rows of `n_fft / 2 + 1` weights.
+pub fn filterbank(
+    sample_rate_hz: f64,
+    n_fft: usize,
+    n_mels: usize,
+    fmin_hz: f64,
+    fmax_hz: f64,
+) -> Vec<Vec<f64>> {
+    let bins = n_fft / 2 + 1;
+    let fft_freqs: Vec<f64> = (0..bins)
+        .map(|i| i as f64 * sample_rate_hz / n_fft as f64)
+        .collect();
+    let (mel_min, mel_max) = (hz_to_mel(fmin_hz), hz_to_mel(fmax_hz));
+    let mel_f: Vec<f64> = (0..n_mels + 2)
+        .map(|i| mel_to_hz(mel_min + (mel_max - mel_min) * i as f64 / (n_mels + 1) as f64))
+        .collect();
+    (0..n_mels)
+        .map(|m| {
+            let (lo, centre, hi) = (mel_f[m], mel_f[m + 1], mel_f[m + 2]);
+            let area_norm = 2.0 / (hi - lo);
+            fft_freqs
+                .iter()
+                .map(|&f| {
+                    let lower = (f - lo) / (centre - lo);
+                    let upper = (hi - f) / (hi - centre);
+                    lower.min(upper).max(0.0) * area_norm
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_slaney_scale_is_linear_below_1_khz_and_round_trips() {
+        assert!((hz_to_mel(500.0) - 7.5).abs() < 1e-12);
+        assert!((hz_to_mel(1000.0) - 15.0).abs() < 1e-12);
+        for hz in [0.0, 300.0, 999.0, 1000.0, 4000.0, 22_050.0] {
+            assert!((mel_to_hz(hz_to_mel(hz)) - hz).abs() < 1e-9 * hz.max(1.0));
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! pwf's analyzer: the features of *Playing with Food*, computed the way
+//! the references researchers trust compute them.
+//!
+//! - [`dsp`]: MFCC exactly as `librosa.feature.mfcc` with its defaults
+//!   (periodic Hann, n_fft 2048, hop 512, centred zero padding, 128 Slaney
+//!   mel bands with area normalisation, `power_to_db` with top_db 80 over
+//!   the whole matrix, orthonormal DCT-II, 20 coefficients).
+//!
+//! This crate depends only on `pwf-protocol`. PCA, per-trial features and
+//! the live analyzer agent are still to come (issue 3).
+//!
+//! ```
+//! use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
+//! let tone: Vec<f64> = (0..22_050).map(|n| (n as f64 * 0.1).sin()).collect();
+//! let coefficients = mfcc(&tone, 22_050, &MfccParams::default()).unwrap();
+//! assert_eq!(coefficients.n_mfcc, 20);
+//! assert_eq!(coefficients.frames, 1 + 22_050 / 512);
+//! ```
+
+pub mod dsp;
