@@ -8,6 +8,7 @@
 mod bench;
 mod info;
 mod live;
+mod mfcc;
 mod rig;
 
 use anyhow::Result;
@@ -50,6 +51,8 @@ enum Commands {
     Ls(live::LsArgs),
     /// Decode and print samples live, with per-stream rate and gaps.
     Tap(live::TapArgs),
+    /// MFCCs of a WAV file, exactly as librosa computes them, into a .npy.
+    Mfcc(mfcc::MfccArgs),
     /// Measure pwf against its baselines (`pwf bench fabric`).
     Bench(bench::BenchArgs),
 }
@@ -123,6 +126,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Ls(args) => live::ls(args).await,
         Commands::Tap(args) => live::tap(args).await,
         Commands::Bench(args) => bench::run(args).await,
+        Commands::Mfcc(args) => mfcc::run(&args),
     }
 }
 

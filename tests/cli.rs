@@ -119,3 +119,53 @@ fn bad_input_gets_one_clear_error_line() {
         );
     }
 }
+
+#[test]
+fn pwf_mfcc_writes_librosa_mfccs_of_a_wav_channel_as_float32_npy() {
+    let dir = scratch("mfcc");
+    let wav = dir.join("stereo.wav");
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: 22_050,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut writer = hound::WavWriter::create(&wav, spec).unwrap();
+    for n in 0..22_050 {
+        let t = n as f64 / 22_050.0;
+        let left = 0.5 * (std::f64::consts::TAU * 440.0 * t).sin();
+        let right = 0.3 * (std::f64::consts::TAU * (200.0 + 2000.0 * t) * t).sin();
+        writer.write_sample((left * 32767.0) as i16).unwrap();
+        writer.write_sample((right * 32767.0) as i16).unwrap();
+    }
+    writer.finalize().unwrap();
+    for (flag, which) in [(vec!["--channel", "1"], "1"), (vec!["--mix"], "mix")] {
+        let npy = dir.join(format!("out-{which}.npy"));
+        run_ok(pwf().arg("mfcc").arg(&wav).arg(&npy).args(&flag));
+        let output = run_ok(
+            std::process::Command::new(python())
+                .arg(python_script("check_mfcc_npy.py"))
+                .arg(&wav)
+                .arg(&npy)
+                .arg(which),
+        );
+        let diff: f64 = String::from_utf8_lossy(&output.stdout)
+            .trim()
+            .parse()
+            .unwrap();
+        // float32 output of values up to a few hundred: ~1e-4 of rounding.
+        assert!(diff <= 1e-3, "{which}: max |pwf - librosa| = {diff}");
+    }
+    let refused = pwf()
+        .arg("mfcc")
+        .arg(&wav)
+        .arg(dir.join("x.npy"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("has 2 channels: pass --channel K (0..1) or --mix"),
+        "{stderr}"
+    );
+}

@@ -6,6 +6,8 @@
 //!   mel bands with area normalisation, `power_to_db` with top_db 80 over
 //!   the whole matrix, orthonormal DCT-II, 20 coefficients).
 //!
+//! - [`wav`]: WAV files into signals, with an explicit channel choice.
+//!
 //! This crate depends only on `pwf-protocol`. PCA, per-trial features and
 //! the live analyzer agent are still to come (issue 3).
 //!
@@ -18,3 +20,4 @@
 //! ```
 
 pub mod dsp;
+pub mod wav;
