@@ -6,9 +6,10 @@
 //!   mel bands with area normalisation, `power_to_db` with top_db 80 over
 //!   the whole matrix, orthonormal DCT-II, 20 coefficients).
 //!
+//! - [`pca`]: PCA as scikit-learn fits it (sign convention included);
 //! - [`wav`]: WAV files into signals, with an explicit channel choice.
 //!
-//! This crate depends only on `pwf-protocol`. PCA, per-trial features and
+//! This crate depends only on `pwf-protocol`. Per-trial features and
 //! the live analyzer agent are still to come (issue 3).
 //!
 //! ```
@@ -20,4 +21,5 @@
 //! ```
 
 pub mod dsp;
+pub mod pca;
 pub mod wav;
