@@ -226,75 +226,55 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         .await
         .map_err(|e| anyhow!("opening the rig's Zenoh endpoint {endpoint}: {e}"))?;
     let client = ConnectArgs::client_of(args.rig.clone(), &endpoint).to_args();
-    let world = args.world.to_args();
-    let with = |mut head: Vec<&str>, extra: &[String]| -> Vec<String> {
-        let mut v: Vec<String> = head.drain(..).map(str::to_owned).collect();
+    // Every process gets the same connection; simulated ones the same world.
+    let command = |head: &[&str], world: bool| -> Vec<String> {
+        let mut v: Vec<String> = head.iter().map(|s| (*s).to_owned()).collect();
         v.extend(client.iter().cloned());
-        v.extend(extra.iter().cloned());
+        if world {
+            v.extend(args.world.to_args());
+        }
         v
     };
 
     let started = Instant::now();
-    let recorder = spawn(
-        "recorder",
-        with(
-            vec![
-                "record",
-                "--out",
-                recording.to_str().context("--out is not UTF-8")?,
-            ],
-            &[],
-        ),
-        &logs,
-    )?;
+    let out = recording.to_str().context("--out is not UTF-8")?;
+    let recorder = spawn("recorder", command(&["record", "--out", out], false), &logs)?;
     let fps = args.side_fps.to_string();
     let (w, h) = (width.to_string(), height.to_string());
-    let mut agents = vec![
-        spawn("arm", with(vec!["agent", "arm"], &world), &logs)?,
-        spawn(
+    let simulated: [(&str, Vec<&str>); 5] = [
+        ("arm", vec!["agent", "arm"]),
+        (
             "cam-overhead",
-            with(
-                vec![
-                    "agent",
-                    "camera",
-                    "--name",
-                    "cam-overhead",
-                    "--role",
-                    "overhead",
-                ],
-                &world,
-            ),
-            &logs,
-        )?,
-        spawn(
+            vec![
+                "agent",
+                "camera",
+                "--name",
+                "cam-overhead",
+                "--role",
+                "overhead",
+            ],
+        ),
+        (
             "cam-side",
-            with(
-                vec![
-                    "agent", "camera", "--name", "cam-side", "--role", "side", "--fps", &fps,
-                    "--width", &w, "--height", &h,
-                ],
-                &world,
-            ),
-            &logs,
-        )?,
-        spawn(
+            vec![
+                "agent", "camera", "--name", "cam-side", "--role", "side", "--fps", &fps,
+                "--width", &w, "--height", &h,
+            ],
+        ),
+        (
             "mic-board",
-            with(
-                vec!["agent", "mic", "--name", "mic-board", "--mount", "board"],
-                &world,
-            ),
-            &logs,
-        )?,
-        spawn(
+            vec!["agent", "mic", "--name", "mic-board", "--mount", "board"],
+        ),
+        (
             "mic-hand",
-            with(
-                vec!["agent", "mic", "--name", "mic-hand", "--mount", "hand"],
-                &world,
-            ),
-            &logs,
-        )?,
+            vec!["agent", "mic", "--name", "mic-hand", "--mount", "hand"],
+        ),
     ];
-    let mut conductor_args = with(vec!["agent", "conductor", "--wait-for", "recorder"], &world);
+    let mut agents = simulated
+        .iter()
+        .map(|(name, head)| spawn(name, command(head, true), &logs))
+        .collect::<Result<Vec<_>>>()?;
+    let mut conductor_args = command(&["agent", "conductor", "--wait-for", "recorder"], true);
     conductor_args.extend(args.protocol.to_args());
     let mut conductor = spawn("conductor", conductor_args, &logs)?;
     println!(
@@ -329,12 +309,8 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let protocol_s = started.elapsed().as_secs_f64();
     let drained = match outcome {
         Ok(()) => {
-            drain(
-                &session,
-                &args.rig,
-                &["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"],
-            )
-            .await
+            let names: Vec<&str> = simulated.iter().map(|(name, _)| *name).collect();
+            drain(&session, &args.rig, &names).await
         }
         Err(e) => Err(e),
     };

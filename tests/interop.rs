@@ -62,6 +62,7 @@ fn pwf_tap_prints_decoded_samples_with_rate_and_gap_statistics() {
         ])
         .args(on_router(&zenohd.endpoint))
         .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     // Drain the tap's output while the rig runs, as a terminal would.
@@ -75,7 +76,11 @@ fn pwf_tap_prints_decoded_samples_with_rate_and_gap_statistics() {
         Some(&zenohd.endpoint),
     );
     let output = reader.join().unwrap();
-    assert!(output.status.success());
+    assert!(
+        output.status.success(),
+        "pwf tap failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let text = String::from_utf8_lossy(&output.stdout);
     let decoded = text
         .lines()

@@ -2,39 +2,16 @@
 //! within 1e-3 on float64 signals generated here: four sample rates, lengths
 //! from shorter than n_fft to a minute, silence, clipping and noise.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
 
-fn python() -> PathBuf {
-    let venv = std::env::var_os("PWF_VENV")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/pwf-venv"));
-    let python = venv.join("bin/python");
-    let ok = Command::new(&python)
-        .args(["-c", "import librosa"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "{} lacks librosa: run .ci/run, which creates the venv",
-        python.display()
-    );
-    python
-}
-
 /// Deterministic noise in [-1, 1).
 fn noise(n: usize, seed: u64) -> Vec<f64> {
-    let mut x = seed;
-    (0..n)
-        .map(|_| {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        })
-        .collect()
+    let mut state = seed;
+    (0..n).map(|_| 2.0 * common::uniform(&mut state)).collect()
 }
 
 fn tone(n: usize, sr: u32, hz: f64, amplitude: f64) -> Vec<f64> {
@@ -56,8 +33,7 @@ fn chirp(n: usize, sr: u32) -> Vec<f64> {
 
 #[test]
 fn mfcc_matches_librosa_within_1e_3_on_float64_signals() {
-    let dir = std::env::temp_dir().join(format!("pwf-librosa-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("librosa");
     let mut cases: Vec<(String, u32, Vec<f64>)> = Vec::new();
     for sr in [16_000u32, 22_050, 44_100, 48_000] {
         cases.push((format!("tone-{sr}"), sr, tone(sr as usize, sr, 440.0, 0.5)));
@@ -91,9 +67,8 @@ fn mfcc_matches_librosa_within_1e_3_on_float64_signals() {
         .collect();
     let manifest_path = dir.join("manifest.json");
     std::fs::write(&manifest_path, serde_json::to_string(&manifest).unwrap()).unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/python/librosa_mfcc.py");
-    let output = Command::new(python())
-        .arg(&script)
+    let output = Command::new(common::python_with("librosa"))
+        .arg(common::script("librosa_mfcc.py"))
         .arg(&manifest_path)
         .output()
         .unwrap();

@@ -2,34 +2,13 @@
 //! components (signs included), explained variance and its ratio, and the
 //! transformed data — on random and on rank-deficient data.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
+use common::uniform;
+
 use pwf_analyzer::pca::Pca;
-
-fn python() -> PathBuf {
-    let venv = std::env::var_os("PWF_VENV")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/pwf-venv"));
-    let python = venv.join("bin/python");
-    let ok = Command::new(&python)
-        .args(["-c", "import sklearn"])
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "{} lacks scikit-learn: run .ci/run, which creates the venv",
-        python.display()
-    );
-    python
-}
-
-fn uniform(state: &mut u64) -> f64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (*state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-}
 
 fn random(n: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut s = seed;
@@ -65,8 +44,7 @@ fn close(name: &str, what: &str, ours: &[f64], theirs: &[f64]) {
 
 #[test]
 fn pca_matches_scikit_learn_on_random_and_rank_deficient_data() {
-    let dir = std::env::temp_dir().join(format!("pwf-sklearn-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch("sklearn");
     // (name, data, k): for rank-deficient data only the components with
     // variance are unique, so k stays at the rank.
     let cases: Vec<(&str, Vec<Vec<f64>>, usize)> = vec![
@@ -87,9 +65,8 @@ fn pca_matches_scikit_learn_on_random_and_rank_deficient_data() {
         .collect();
     let manifest_path = dir.join("manifest.json");
     std::fs::write(&manifest_path, serde_json::to_string(&manifest).unwrap()).unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/python/sklearn_pca.py");
-    let output = Command::new(python())
-        .arg(&script)
+    let output = Command::new(common::python_with("sklearn"))
+        .arg(common::script("sklearn_pca.py"))
         .arg(&manifest_path)
         .output()
         .unwrap();

@@ -14,8 +14,3 @@ pub fn now_ns() -> i64 {
         .expect("system clock is before 1970");
     i64::try_from(since.as_nanos()).expect("system clock is past 2262")
 }
-
-/// Seconds (as `f64`) between two capture times, for rates and durations.
-pub fn seconds_between(start_ns: i64, end_ns: i64) -> f64 {
-    (end_ns - start_ns) as f64 / NS_PER_S as f64
-}

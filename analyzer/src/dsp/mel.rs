@@ -2,14 +2,21 @@
 //! fmin, fmax, htk=False, norm="slaney")`: the Auditory Toolbox mel scale
 //! (linear below 1 kHz, logarithmic above) and triangles scaled to unit area.
 
+/// Hz per mel on the linear part of the scale.
+const F_SP: f64 = 200.0 / 3.0;
+/// Where the scale turns logarithmic, Hz (and its mel value).
+const MIN_LOG_HZ: f64 = 1000.0;
+const MIN_LOG_MEL: f64 = MIN_LOG_HZ / F_SP;
+
+/// Mels per natural-log step above 1 kHz.
+fn logstep() -> f64 {
+    6.4f64.ln() / 27.0
+}
+
 /// Hz → mel on the Slaney scale.
 pub fn hz_to_mel(hz: f64) -> f64 {
-    const F_SP: f64 = 200.0 / 3.0;
-    const MIN_LOG_HZ: f64 = 1000.0;
-    let min_log_mel = MIN_LOG_HZ / F_SP;
-    let logstep = 6.4f64.ln() / 27.0;
     if hz >= MIN_LOG_HZ {
-        min_log_mel + (hz / MIN_LOG_HZ).ln() / logstep
+        MIN_LOG_MEL + (hz / MIN_LOG_HZ).ln() / logstep()
     } else {
         hz / F_SP
     }
@@ -17,12 +24,8 @@ pub fn hz_to_mel(hz: f64) -> f64 {
 
 /// Mel → Hz on the Slaney scale.
 pub fn mel_to_hz(mel: f64) -> f64 {
-    const F_SP: f64 = 200.0 / 3.0;
-    const MIN_LOG_HZ: f64 = 1000.0;
-    let min_log_mel = MIN_LOG_HZ / F_SP;
-    let logstep = 6.4f64.ln() / 27.0;
-    if mel >= min_log_mel {
-        MIN_LOG_HZ * (logstep * (mel - min_log_mel)).exp()
+    if mel >= MIN_LOG_MEL {
+        MIN_LOG_HZ * (logstep() * (mel - MIN_LOG_MEL)).exp()
     } else {
         F_SP * mel
     }
