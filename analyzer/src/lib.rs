@@ -7,10 +7,10 @@
 //!   the whole matrix, orthonormal DCT-II, 20 coefficients).
 //!
 //! - [`pca`]: PCA as scikit-learn fits it (sign convention included);
-//! - [`wav`]: WAV files into signals, with an explicit channel choice.
-//!
-//! This crate depends only on `pwf-protocol`. Per-trial features and
-//! the live analyzer agent are still to come (issue 3).
+//! - [`wav`]: WAV files into signals, with an explicit channel choice;
+//! - [`trial`]: a trial's samples gathered between the conductor's events;
+//! - [`proprio`] and [`play_audio`]: the paper's `P` and `A_play`;
+//! - [`features`]: one trial's features, missing parts marked with reasons.
 //!
 //! ```
 //! use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
@@ -21,5 +21,9 @@
 //! ```
 
 pub mod dsp;
+pub mod features;
 pub mod pca;
+pub mod play_audio;
+pub mod proprio;
+pub mod trial;
 pub mod wav;

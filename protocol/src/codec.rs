@@ -8,7 +8,9 @@
 
 use serde::{de::DeserializeOwned, Serialize};
 
-use crate::messages::{AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick};
+use crate::messages::{
+    AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick, TrialFeatures,
+};
 use crate::{Error, Sample};
 
 /// The Zenoh encoding of every pwf payload; the schema name is its suffix.
@@ -98,6 +100,8 @@ pub enum AnySample {
     AgentInfo(Sample<AgentInfo>),
     /// The simulated rig clock.
     SimTick(Sample<SimTick>),
+    /// One trial's features, from the analyzer.
+    TrialFeatures(Sample<TrialFeatures>),
 }
 
 impl AnySample {
@@ -116,7 +120,15 @@ impl AnySample {
                 }
             };
         }
-        dispatch!(ArmState, Image, AudioChunk, Event, AgentInfo, SimTick)
+        dispatch!(
+            ArmState,
+            Image,
+            AudioChunk,
+            Event,
+            AgentInfo,
+            SimTick,
+            TrialFeatures
+        )
     }
 
     /// The envelope's sequence number.
@@ -137,6 +149,7 @@ impl AnySample {
             AnySample::Event(s) => (s.seq, s.t_ns),
             AnySample::AgentInfo(s) => (s.seq, s.t_ns),
             AnySample::SimTick(s) => (s.seq, s.t_ns),
+            AnySample::TrialFeatures(s) => (s.seq, s.t_ns),
         }
     }
 
@@ -185,8 +198,22 @@ impl AnySample {
             ),
             AnySample::AgentInfo(s) => format!("agent {} ({})", s.body.name, s.body.kind),
             AnySample::SimTick(s) => format!("rig clock → {}", s.body.until_ns),
+            AnySample::TrialFeatures(s) => format!(
+                "features {} z_f={} Δz={} w_g={} a_play={} missing={}",
+                s.body.trial.id,
+                millimetres(s.body.z_f_m),
+                millimetres(s.body.delta_z_m),
+                millimetres(s.body.w_g_m),
+                s.body.a_play.as_ref().map_or(0, Vec::len),
+                s.body.missing.len()
+            ),
         }
     }
+}
+
+/// A length in metres as `12.34mm`, or `-` when missing.
+fn millimetres(m: Option<f64>) -> String {
+    m.map_or("-".into(), |m| format!("{:.2}mm", m * 1e3))
 }
 
 #[cfg(test)]

@@ -1,7 +1,9 @@
 //! JSON Schemas of every sample type, as the recorder stores them in MCAP
 //! (schema encoding `jsonschema`), so a file explains its own CBOR.
 
-use crate::messages::{AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick};
+use crate::messages::{
+    AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick, TrialFeatures,
+};
 use crate::Sample;
 
 /// The MCAP schema encoding of the documents returned here.
@@ -36,6 +38,7 @@ pub fn all() -> Vec<(String, String)> {
         entry::<Event>(),
         entry::<AgentInfo>(),
         entry::<SimTick>(),
+        entry::<TrialFeatures>(),
     ]
 }
 

@@ -19,6 +19,7 @@ fn valid_encodings() -> Vec<Vec<u8>> {
         codec::encode(&examples::event()),
         codec::encode(&examples::agent_info()),
         codec::encode(&examples::sim_tick()),
+        codec::encode(&examples::trial_features()),
     ]
 }
 

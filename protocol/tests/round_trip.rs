@@ -24,6 +24,7 @@ fn every_sample_type_round_trips() {
     round_trip(examples::event());
     round_trip(examples::agent_info());
     round_trip(examples::sim_tick());
+    round_trip(examples::trial_features());
 }
 
 #[test]

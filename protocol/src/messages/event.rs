@@ -25,8 +25,11 @@ pub enum Juiciness {
     Dry,
 }
 
-/// The actions of one playing trial, in the order the conductor runs them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
+/// The actions of one playing trial, in the order the conductor runs them
+/// (which is also their sort order).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Action {
     /// Overhead RGB-D capture before the interaction.

@@ -79,6 +79,32 @@ pub fn event() -> Sample<Event> {
     }
 }
 
+pub fn trial_features() -> Sample<TrialFeatures> {
+    Sample {
+        seq: 5,
+        t_ns: 9,
+        body: TrialFeatures {
+            trial: trial(),
+            windows: vec![ActionWindow {
+                action: Action::Push,
+                start_ns: 1,
+                end_ns: 2,
+            }],
+            z_f_m: Some(0.0121),
+            delta_z_m: Some(0.0004),
+            w_g_m: None,
+            a_play_mics: vec!["mic-board".into()],
+            n_mfcc: 1,
+            a_play: Some(vec![-1.5, 0.25, 2.0, 0.5, -3.0, 0.75]),
+            a_play_pca: None,
+            missing: vec![MissingFeature {
+                feature: "w_g".into(),
+                reason: "the grasp never reached 60 N".into(),
+            }],
+        },
+    }
+}
+
 pub fn agent_info() -> Sample<AgentInfo> {
     Sample {
         seq: 0,

@@ -1,0 +1,204 @@
+//! Playing audio `A_play`: the MFCCs of each microphone over the push, grasp
+//! and release windows, made fixed-size.
+//!
+//! Windows last as long as the action, which depends on the food (a soft
+//! slice takes longer to push to 10 N), so a frame-by-frame matrix has no
+//! fixed shape. Each window is summarised instead by the **mean and the
+//! standard deviation over frames** (population, numpy's default `ddof=0`)
+//! of each coefficient: `2 × n_mfcc` values per microphone and action. The
+//! vector is laid out microphone by microphone, then push, grasp, release,
+//! then all means before all standard deviations; [`column_names`] spells
+//! it out. The mean carries the timbre of the contact; the spread carries
+//! how much it changes (crunch clicks, the drop's impact).
+//!
+//! Multichannel audio is mixed to mono (mean of the channels) first.
+
+use pwf_protocol::messages::{Action, AudioChunk};
+use pwf_protocol::Sample;
+
+use crate::dsp::mfcc::{mfcc, MfccParams};
+use crate::trial::{action_name, FEATURE_ACTIONS};
+
+/// A window's audio as mono samples, and its sample rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowAudio {
+    /// Mono samples.
+    pub samples: Vec<f64>,
+    /// Frames per second.
+    pub sample_rate_hz: u32,
+}
+
+/// The frames of `chunks` whose capture time is in `[start_ns, end_ns)`.
+///
+/// Frame times come from frame indices, anchored at the chunk in which the
+/// window starts, so they do not depend on per-chunk timestamp jitter; a
+/// window with any frame missing is an error saying how many.
+pub fn window_audio(
+    chunks: &[Sample<AudioChunk>],
+    start_ns: i64,
+    end_ns: i64,
+) -> Result<WindowAudio, String> {
+    if chunks.is_empty() {
+        return Err("no audio arrived".into());
+    }
+    let anchor = chunks
+        .iter()
+        .rev()
+        .find(|c| c.t_ns <= start_ns)
+        .unwrap_or(&chunks[0]);
+    let rate = anchor.body.sample_rate_hz;
+    if rate == 0 {
+        return Err("the audio claims a sample rate of 0 Hz".into());
+    }
+    // The first frame at or after `t_ns`, as an absolute frame index.
+    let frame_at = |t_ns: i64| -> i64 {
+        let offset = i128::from(t_ns - anchor.t_ns) * i128::from(rate);
+        anchor.body.first_frame as i64
+            + offset.div_euclid(1_000_000_000) as i64
+            + i64::from(offset.rem_euclid(1_000_000_000) != 0)
+    };
+    let (first, last) = (frame_at(start_ns), frame_at(end_ns));
+    let total = (last - first).max(0) as usize;
+    if total == 0 {
+        return Err("the window is shorter than one audio frame".into());
+    }
+    let mut samples = vec![0.0; total];
+    let mut filled = vec![false; total];
+    for chunk in chunks {
+        let body = &chunk.body;
+        if body.sample_rate_hz != rate {
+            return Err(format!(
+                "the sample rate changes from {rate} Hz to {} Hz in the window",
+                body.sample_rate_hz
+            ));
+        }
+        let channels = usize::from(body.channels.max(1));
+        let interleaved = body.samples_f32();
+        for (j, frame) in interleaved.chunks_exact(channels).enumerate() {
+            let index = body.first_frame as i64 + j as i64 - first;
+            if (0..total as i64).contains(&index) {
+                let mono = frame.iter().map(|&x| f64::from(x)).sum::<f64>() / channels as f64;
+                samples[index as usize] = mono;
+                filled[index as usize] = true;
+            }
+        }
+    }
+    let absent = filled.iter().filter(|f| !**f).count();
+    if absent > 0 {
+        return Err(format!("{absent} of {total} audio frames are missing"));
+    }
+    Ok(WindowAudio {
+        samples,
+        sample_rate_hz: rate,
+    })
+}
+
+/// The `2 × n_mfcc` summary of one window: coefficient means, then
+/// standard deviations, over frames.
+pub fn mfcc_summary(audio: &WindowAudio, params: &MfccParams) -> Result<Vec<f64>, String> {
+    let m = mfcc(&audio.samples, audio.sample_rate_hz, params).map_err(|e| e.to_string())?;
+    let mut out = Vec::with_capacity(2 * m.n_mfcc);
+    let rows: Vec<&[f64]> = m.data.chunks_exact(m.frames).collect();
+    for row in &rows {
+        out.push(row.iter().sum::<f64>() / m.frames as f64);
+    }
+    for (row, mean) in rows.iter().zip(out.clone()) {
+        let var = row.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m.frames as f64;
+        out.push(var.sqrt());
+    }
+    Ok(out)
+}
+
+/// Names of the `A_play` columns for `mics`: `mic-board/push/mean/c0`, …
+pub fn column_names(mics: &[String], n_mfcc: usize) -> Vec<String> {
+    let mut names = Vec::new();
+    for mic in mics {
+        for action in FEATURE_ACTIONS {
+            for stat in ["mean", "std"] {
+                for c in 0..n_mfcc {
+                    names.push(format!("{mic}/{}/{stat}/c{c}", action_name(action)));
+                }
+            }
+        }
+    }
+    names
+}
+
+/// The feature name of one microphone's window, as in missing-feature reports.
+pub fn block_name(mic: &str, action: Action) -> String {
+    format!("a_play/{mic}/{}", action_name(action))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pwf_protocol::messages::SampleFormat;
+
+    const RATE: u32 = 48_000;
+    const EPOCH: i64 = 1_000_000_000_000;
+
+    /// 10 ms chunks of a ramp whose value is the frame index.
+    fn chunks(first_chunk: u64, count: u64) -> Vec<Sample<AudioChunk>> {
+        (first_chunk..first_chunk + count)
+            .map(|n| {
+                let first_frame = n * 480;
+                let data = (0..480)
+                    .flat_map(|j| ((first_frame + j) as f32).to_le_bytes())
+                    .collect();
+                Sample {
+                    seq: n,
+                    t_ns: EPOCH + n as i64 * 10_000_000,
+                    body: AudioChunk {
+                        sample_rate_hz: RATE,
+                        channels: 1,
+                        format: SampleFormat::F32le,
+                        first_frame,
+                        data,
+                    },
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_window_holds_exactly_the_frames_captured_inside_it() {
+        let audio = chunks(0, 10);
+        // 15 ms to 35 ms: frames 720..1680.
+        let w = window_audio(&audio, EPOCH + 15_000_000, EPOCH + 35_000_000).unwrap();
+        assert_eq!(w.samples.len(), 960);
+        assert_eq!(w.samples[0], 720.0);
+        assert_eq!(*w.samples.last().unwrap(), 1679.0);
+        // A start between frames rounds up to the next frame.
+        let w = window_audio(&audio, EPOCH + 10, EPOCH + 1_000_000).unwrap();
+        assert_eq!(w.samples[0], 1.0);
+    }
+
+    #[test]
+    fn lost_chunks_and_absent_audio_are_reported_not_papered_over() {
+        let mut audio = chunks(0, 10);
+        audio.remove(3);
+        let err = window_audio(&audio, EPOCH, EPOCH + 50_000_000).unwrap_err();
+        assert_eq!(err, "480 of 2400 audio frames are missing");
+        let err = window_audio(&audio, EPOCH + 90_000_000, EPOCH + 120_000_000).unwrap_err();
+        assert_eq!(err, "960 of 1440 audio frames are missing");
+        assert_eq!(window_audio(&[], 0, 1).unwrap_err(), "no audio arrived");
+    }
+
+    #[test]
+    fn the_summary_is_per_coefficient_mean_then_spread() {
+        let tone: Vec<f64> = (0..RATE).map(|n| (n as f64 * 0.05).sin() * 0.3).collect();
+        let audio = WindowAudio {
+            samples: tone.clone(),
+            sample_rate_hz: RATE,
+        };
+        let summary = mfcc_summary(&audio, &MfccParams::default()).unwrap();
+        let m = mfcc(&tone, RATE, &MfccParams::default()).unwrap();
+        assert_eq!(summary.len(), 40);
+        let c3 = &m.data[3 * m.frames..4 * m.frames];
+        let mean = c3.iter().sum::<f64>() / m.frames as f64;
+        let std = (c3.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m.frames as f64).sqrt();
+        assert_eq!(summary[3], mean);
+        assert!((summary[23] - std).abs() < 1e-12);
+        assert_eq!(column_names(&["m".into()], 20)[23], "m/push/std/c3");
+    }
+}

@@ -1,0 +1,545 @@
+//! Gathering one trial's samples, bracketed by the conductor's events.
+//!
+//! A [`Collector`] is fed samples in the order they arrive — live from the
+//! fabric or from a recording in log order — and hands out a
+//! [`TrialData`] for each trial once its `TrialEnd` event is in and every
+//! source (the arm and each microphone) has delivered data past the trial's
+//! last feature window. What a trial holds depends only on the samples'
+//! capture times, never on when they arrived, so the live analyzer and
+//! `pwf features` on the recording compute the same features.
+//!
+//! Memory is bounded: samples before the last handed-out trial are dropped,
+//! and so is anything more than [`MAX_BUFFER_NS`] behind the newest sample
+//! (a rig without a conductor never ends a trial).
+
+use std::collections::{BTreeMap, VecDeque};
+
+use pwf_protocol::messages::{
+    Action, ActionWindow, ArmState, AudioChunk, Event, EventKind, MissingFeature, Trial,
+};
+use pwf_protocol::Sample;
+
+/// The actions whose windows the features read.
+pub const FEATURE_ACTIONS: [Action; 3] = [Action::Push, Action::Grasp, Action::Release];
+
+/// Longest span of samples kept per source while no trial ends, ns.
+pub const MAX_BUFFER_NS: i64 = 120_000_000_000;
+
+/// Everything one trial's features are computed from.
+#[derive(Debug, Clone)]
+pub struct TrialData {
+    /// The trial and its labels.
+    pub trial: Trial,
+    /// Capture time of the trial's `TrialEnd` event, ns.
+    pub end_ns: i64,
+    /// Action windows, in protocol order, as the events bracketed them.
+    pub windows: Vec<ActionWindow>,
+    /// What the events themselves lacked (an action that never ended, …).
+    pub problems: Vec<MissingFeature>,
+    /// Arm states from the trial's first window to its last, by capture time.
+    pub arm: Vec<Sample<ArmState>>,
+    /// Audio chunks overlapping the trial, per microphone, by first frame.
+    /// Every expected microphone has an entry, empty if it sent nothing.
+    pub audio: BTreeMap<String, Vec<Sample<AudioChunk>>>,
+}
+
+impl TrialData {
+    /// The window of `action`, if the events bracketed it.
+    pub fn window(&self, action: Action) -> Option<&ActionWindow> {
+        self.windows.iter().find(|w| w.action == action)
+    }
+}
+
+/// A trial whose events are still arriving, or that waits for its data.
+#[derive(Debug)]
+struct PendingTrial {
+    trial: Trial,
+    /// Action starts seen, waiting for their ends.
+    started: BTreeMap<Action, i64>,
+    windows: Vec<ActionWindow>,
+    problems: Vec<MissingFeature>,
+    end_ns: Option<i64>,
+}
+
+impl PendingTrial {
+    fn new(trial: Trial) -> Self {
+        Self {
+            trial,
+            started: BTreeMap::new(),
+            windows: Vec::new(),
+            problems: Vec::new(),
+            end_ns: None,
+        }
+    }
+
+    /// Marks the trial ended at `t_ns`; actions still open are reported.
+    fn end(&mut self, t_ns: i64) {
+        self.end_ns = Some(t_ns);
+        for action in std::mem::take(&mut self.started).into_keys() {
+            self.problems.push(MissingFeature {
+                feature: format!("window/{}", action_name(action)),
+                reason: format!("{} started but never ended", action_name(action)),
+            });
+        }
+        self.windows.sort_by_key(|w| w.start_ns);
+    }
+
+    /// Where the trial's data starts and ends, ns, from its windows.
+    fn span(&self) -> Option<(i64, i64)> {
+        let start = self.windows.iter().map(|w| w.start_ns).min()?;
+        let end = self.windows.iter().map(|w| w.end_ns).max()?;
+        Some((start, end))
+    }
+
+    /// The capture time every source must have passed before the trial is
+    /// complete: the end of its last feature window.
+    fn data_end_ns(&self) -> i64 {
+        self.windows
+            .iter()
+            .filter(|w| FEATURE_ACTIONS.contains(&w.action))
+            .map(|w| w.end_ns)
+            .max()
+            .or(self.end_ns)
+            .unwrap_or(i64::MIN)
+    }
+}
+
+/// Samples of one source, kept in capture order.
+#[derive(Debug)]
+struct Buffer<T> {
+    samples: VecDeque<Sample<T>>,
+    /// Capture time up to which this source has delivered, ns.
+    covered_ns: i64,
+}
+
+impl<T: Clone> Buffer<T> {
+    fn new() -> Self {
+        Self {
+            samples: VecDeque::new(),
+            covered_ns: i64::MIN,
+        }
+    }
+
+    /// Inserts in capture order; a sample seen before (same `seq` and time,
+    /// as after recovery or a replayed duplicate) is ignored.
+    fn insert(&mut self, sample: Sample<T>, covers_until_ns: i64) {
+        let at = self
+            .samples
+            .partition_point(|s| (s.t_ns, s.seq) < (sample.t_ns, sample.seq));
+        if self
+            .samples
+            .get(at)
+            .is_some_and(|s| s.t_ns == sample.t_ns && s.seq == sample.seq)
+        {
+            return;
+        }
+        self.samples.insert(at, sample);
+        self.covered_ns = self.covered_ns.max(covers_until_ns);
+    }
+
+    /// Samples with capture time in `[from_ns, until_ns]`.
+    fn between(&self, from_ns: i64, until_ns: i64) -> Vec<Sample<T>> {
+        let first = self.samples.partition_point(|s| s.t_ns < from_ns);
+        self.samples
+            .range(first..)
+            .take_while(|s| s.t_ns <= until_ns)
+            .cloned()
+            .collect()
+    }
+
+    fn drop_before(&mut self, t_ns: i64) {
+        while self.samples.front().is_some_and(|s| s.t_ns < t_ns) {
+            self.samples.pop_front();
+        }
+    }
+
+    fn newest_ns(&self) -> Option<i64> {
+        self.samples.back().map(|s| s.t_ns)
+    }
+}
+
+/// Longest audio chunk the collector expects, ns: chunks that start this
+/// long before a window may still overlap it.
+const MAX_CHUNK_NS: i64 = 1_000_000_000;
+
+/// Turns a stream of samples into complete trials. See the module docs.
+#[derive(Debug)]
+pub struct Collector {
+    mics: Vec<String>,
+    /// Trials by id, in the order they were first heard of.
+    pending: Vec<PendingTrial>,
+    arm: Buffer<ArmState>,
+    audio: BTreeMap<String, Buffer<AudioChunk>>,
+    /// Samples before this capture time belong to trials already handed out.
+    done_until_ns: i64,
+}
+
+impl Collector {
+    /// A collector expecting audio from `mics` (agent names) and one arm.
+    pub fn new(mics: Vec<String>) -> Self {
+        let audio = mics.iter().map(|m| (m.clone(), Buffer::new())).collect();
+        Self {
+            mics,
+            pending: Vec::new(),
+            arm: Buffer::new(),
+            audio,
+            done_until_ns: i64::MIN,
+        }
+    }
+
+    /// The microphones whose audio the trials carry.
+    pub fn mics(&self) -> &[String] {
+        &self.mics
+    }
+
+    fn pending_mut(&mut self, trial: &Trial) -> Option<&mut PendingTrial> {
+        if let Some(i) = self.pending.iter().position(|p| p.trial.id == trial.id) {
+            return Some(&mut self.pending[i]);
+        }
+        self.pending.push(PendingTrial::new(trial.clone()));
+        self.pending.last_mut()
+    }
+
+    /// Takes a conductor event. Repeated events (a replay, a recovered
+    /// duplicate) change nothing.
+    pub fn event(&mut self, sample: &Sample<Event>) {
+        if sample.body.kind == EventKind::RunEnd {
+            self.abandon_unended(self.pending.len());
+        }
+        let Some(trial) = &sample.body.trial else {
+            return;
+        };
+        let t_ns = sample.t_ns;
+        let Some(pending) = self.pending_mut(trial) else {
+            return;
+        };
+        match (sample.body.kind, sample.body.action) {
+            (EventKind::ActionStart, Some(action)) => {
+                if !pending.windows.iter().any(|w| w.action == action) {
+                    pending.started.insert(action, t_ns);
+                }
+            }
+            (EventKind::ActionEnd, Some(action)) => match pending.started.remove(&action) {
+                Some(start_ns) => pending.windows.push(ActionWindow {
+                    action,
+                    start_ns,
+                    end_ns: t_ns,
+                }),
+                None if pending.windows.iter().any(|w| w.action == action) => {}
+                None => pending.problems.push(MissingFeature {
+                    feature: format!("window/{}", action_name(action)),
+                    reason: format!(
+                        "{} ended but its start event never arrived",
+                        action_name(action)
+                    ),
+                }),
+            },
+            (EventKind::TrialEnd, _) if pending.end_ns.is_none() => {
+                pending.end(t_ns);
+                let id = trial.id.clone();
+                if let Some(i) = self.pending.iter().position(|p| p.trial.id == id) {
+                    self.abandon_unended(i);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Ends the first `before` pending trials that have not ended: a later
+    /// trial (or the run) ended, so their `TrialEnd` was lost.
+    fn abandon_unended(&mut self, before: usize) {
+        for pending in self.pending[..before].iter_mut() {
+            if pending.end_ns.is_none() {
+                pending.problems.push(MissingFeature {
+                    feature: "window/trial".into(),
+                    reason: "its TrialEnd event never arrived".into(),
+                });
+                let end = pending.span().map_or(i64::MIN, |s| s.1);
+                pending.end(end);
+            }
+        }
+    }
+
+    /// Takes one arm state.
+    pub fn arm(&mut self, sample: Sample<ArmState>) {
+        if sample.t_ns >= self.done_until_ns {
+            let t = sample.t_ns;
+            self.arm.insert(sample, t);
+            self.bound_memory();
+        }
+    }
+
+    /// Takes one audio chunk of microphone `mic`; other microphones'
+    /// chunks are ignored.
+    pub fn audio(&mut self, mic: &str, sample: Sample<AudioChunk>) {
+        let Some(buffer) = self.audio.get_mut(mic) else {
+            return;
+        };
+        if sample.t_ns + MAX_CHUNK_NS < self.done_until_ns {
+            return;
+        }
+        let rate = i64::from(sample.body.sample_rate_hz.max(1));
+        let end = sample.t_ns + sample.body.frames() as i64 * 1_000_000_000 / rate;
+        buffer.insert(sample, end);
+        self.bound_memory();
+    }
+
+    fn bound_memory(&mut self) {
+        let newest = self
+            .audio
+            .values()
+            .filter_map(Buffer::newest_ns)
+            .chain(self.arm.newest_ns())
+            .max()
+            .unwrap_or(i64::MIN);
+        let horizon = newest.saturating_sub(MAX_BUFFER_NS);
+        self.arm.drop_before(horizon);
+        for buffer in self.audio.values_mut() {
+            buffer.drop_before(horizon);
+        }
+    }
+
+    /// Whether every source has delivered past the trial's data.
+    fn complete(&self, pending: &PendingTrial) -> bool {
+        let until = pending.data_end_ns();
+        self.arm.covered_ns >= until && self.audio.values().all(|b| b.covered_ns >= until)
+    }
+
+    /// Ended trials whose data is complete, oldest first.
+    pub fn take_complete(&mut self) -> Vec<TrialData> {
+        let mut out = Vec::new();
+        while let Some(i) = self
+            .pending
+            .iter()
+            .position(|p| p.end_ns.is_some() && self.complete(p))
+        {
+            out.push(self.hand_out(i));
+        }
+        out
+    }
+
+    /// Ids of ended trials still waiting for data, oldest first.
+    pub fn waiting(&self) -> Vec<String> {
+        self.pending
+            .iter()
+            .filter(|p| p.end_ns.is_some())
+            .map(|p| p.trial.id.clone())
+            .collect()
+    }
+
+    /// Hands out an ended trial with whatever data has arrived, for when
+    /// waiting longer is pointless: a deadline passed, the recording ended.
+    pub fn take_now(&mut self, id: &str) -> Option<TrialData> {
+        let i = self
+            .pending
+            .iter()
+            .position(|p| p.end_ns.is_some() && p.trial.id == id)?;
+        Some(self.hand_out(i))
+    }
+
+    fn hand_out(&mut self, i: usize) -> TrialData {
+        let pending = self.pending.remove(i);
+        let end_ns = pending.end_ns.unwrap_or(i64::MIN);
+        let (arm, audio) = match pending.span() {
+            Some((from, until)) => (
+                self.arm.between(from, until),
+                self.audio
+                    .iter()
+                    .map(|(mic, b)| (mic.clone(), b.between(from - MAX_CHUNK_NS, until)))
+                    .collect(),
+            ),
+            None => (
+                Vec::new(),
+                self.mics.iter().map(|m| (m.clone(), Vec::new())).collect(),
+            ),
+        };
+        // Later trials start after this one ends: its samples are done with,
+        // unless an older trial is still waiting for them.
+        let oldest_pending = self
+            .pending
+            .iter()
+            .filter_map(|p| p.span().map(|s| s.0))
+            .min()
+            .unwrap_or(i64::MAX);
+        let done = pending.data_end_ns().min(oldest_pending - MAX_CHUNK_NS);
+        if done > self.done_until_ns {
+            self.done_until_ns = done;
+            self.arm.drop_before(done);
+            for buffer in self.audio.values_mut() {
+                buffer.drop_before(done - MAX_CHUNK_NS);
+            }
+        }
+        TrialData {
+            trial: pending.trial,
+            end_ns,
+            windows: pending.windows,
+            problems: pending.problems,
+            arm,
+            audio,
+        }
+    }
+}
+
+/// An action's name as in keys and feature names: `push`, `capture_before`.
+pub fn action_name(action: Action) -> &'static str {
+    match action {
+        Action::CaptureBefore => "capture_before",
+        Action::Push => "push",
+        Action::Reset => "reset",
+        Action::Grasp => "grasp",
+        Action::Release => "release",
+        Action::CaptureAfter => "capture_after",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pwf_protocol::messages::{Hardness, Juiciness, SampleFormat};
+
+    const MS: i64 = 1_000_000;
+
+    fn trial(id: &str) -> Trial {
+        Trial {
+            id: id.into(),
+            food: "apple".into(),
+            cooked: false,
+            slice_type: 1,
+            trial: 0,
+            hardness: Hardness::Hard,
+            juiciness: Juiciness::Medium,
+            thickness_mm: 10.0,
+            angle_deg: 0.0,
+            in_hand: false,
+        }
+    }
+
+    fn event(t_ns: i64, kind: EventKind, id: &str, action: Option<Action>) -> Sample<Event> {
+        Sample {
+            seq: 0,
+            t_ns,
+            body: Event {
+                kind,
+                trial: Some(trial(id)),
+                action,
+                detail: None,
+            },
+        }
+    }
+
+    /// Events of one trial starting at `t0`: every action 100 ms long.
+    fn trial_events(t0: i64, id: &str) -> Vec<Sample<Event>> {
+        let mut events = vec![event(t0, EventKind::TrialStart, id, None)];
+        for (i, action) in Action::PROTOCOL.into_iter().enumerate() {
+            let start = t0 + i as i64 * 100 * MS;
+            events.push(event(start, EventKind::ActionStart, id, Some(action)));
+            events.push(event(
+                start + 100 * MS,
+                EventKind::ActionEnd,
+                id,
+                Some(action),
+            ));
+        }
+        events.push(event(t0 + 600 * MS, EventKind::TrialEnd, id, None));
+        events
+    }
+
+    fn arm(seq: u64) -> Sample<ArmState> {
+        Sample {
+            seq,
+            t_ns: seq as i64 * MS,
+            body: ArmState {
+                joint_position_rad: [0.0; 7],
+                joint_velocity_rad_s: [0.0; 7],
+                joint_torque_nm: [0.0; 7],
+                ee_position_m: [0.0; 3],
+                ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+                wrench: [0.0; 6],
+                gripper_width_m: 0.0,
+                gripper_force_n: 0.0,
+            },
+        }
+    }
+
+    fn chunk(n: u64) -> Sample<AudioChunk> {
+        Sample {
+            seq: n,
+            t_ns: n as i64 * 10 * MS,
+            body: AudioChunk {
+                sample_rate_hz: 1000,
+                channels: 1,
+                format: SampleFormat::F32le,
+                first_frame: n * 10,
+                data: vec![0; 40],
+            },
+        }
+    }
+
+    #[test]
+    fn a_trial_is_handed_out_once_every_source_has_passed_its_windows() {
+        let mut c = Collector::new(vec!["mic".into()]);
+        for e in trial_events(0, "a") {
+            c.event(&e);
+        }
+        for seq in 0..=500 {
+            c.arm(arm(seq));
+        }
+        assert!(c.take_complete().is_empty(), "no audio yet");
+        assert_eq!(c.waiting(), ["a"]);
+        for n in 0..50 {
+            c.audio("mic", chunk(n));
+        }
+        let done = c.take_complete();
+        assert_eq!(done.len(), 1);
+        let t = &done[0];
+        assert_eq!(t.windows.len(), 6);
+        assert!(t.problems.is_empty());
+        assert_eq!(t.window(Action::Grasp).unwrap().start_ns, 300 * MS);
+        assert_eq!(t.arm.len(), 501, "0..=500 ms, inclusive of the span's end");
+        assert_eq!(t.audio["mic"].len(), 50);
+        assert!(c.waiting().is_empty());
+    }
+
+    #[test]
+    fn duplicates_change_nothing_and_lost_events_are_reported() {
+        let mut c = Collector::new(Vec::new());
+        let events = trial_events(0, "a");
+        for e in events.iter().chain(&events) {
+            // The grasp's end is lost.
+            if !(e.body.kind == EventKind::ActionEnd && e.body.action == Some(Action::Grasp)) {
+                c.event(e);
+            }
+        }
+        for seq in (0..=600).chain(0..=600) {
+            c.arm(arm(seq));
+        }
+        let t = c.take_complete().pop().unwrap();
+        assert_eq!(t.windows.len(), 5);
+        assert_eq!(t.arm.len(), 601);
+        assert_eq!(t.problems.len(), 1);
+        assert_eq!(t.problems[0].reason, "grasp started but never ended");
+    }
+
+    #[test]
+    fn a_trial_whose_end_is_lost_is_ended_by_the_next_one() {
+        let mut c = Collector::new(Vec::new());
+        let first = trial_events(0, "a");
+        for e in &first[..first.len() - 1] {
+            c.event(e);
+        }
+        for e in trial_events(1000 * MS, "b") {
+            c.event(&e);
+        }
+        for seq in 0..=1600 {
+            c.arm(arm(seq));
+        }
+        let done = c.take_complete();
+        let ids: Vec<&str> = done.iter().map(|t| t.trial.id.as_str()).collect();
+        assert_eq!(ids, ["a", "b"]);
+        assert_eq!(
+            done[0].problems[0].reason,
+            "its TrialEnd event never arrived"
+        );
+        assert!(done[1].problems.is_empty());
+    }
+}
