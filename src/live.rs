@@ -122,7 +122,7 @@ pub async fn tap(args: TapArgs) -> Result<()> {
                 let sample = sample.map_err(|e| anyhow!("subscriber closed: {e}"))?;
                 let key = sample.key_expr().as_str().to_owned();
                 let encoding = sample.encoding().to_string();
-                let schema = encoding.split_once(';').map(|(_, s)| s.to_owned()).unwrap_or_default();
+                let schema = codec::schema_of_encoding(&encoding).unwrap_or_default().to_owned();
                 let stream = streams.entry(key.clone()).or_default();
                 match AnySample::decode(&schema, &sample.payload().to_bytes()) {
                     Ok(decoded) => {

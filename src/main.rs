@@ -6,9 +6,11 @@
 //! whole simulated rig, runs the protocol and writes the recording.
 
 mod bench;
+mod features;
 mod info;
 mod live;
 mod mfcc;
+mod npy;
 mod rig;
 
 use anyhow::Result;
@@ -53,6 +55,8 @@ enum Commands {
     Tap(live::TapArgs),
     /// MFCCs of a WAV file, exactly as librosa computes them, into a .npy.
     Mfcc(mfcc::MfccArgs),
+    /// The paper's per-trial features (P, A_play, labels) from recordings.
+    Features(features::FeaturesArgs),
     /// Measure pwf against its baselines (`pwf bench fabric`).
     Bench(bench::BenchArgs),
 }
@@ -73,6 +77,8 @@ enum AgentCommand {
     Mic(pwf_agents::microphone::MicArgs),
     /// The conductor: runs the playing protocol once.
     Conductor(pwf_agents::conductor::ConductorArgs),
+    /// The live analyzer: each trial's features as it ends.
+    Analyzer(pwf_analyzer::agent::AnalyzerArgs),
 }
 
 fn init_logging() {
@@ -94,6 +100,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
             AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,
             AgentCommand::Mic(args) => pwf_agents::microphone::run(args).await,
             AgentCommand::Conductor(args) => pwf_agents::conductor::run(args).await,
+            AgentCommand::Analyzer(args) => pwf_analyzer::agent::run(args).await,
         },
         Commands::Record(args) => {
             let summary = pwf_recorder::record::run(args).await?;
@@ -127,6 +134,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Tap(args) => live::tap(args).await,
         Commands::Bench(args) => bench::run(args).await,
         Commands::Mfcc(args) => mfcc::run(&args),
+        Commands::Features(args) => features::run(&args),
     }
 }
 

@@ -4,8 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
-use npyz::WriterBuilder;
+use anyhow::Result;
 use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
 use pwf_analyzer::wav::{read_wav, ChannelChoice};
 
@@ -59,18 +58,11 @@ pub fn run(args: &MfccArgs) -> Result<()> {
         fmax_hz: args.fmax,
     };
     let coefficients = mfcc(&signal, sample_rate_hz, &params)?;
-    let file = std::fs::File::create(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(&[coefficients.n_mfcc as u64, coefficients.frames as u64])
-        .writer(std::io::BufWriter::new(file))
-        .begin_nd()
-        .with_context(|| format!("writing {}", args.output.display()))?;
-    writer.extend(coefficients.data.iter().map(|&c| c as f32))?;
-    writer
-        .finish()
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    crate::npy::write(
+        &args.output,
+        &[coefficients.n_mfcc as u64, coefficients.frames as u64],
+        coefficients.data.iter().map(|&c| c as f32),
+    )?;
     println!(
         "{}: {} coefficients × {} frames at {sample_rate_hz} Hz → {}",
         args.input.display(),

@@ -52,6 +52,10 @@ pub struct UpArgs {
     /// Side camera resolution, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480")]
     pub side_size: String,
+    /// A PCA model (from `pwf features`) for the analyzer to project
+    /// `A_play` with.
+    #[arg(long, value_name = "FILE")]
+    pub pca: Option<PathBuf>,
 }
 
 /// One spawned agent process.
@@ -107,6 +111,9 @@ pub struct RigReport {
     pub cpu_s: BTreeMap<String, f64>,
     /// The recording's loss counters.
     pub stats: pwf_recorder::stats::Stats,
+    /// Per trial, ms from the `TrialEnd` event to the analyzer's features
+    /// for it, both as this process received them.
+    pub analyzer_latency_ms: Vec<f64>,
 }
 
 fn terminate(process: &Running) {
@@ -140,7 +147,7 @@ async fn status(
     rig: &RigName,
     agent: &str,
 ) -> Result<BTreeMap<String, u64>> {
-    let agent = AgentName::new(agent)?;
+    let agent = AgentName::lookup(agent)?;
     let body = send_command(
         session,
         rig,
@@ -181,6 +188,102 @@ async fn drain(
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+}
+
+/// Waits until the analyzer has published the features of `trials` trials.
+async fn await_features(session: &zenoh::Session, rig: &RigName, trials: usize) -> Result<()> {
+    let key = format!("pwf/{rig}/analyzer/features");
+    let deadline = Instant::now() + DRAIN_TIMEOUT;
+    loop {
+        let published = status(session, rig, "analyzer")
+            .await?
+            .get(&key)
+            .copied()
+            .unwrap_or(0);
+        if published as usize >= trials {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            bail!("the analyzer published features for {published} of {trials} trials");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// Times each trial from its `TrialEnd` event to the analyzer's features,
+/// as this process receives both.
+struct AnalyzerLatency {
+    seen: std::sync::Arc<std::sync::Mutex<TrialTimes>>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+#[derive(Default)]
+struct TrialTimes {
+    ended: BTreeMap<String, Instant>,
+    latency_ms: Vec<f64>,
+}
+
+impl AnalyzerLatency {
+    async fn watch(session: &zenoh::Session, rig: &RigName) -> Result<Self> {
+        use pwf_protocol::codec::decode;
+        use pwf_protocol::messages::{Event, EventKind, TrialFeatures};
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(TrialTimes::default()));
+        let ends = seen.clone();
+        let events = session
+            .declare_subscriber(rig.events_key())
+            .callback(move |sample| {
+                if let Ok(event) = decode::<Event>(&sample.payload().to_bytes()) {
+                    if let (EventKind::TrialEnd, Some(trial)) = (event.body.kind, event.body.trial)
+                    {
+                        let mut times = ends.lock().expect("latency lock");
+                        times.ended.insert(trial.id, Instant::now());
+                    }
+                }
+            })
+            .await
+            .map_err(|e| anyhow!("subscribing to events: {e}"))?;
+        let done = seen.clone();
+        let features = session
+            .declare_subscriber(format!("pwf/{rig}/analyzer/features"))
+            .callback(move |sample| {
+                let now = Instant::now();
+                if let Ok(features) = decode::<TrialFeatures>(&sample.payload().to_bytes()) {
+                    let mut times = done.lock().expect("latency lock");
+                    if let Some(ended) = times.ended.remove(&features.body.trial.id) {
+                        times
+                            .latency_ms
+                            .push(now.duration_since(ended).as_secs_f64() * 1e3);
+                    }
+                }
+            })
+            .await
+            .map_err(|e| anyhow!("subscribing to features: {e}"))?;
+        Ok(Self {
+            seen,
+            _subscribers: vec![events, features],
+        })
+    }
+
+    fn finish(self) -> Vec<f64> {
+        std::mem::take(&mut self.seen.lock().expect("latency lock").latency_ms)
+    }
+}
+
+/// `p50 … p99 … max … ms over N trials`, or nothing without trials.
+pub fn latency_line(latency_ms: &[f64]) -> Option<String> {
+    if latency_ms.is_empty() {
+        return None;
+    }
+    let mut sorted = latency_ms.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+    Some(format!(
+        "TrialEnd → features p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms over {} trials",
+        at(0.5),
+        at(0.99),
+        sorted[sorted.len() - 1],
+        sorted.len()
+    ))
 }
 
 /// Runs `pwf rig up` and prints its summary.
@@ -274,7 +377,19 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         .iter()
         .map(|(name, head)| spawn(name, command(head, true), &logs))
         .collect::<Result<Vec<_>>>()?;
-    let mut conductor_args = command(&["agent", "conductor", "--wait-for", "recorder"], true);
+    let mut analyzer_args = command(&["agent", "analyzer"], false);
+    if let Some(pca) = &args.pca {
+        analyzer_args.extend([
+            "--pca".into(),
+            pca.to_str().context("--pca is not UTF-8")?.into(),
+        ]);
+    }
+    agents.push(spawn("analyzer", analyzer_args, &logs)?);
+    let latency = AnalyzerLatency::watch(&session, &args.rig).await?;
+    let mut conductor_args = command(
+        &["agent", "conductor", "--wait-for", "recorder,analyzer"],
+        true,
+    );
     conductor_args.extend(args.protocol.to_args());
     let mut conductor = spawn("conductor", conductor_args, &logs)?;
     println!(
@@ -309,11 +424,16 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let protocol_s = started.elapsed().as_secs_f64();
     let drained = match outcome {
         Ok(()) => {
-            let names: Vec<&str> = simulated.iter().map(|(name, _)| *name).collect();
-            drain(&session, &args.rig, &names).await
+            let mut names: Vec<&str> = simulated.iter().map(|(name, _)| *name).collect();
+            names.push("analyzer");
+            match await_features(&session, &args.rig, trials.len()).await {
+                Ok(()) => drain(&session, &args.rig, &names).await,
+                Err(e) => Err(e),
+            }
         }
         Err(e) => Err(e),
     };
+    let analyzer_latency_ms = latency.finish();
     let cpu_s: BTreeMap<String, f64> = agents
         .iter()
         .chain(std::iter::once(&recorder))
@@ -373,10 +493,14 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         bail!("the recording is incomplete: {lost} samples missed or malformed, short streams: {short:?}");
     }
     println!("complete: every published sample is in the recording");
+    if let Some(line) = latency_line(&analyzer_latency_ms) {
+        println!("analyzer: {line}");
+    }
     Ok(RigReport {
         protocol_s,
         rig_time_s,
         cpu_s,
         stats,
+        analyzer_latency_ms,
     })
 }

@@ -3,57 +3,15 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Child, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Stdio;
+use std::time::Duration;
 
 use common::*;
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec;
-use pwf_protocol::messages::{ArmState, Command, CommandReply, Message};
+use pwf_protocol::messages::{ArmState, CommandReply, Message};
 use pwf_protocol::Sample;
 use zenoh::bytes::Encoding;
-
-fn zenoh_client(endpoint: &str) -> zenoh::Session {
-    let connect = pwf_agents::connect::ConnectArgs::client_of("lab1".parse().unwrap(), endpoint);
-    zenoh::Wait::wait(zenoh::open(connect.zenoh_config().unwrap())).unwrap()
-}
-
-fn start_recorder(out: &Path, endpoint: &str, name: &str) -> Child {
-    let out = out.to_str().expect("UTF-8 path");
-    spawn_pwf(
-        &["record", "--name", name, "--out", out],
-        endpoint,
-        Stdio::piped(),
-    )
-}
-
-/// Asks an agent's `@cmd` for its Status counts (None while it is not up).
-fn status(
-    session: &zenoh::Session,
-    agent: &str,
-) -> Option<std::collections::BTreeMap<String, u64>> {
-    let replies = zenoh::Wait::wait(
-        session
-            .get(format!("pwf/lab1/{agent}/@cmd"))
-            .payload(codec::encode(&Command::Status))
-            .encoding(encoding_of::<Command>())
-            .timeout(Duration::from_secs(2)),
-    )
-    .ok()?;
-    let reply = replies.recv().ok()?;
-    let body: CommandReply =
-        codec::decode_message(&reply.result().ok()?.payload().to_bytes()).ok()?;
-    Some(body.counts)
-}
-
-fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !done() {
-        assert!(Instant::now() < deadline, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
 
 fn arm_sample(seq: u64) -> Vec<u8> {
     let body = ArmState {

@@ -183,7 +183,7 @@ pub struct ConductorArgs {
 fn names(list: &str) -> Result<Vec<AgentName>> {
     list.split(',')
         .filter(|s| !s.trim().is_empty())
-        .map(|s| Ok(AgentName::new(s.trim())?))
+        .map(|s| Ok(AgentName::lookup(s.trim())?))
         .collect()
 }
 

@@ -96,14 +96,23 @@ impl Manifest {
 }
 
 impl Agent {
-    /// Opens the session, declares liveliness and `@info`.
+    /// Opens the session and declares `@info`; `name` is validated.
     pub async fn start(
         connect: &ConnectArgs,
         name: &str,
         kind: &str,
         backend: &str,
     ) -> Result<Self> {
-        let name = AgentName::new(name)?;
+        Self::start_as(connect, AgentName::new(name)?, kind, backend).await
+    }
+
+    /// [`Agent::start`] under an already-validated (or reserved) name.
+    pub async fn start_as(
+        connect: &ConnectArgs,
+        name: AgentName,
+        kind: &str,
+        backend: &str,
+    ) -> Result<Self> {
         let rig = connect.rig.clone();
         let session = zenoh::open(connect.zenoh_config()?)
             .await

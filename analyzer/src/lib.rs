@@ -8,9 +8,15 @@
 //!
 //! - [`pca`]: PCA as scikit-learn fits it (sign convention included);
 //! - [`wav`]: WAV files into signals, with an explicit channel choice;
+//! - [`sources`]: which streams feed the features;
 //! - [`trial`]: a trial's samples gathered between the conductor's events;
 //! - [`proprio`] and [`play_audio`]: the paper's `P` and `A_play`;
-//! - [`features`]: one trial's features, missing parts marked with reasons.
+//! - [`features`]: one trial's features, missing parts marked with reasons;
+//! - [`agent`]: the live analyzer, publishing them as each trial ends;
+//! - [`offline`]: the same features from recordings.
+//!
+//! Like the recorder, the crate builds on the agent runtime of
+//! `pwf-agents` (sessions, streams, `@cmd`); it uses nothing simulated.
 //!
 //! ```
 //! use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
@@ -20,10 +26,13 @@
 //! assert_eq!(coefficients.frames, 1 + 22_050 / 512);
 //! ```
 
+pub mod agent;
 pub mod dsp;
 pub mod features;
+pub mod offline;
 pub mod pca;
 pub mod play_audio;
 pub mod proprio;
+pub mod sources;
 pub mod trial;
 pub mod wav;

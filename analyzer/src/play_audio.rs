@@ -16,7 +16,7 @@
 use pwf_protocol::messages::{Action, AudioChunk};
 use pwf_protocol::Sample;
 
-use crate::dsp::mfcc::{mfcc, MfccParams};
+use crate::dsp::mfcc::MfccPlan;
 use crate::trial::{action_name, FEATURE_ACTIONS};
 
 /// A window's audio as mono samples, and its sample rate.
@@ -95,8 +95,8 @@ pub fn window_audio(
 
 /// The `2 × n_mfcc` summary of one window: coefficient means, then
 /// standard deviations, over frames.
-pub fn mfcc_summary(audio: &WindowAudio, params: &MfccParams) -> Result<Vec<f64>, String> {
-    let m = mfcc(&audio.samples, audio.sample_rate_hz, params).map_err(|e| e.to_string())?;
+pub fn mfcc_summary(audio: &WindowAudio, plan: &mut MfccPlan) -> Result<Vec<f64>, String> {
+    let m = plan.compute(&audio.samples).map_err(|e| e.to_string())?;
     let mut out = Vec::with_capacity(2 * m.n_mfcc);
     let rows: Vec<&[f64]> = m.data.chunks_exact(m.frames).collect();
     for row in &rows {
@@ -132,6 +132,7 @@ pub fn block_name(mic: &str, action: Action) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dsp::mfcc::{mfcc, MfccParams};
     use pwf_protocol::messages::SampleFormat;
 
     const RATE: u32 = 48_000;
@@ -191,7 +192,8 @@ mod tests {
             samples: tone.clone(),
             sample_rate_hz: RATE,
         };
-        let summary = mfcc_summary(&audio, &MfccParams::default()).unwrap();
+        let mut plan = MfccPlan::new(RATE, &MfccParams::default()).unwrap();
+        let summary = mfcc_summary(&audio, &mut plan).unwrap();
         let m = mfcc(&tone, RATE, &MfccParams::default()).unwrap();
         assert_eq!(summary.len(), 40);
         let c3 = &m.data[3 * m.frames..4 * m.frames];

@@ -14,10 +14,13 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
+use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::{
     Action, ActionWindow, ArmState, AudioChunk, Event, EventKind, MissingFeature, Trial,
 };
 use pwf_protocol::Sample;
+
+use crate::sources::Source;
 
 /// The actions whose windows the features read.
 pub const FEATURE_ACTIONS: [Action; 3] = [Action::Push, Action::Grasp, Action::Release];
@@ -297,6 +300,23 @@ impl Collector {
         for buffer in self.audio.values_mut() {
             buffer.drop_before(horizon);
         }
+    }
+
+    /// Takes a decoded sample from `source`; a sample of another type than
+    /// the source carries is refused with the reason.
+    pub fn feed(&mut self, source: &Source, sample: AnySample) -> Result<(), String> {
+        match (source, sample) {
+            (Source::Events, AnySample::Event(s)) => self.event(&s),
+            (Source::Arm, AnySample::ArmState(s)) => self.arm(s),
+            (Source::Mic(mic), AnySample::AudioChunk(s)) => self.audio(mic, s),
+            (source, other) => {
+                return Err(format!(
+                    "a {} sample where {source:?} data belongs",
+                    other.type_name()
+                ))
+            }
+        }
+        Ok(())
     }
 
     /// Whether every source has delivered past the trial's data.

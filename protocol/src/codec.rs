@@ -47,6 +47,16 @@ fn decode_value<V: DeserializeOwned>(bytes: &[u8], type_name: &'static str) -> R
     })
 }
 
+/// The schema name inside a Zenoh encoding `application/cbor;pwf.<Type>/<major>`.
+pub fn schema_of_encoding(encoding: &str) -> Result<&str, Error> {
+    encoding
+        .strip_prefix(ENCODING)
+        .and_then(|rest| rest.strip_prefix(';'))
+        .ok_or_else(|| Error::InvalidEncoding {
+            encoding: encoding.to_owned(),
+        })
+}
+
 /// Splits a schema name `pwf.<Type>/<major>` into its type and major version.
 pub fn parse_schema_name(schema: &str) -> Result<(&str, u32), Error> {
     let invalid = || Error::InvalidSchemaName {
@@ -129,6 +139,19 @@ impl AnySample {
             SimTick,
             TrialFeatures
         )
+    }
+
+    /// The body's type name, e.g. `ArmState`.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            AnySample::ArmState(_) => ArmState::TYPE_NAME,
+            AnySample::Image(_) => Image::TYPE_NAME,
+            AnySample::AudioChunk(_) => AudioChunk::TYPE_NAME,
+            AnySample::Event(_) => Event::TYPE_NAME,
+            AnySample::AgentInfo(_) => AgentInfo::TYPE_NAME,
+            AnySample::SimTick(_) => SimTick::TYPE_NAME,
+            AnySample::TrialFeatures(_) => TrialFeatures::TYPE_NAME,
+        }
     }
 
     /// The envelope's sequence number.

@@ -14,6 +14,9 @@ pub enum Error {
     /// A schema name that does not follow `pwf.<Type>/<major>`.
     #[error("schema {schema:?} is not a pwf schema name (expected pwf.<Type>/<major>)")]
     InvalidSchemaName { schema: String },
+    /// A Zenoh encoding that is not `application/cbor;pwf.<Type>/<major>`.
+    #[error("encoding {encoding:?} is not application/cbor;pwf.<Type>/<major>")]
+    InvalidEncoding { encoding: String },
     /// A known type at a major version this build cannot read.
     #[error(
         "schema {schema:?}: major version {found} is not supported (this build reads {supported})"

@@ -22,8 +22,11 @@ use crate::Error;
 /// Root chunk of every pwf key.
 pub const ROOT: &str = "pwf";
 
+/// The analyzer's agent name, which is also its key chunk.
+const ANALYZER: &str = "analyzer";
+
 /// Agent names that would collide with rig-level keys.
-const RESERVED_AGENT_NAMES: &[&str] = &["events", "clock", "analyzer"];
+const RESERVED_AGENT_NAMES: &[&str] = &["events", "clock", ANALYZER];
 
 fn validate(what: &'static str, name: &str) -> Result<(), Error> {
     let fail = |why| Error::InvalidName {
@@ -134,6 +137,21 @@ impl AgentName {
         }
         Ok(Self(name.to_owned()))
     }
+
+    /// The analyzer's own name: reserved, so that only the analyzer
+    /// publishes under `pwf/<rig>/analyzer/`.
+    pub fn analyzer() -> Self {
+        Self(ANALYZER.to_owned())
+    }
+
+    /// Validates the name of an agent to wait for, query or command: as
+    /// [`AgentName::new`], but the analyzer's reserved name is accepted.
+    pub fn lookup(name: &str) -> Result<Self, Error> {
+        if name == ANALYZER {
+            return Ok(Self::analyzer());
+        }
+        Self::new(name)
+    }
 }
 
 /// The control queryables an agent can serve.
@@ -206,7 +224,7 @@ impl StreamKey {
         let (agent, stream) = match rest.as_slice() {
             [single @ ("events" | "clock")] => (String::new(), (*single).to_owned()),
             [agent, stream] => {
-                if *agent != "analyzer" {
+                if *agent != ANALYZER {
                     validate("agent", agent).map_err(|_| fail("the agent name is invalid"))?;
                 }
                 validate("stream", stream).map_err(|_| fail("the stream name is invalid"))?;

@@ -77,15 +77,7 @@ fn admit(
     let entry = stats.entry(key.to_owned()).or_default();
     let verdict = (|| {
         StreamKey::parse(key).map_err(|e| e.to_string())?;
-        let schema = encoding
-            .strip_prefix(codec::ENCODING)
-            .and_then(|rest| rest.strip_prefix(';'))
-            .ok_or_else(|| {
-                format!(
-                    "encoding {encoding:?} is not {};pwf.<Type>/<major>",
-                    codec::ENCODING
-                )
-            })?;
+        let schema = codec::schema_of_encoding(encoding).map_err(|e| e.to_string())?;
         let sample = AnySample::decode(schema, payload).map_err(|e| e.to_string())?;
         Ok((schema.to_owned(), sample))
     })();

@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use pwf_protocol::codec::AnySample;
+use pwf_agents::runtime::encoding_of;
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::messages::{Command as PwfCommand, CommandReply};
 use pwf_recorder::read::Recording;
 
 /// The `pwf` binary under test.
@@ -152,7 +154,8 @@ pub fn payloads(recording: &Recording) -> BTreeMap<String, Vec<Vec<u8>>> {
 }
 
 /// The streams every simulated playing run records.
-pub const SIM_TOPICS: [&str; 8] = [
+pub const SIM_TOPICS: [&str; 9] = [
+    "pwf/lab1/analyzer/features",
     "pwf/lab1/arm/state",
     "pwf/lab1/cam-overhead/color",
     "pwf/lab1/cam-overhead/depth",
@@ -190,4 +193,48 @@ pub fn spawn_pwf(args: &[&str], endpoint: &str, stdout: Stdio) -> Child {
         .stdout(stdout)
         .spawn()
         .expect("spawning pwf")
+}
+
+/// A Zenoh client session of rig `lab1` on the router at `endpoint`.
+pub fn zenoh_client(endpoint: &str) -> zenoh::Session {
+    let connect = pwf_agents::connect::ConnectArgs::client_of("lab1".parse().unwrap(), endpoint);
+    zenoh::Wait::wait(zenoh::open(connect.zenoh_config().unwrap())).unwrap()
+}
+
+/// Starts `pwf record` as agent `name`, writing `out`.
+pub fn start_recorder(out: &Path, endpoint: &str, name: &str) -> Child {
+    let out = out.to_str().expect("UTF-8 path");
+    spawn_pwf(
+        &["record", "--name", name, "--out", out],
+        endpoint,
+        Stdio::piped(),
+    )
+}
+
+/// Asks an agent's `@cmd` for its Status counts (None while it is not up).
+pub fn status(
+    session: &zenoh::Session,
+    agent: &str,
+) -> Option<std::collections::BTreeMap<String, u64>> {
+    let replies = zenoh::Wait::wait(
+        session
+            .get(format!("pwf/lab1/{agent}/@cmd"))
+            .payload(codec::encode(&PwfCommand::Status))
+            .encoding(encoding_of::<PwfCommand>())
+            .timeout(Duration::from_secs(2)),
+    )
+    .ok()?;
+    let reply = replies.recv().ok()?;
+    let body: CommandReply =
+        codec::decode_message(&reply.result().ok()?.payload().to_bytes()).ok()?;
+    Some(body.counts)
+}
+
+/// Polls `done` every 100 ms, for at most 60 s.
+pub fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !done() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }

@@ -31,14 +31,37 @@ pub fn mel_to_hz(mel: f64) -> f64 {
     }
 }
 
-/// The filterbank, `n_mels` rows of `n_fft / 2 + 1` weights.
+/// One mel band: its triangle's weights over the FFT bins it covers.
+///
+/// Only the non-zero span is kept; a band touches a few bins, not all
+/// `n_fft / 2 + 1`, which makes the mel step cheap next to the FFT.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// The first FFT bin with a non-zero weight.
+    pub first_bin: usize,
+    /// Weights of bins `first_bin..first_bin + weights.len()`.
+    pub weights: Vec<f64>,
+}
+
+impl Band {
+    /// The band's energy in a power spectrum.
+    pub fn energy(&self, power: &[f64]) -> f64 {
+        self.weights
+            .iter()
+            .zip(&power[self.first_bin..])
+            .map(|(w, p)| w * p)
+            .sum()
+    }
+}
+
+/// The filterbank, `n_mels` bands over `n_fft / 2 + 1` bins.
 pub fn filterbank(
     sample_rate_hz: f64,
     n_fft: usize,
     n_mels: usize,
     fmin_hz: f64,
     fmax_hz: f64,
-) -> Vec<Vec<f64>> {
+) -> Vec<Band> {
     let bins = n_fft / 2 + 1;
     let fft_freqs: Vec<f64> = (0..bins)
         .map(|i| i as f64 * sample_rate_hz / n_fft as f64)
@@ -51,14 +74,20 @@ pub fn filterbank(
         .map(|m| {
             let (lo, centre, hi) = (mel_f[m], mel_f[m + 1], mel_f[m + 2]);
             let area_norm = 2.0 / (hi - lo);
-            fft_freqs
+            let dense: Vec<f64> = fft_freqs
                 .iter()
                 .map(|&f| {
                     let lower = (f - lo) / (centre - lo);
                     let upper = (hi - f) / (hi - centre);
                     lower.min(upper).max(0.0) * area_norm
                 })
-                .collect()
+                .collect();
+            let first_bin = dense.iter().position(|&w| w > 0.0).unwrap_or(0);
+            let last_bin = dense.iter().rposition(|&w| w > 0.0).unwrap_or(0);
+            Band {
+                first_bin,
+                weights: dense[first_bin..=last_bin.max(first_bin)].to_vec(),
+            }
         })
         .collect()
 }

@@ -3,7 +3,8 @@
 //! the whole matrix → orthonormal DCT-II over the mel bands, keeping the
 //! first `n_mfcc` coefficients.
 
-use super::{mel, stft};
+use super::mel;
+use super::stft::Stft;
 
 /// MFCC parameters; the defaults are librosa's.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,78 +58,144 @@ pub struct Mfcc {
     pub data: Vec<f64>,
 }
 
+/// Frames that go through the mel bands together; see [`MfccPlan::compute`].
+const FRAME_BLOCK: usize = 8;
+
 /// Computes the MFCCs of `y` sampled at `sample_rate_hz`.
 pub fn mfcc(y: &[f64], sample_rate_hz: u32, params: &MfccParams) -> Result<Mfcc, MfccError> {
-    let nyquist = f64::from(sample_rate_hz) / 2.0;
-    let fmax = params.fmax_hz.unwrap_or(nyquist);
-    if params.n_fft < 2 || params.hop == 0 || params.n_mels == 0 || params.n_mfcc == 0 {
-        return Err(MfccError::Params(
-            "n_fft ≥ 2, hop, n_mels and n_mfcc > 0 are required".into(),
-        ));
-    }
-    if params.n_mfcc > params.n_mels {
-        return Err(MfccError::Params(format!(
-            "n_mfcc {} exceeds n_mels {}",
-            params.n_mfcc, params.n_mels
-        )));
-    }
-    if !(0.0 <= params.fmin_hz && params.fmin_hz < fmax && fmax <= nyquist) || sample_rate_hz == 0 {
-        return Err(MfccError::Params(format!(
-            "need 0 ≤ fmin < fmax ≤ {nyquist} Hz"
-        )));
-    }
-    if let Some(i) = y.iter().position(|x| !x.is_finite()) {
-        return Err(MfccError::NonFinite(i));
-    }
-    let power = stft::power_spectrogram(y, params.n_fft, params.hop);
-    let bank = mel::filterbank(
-        f64::from(sample_rate_hz),
-        params.n_fft,
-        params.n_mels,
-        params.fmin_hz,
-        fmax,
-    );
-    // Mel power in dB, band-major; librosa floors at 80 dB below the peak
-    // of the whole matrix.
-    let frames = power.len();
-    let mut db = vec![0.0; params.n_mels * frames];
-    for (m, weights) in bank.iter().enumerate() {
-        for (t, spectrum) in power.iter().enumerate() {
-            let energy: f64 = weights.iter().zip(spectrum).map(|(w, p)| w * p).sum();
-            db[m * frames + t] = 10.0 * energy.max(1e-10).log10();
+    MfccPlan::new(sample_rate_hz, params)?.compute(y)
+}
+
+/// Everything MFCC needs that does not depend on the signal — the FFT
+/// plan, window, mel bands and DCT basis — made once, for computing the
+/// MFCCs of many signals at one sample rate (the analyzer's windows).
+pub struct MfccPlan {
+    stft: Stft,
+    bands: Vec<mel::Band>,
+    /// The orthonormal DCT-II basis, band-major: `dct_by_band[m * n_mfcc + k]`
+    /// weighs band `m` in coefficient `k`.
+    dct_by_band: Vec<f64>,
+    n_mfcc: usize,
+    power: Vec<f64>,
+}
+
+impl MfccPlan {
+    /// Plans MFCCs of `params` for audio at `sample_rate_hz`.
+    pub fn new(sample_rate_hz: u32, params: &MfccParams) -> Result<Self, MfccError> {
+        let nyquist = f64::from(sample_rate_hz) / 2.0;
+        let fmax = params.fmax_hz.unwrap_or(nyquist);
+        if params.n_fft < 2 || params.hop == 0 || params.n_mels == 0 || params.n_mfcc == 0 {
+            return Err(MfccError::Params(
+                "n_fft ≥ 2, hop, n_mels and n_mfcc > 0 are required".into(),
+            ));
         }
-    }
-    let peak = db.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    for value in &mut db {
-        *value = value.max(peak - 80.0);
-    }
-    // Orthonormal DCT-II along the mel axis.
-    let n = params.n_mels as f64;
-    let mut data = vec![0.0; params.n_mfcc * frames];
-    for k in 0..params.n_mfcc {
-        let scale = if k == 0 {
-            (1.0 / n).sqrt()
-        } else {
-            (2.0 / n).sqrt()
-        };
-        let basis: Vec<f64> = (0..params.n_mels)
-            .map(|m| {
+        if params.n_mfcc > params.n_mels {
+            return Err(MfccError::Params(format!(
+                "n_mfcc {} exceeds n_mels {}",
+                params.n_mfcc, params.n_mels
+            )));
+        }
+        if !(0.0 <= params.fmin_hz && params.fmin_hz < fmax && fmax <= nyquist)
+            || sample_rate_hz == 0
+        {
+            return Err(MfccError::Params(format!(
+                "need 0 ≤ fmin < fmax ≤ {nyquist} Hz"
+            )));
+        }
+        let stft = Stft::new(params.n_fft, params.hop);
+        let bands = mel::filterbank(
+            f64::from(sample_rate_hz),
+            params.n_fft,
+            params.n_mels,
+            params.fmin_hz,
+            fmax,
+        );
+        let n = params.n_mels as f64;
+        let mut dct_by_band = Vec::with_capacity(params.n_mels * params.n_mfcc);
+        for m in 0..params.n_mels {
+            dct_by_band.extend((0..params.n_mfcc).map(|k| {
+                let scale = if k == 0 {
+                    (1.0 / n).sqrt()
+                } else {
+                    (2.0 / n).sqrt()
+                };
                 scale * (std::f64::consts::PI * k as f64 * (2 * m + 1) as f64 / (2.0 * n)).cos()
-            })
-            .collect();
-        for t in 0..frames {
-            data[k * frames + t] = basis
-                .iter()
-                .enumerate()
-                .map(|(m, b)| b * db[m * frames + t])
-                .sum();
+            }));
         }
+        Ok(Self {
+            power: vec![0.0; stft.bins()],
+            stft,
+            bands,
+            dct_by_band,
+            n_mfcc: params.n_mfcc,
+        })
     }
-    Ok(Mfcc {
-        n_mfcc: params.n_mfcc,
-        frames,
-        data,
-    })
+
+    /// The MFCCs of `y`.
+    pub fn compute(&mut self, y: &[f64]) -> Result<Mfcc, MfccError> {
+        if let Some(i) = y.iter().position(|x| !x.is_finite()) {
+            return Err(MfccError::NonFinite(i));
+        }
+        let n_mels = self.bands.len();
+        let bins = self.stft.bins();
+        let frames = self.stft.frames(y.len());
+        // Mel power in dB, frame-major. Frames go through the mel bands
+        // FRAME_BLOCK at a time, bin-major, so each weight multiplies a row
+        // of independent frames and the sums vectorise instead of waiting
+        // on one another; each sum still adds its bins in order.
+        let mut db = vec![0.0; frames * n_mels];
+        let mut block = vec![0.0; bins * FRAME_BLOCK];
+        for first in (0..frames).step_by(FRAME_BLOCK) {
+            let count = FRAME_BLOCK.min(frames - first);
+            for f in 0..count {
+                self.stft.power(y, first + f, &mut self.power);
+                for (bin, p) in self.power.iter().enumerate() {
+                    block[bin * FRAME_BLOCK + f] = *p;
+                }
+            }
+            for (m, band) in self.bands.iter().enumerate() {
+                let mut energy = [0.0; FRAME_BLOCK];
+                for (j, w) in band.weights.iter().enumerate() {
+                    let at = (band.first_bin + j) * FRAME_BLOCK;
+                    let row: &[f64; FRAME_BLOCK] =
+                        block[at..at + FRAME_BLOCK].try_into().expect("a block row");
+                    for (e, p) in energy.iter_mut().zip(row) {
+                        *e += w * p;
+                    }
+                }
+                for (f, e) in energy[..count].iter().enumerate() {
+                    db[(first + f) * n_mels + m] = 10.0 * e.max(1e-10).log10();
+                }
+            }
+        }
+        // librosa floors at 80 dB below the peak of the whole matrix.
+        let peak = db.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let floor = peak - 80.0;
+        // Orthonormal DCT-II along the mel axis, frame by frame: the
+        // coefficients accumulate side by side over the bands.
+        let mut data = vec![0.0; self.n_mfcc * frames];
+        let mut coefficients = vec![0.0; self.n_mfcc];
+        for (t, frame_db) in db.chunks_exact(n_mels).enumerate() {
+            coefficients.fill(0.0);
+            for (d, basis) in frame_db
+                .iter()
+                .zip(self.dct_by_band.chunks_exact(self.n_mfcc))
+            {
+                let d = d.max(floor);
+                for (c, b) in coefficients.iter_mut().zip(basis) {
+                    *c += b * d;
+                }
+            }
+            for (k, c) in coefficients.iter().enumerate() {
+                data[k * frames + t] = *c;
+            }
+        }
+        Ok(Mfcc {
+            n_mfcc: self.n_mfcc,
+            frames,
+            data,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -25,6 +25,28 @@ pub enum Juiciness {
     Dry,
 }
 
+impl Hardness {
+    /// The label as written in recordings and tables: `hard`, `medium`, `soft`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Hardness::Hard => "hard",
+            Hardness::Medium => "medium",
+            Hardness::Soft => "soft",
+        }
+    }
+}
+
+impl Juiciness {
+    /// The label as written in recordings and tables: `juicy`, `medium`, `dry`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Juiciness::Juicy => "juicy",
+            Juiciness::Medium => "medium",
+            Juiciness::Dry => "dry",
+        }
+    }
+}
+
 /// The actions of one playing trial, in the order the conductor runs them
 /// (which is also their sort order).
 #[derive(

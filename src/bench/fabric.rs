@@ -17,6 +17,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+
+use super::{percentile, BenchArgs};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{Agent, StreamSpec};
 use pwf_protocol::codec;
@@ -25,21 +27,6 @@ use pwf_protocol::Sample;
 use pwf_recorder::sink::{ChunkCompression, McapSink, SinkOptions};
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
-
-/// Options of `pwf bench`.
-#[derive(Debug, clap::Args)]
-pub struct BenchArgs {
-    /// What to measure: `fabric`.
-    pub what: String,
-    /// Scale every message count by this factor (smaller is quicker, noisier).
-    #[arg(long, default_value_t = 1.0)]
-    pub scale: f64,
-    /// Also run the simulated rig in real time (1 kHz arm, overhead RGB-D,
-    /// side camera 30 fps 1280×720, two 48 kHz microphones) for about this
-    /// many seconds, and report losses and CPU; 0 skips it.
-    #[arg(long, default_value_t = 60)]
-    pub rig_seconds: u32,
-}
 
 struct Router {
     child: Child,
@@ -238,10 +225,6 @@ async fn throughput(endpoint: &str, path: Route, size: usize, n: u64) -> Result<
     Ok(rate(n, n * size as u64, elapsed))
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
 /// One-way latency of 64 B messages at 1 kHz: (p50, p99) in µs.
 async fn latency(endpoint: &str, pwf_path: bool, n: usize) -> Result<(f64, f64)> {
     let origin = Instant::now();
@@ -416,11 +399,8 @@ fn human_rate(r: Rate) -> String {
     format!("{:.0} msg/s, {:.1} MB/s", r.msgs_s, r.bytes_s / 1e6)
 }
 
-/// Runs `pwf bench`.
-pub async fn run(args: BenchArgs) -> Result<()> {
-    if args.what != "fabric" {
-        bail!("unknown benchmark {:?}: try `pwf bench fabric`", args.what);
-    }
+/// Runs `pwf bench fabric`.
+pub async fn run(args: &BenchArgs) -> Result<()> {
     let scaled = |n: u64| ((n as f64 * args.scale) as u64).max(10);
     let router = start_zenohd()?;
     println!(

@@ -1,0 +1,74 @@
+//! `pwf bench`: pwf against its baselines, measured in the same run.
+//!
+//! - [`fabric`]: publish paths against raw Zenoh, the recorder against the
+//!   plain `mcap` crate, and the simulated rig at real time (losses, CPU,
+//!   analyzer latency);
+//! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor.
+//!
+//! The machine is shared and noisy: read the ratios, not the absolute times.
+
+mod fabric;
+mod mfcc;
+
+use anyhow::{bail, Result};
+
+/// Options of `pwf bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// What to measure: `fabric` or `mfcc`.
+    pub what: String,
+    /// Scale every message count by this factor (smaller is quicker, noisier).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// Also run the simulated rig in real time (1 kHz arm, overhead RGB-D,
+    /// side camera 30 fps 1280×720, two 48 kHz microphones, the analyzer)
+    /// for about this many seconds, and report losses, CPU and analyzer
+    /// latency; 0 skips it.
+    #[arg(long, default_value_t = 60)]
+    pub rig_seconds: u32,
+    /// The Python with librosa, for `pwf bench mfcc`; by default
+    /// `$PWF_VENV/bin/python`, else `~/.cache/pwf-venv/bin/python` (the
+    /// venv `.ci/run` makes), else `python3`.
+    #[arg(long)]
+    pub python: Option<String>,
+}
+
+impl BenchArgs {
+    /// The Python interpreter to run baselines with.
+    pub fn python(&self) -> String {
+        if let Some(python) = &self.python {
+            return python.clone();
+        }
+        let venv = std::env::var("PWF_VENV")
+            .map(std::path::PathBuf::from)
+            .or_else(|_| {
+                std::env::var("HOME").map(|h| std::path::Path::new(&h).join(".cache/pwf-venv"))
+            });
+        match venv {
+            Ok(venv) if venv.join("bin/python").exists() => {
+                venv.join("bin/python").display().to_string()
+            }
+            _ => "python3".into(),
+        }
+    }
+}
+
+/// Runs `pwf bench`.
+pub async fn run(args: BenchArgs) -> Result<()> {
+    match args.what.as_str() {
+        "fabric" => fabric::run(&args).await,
+        "mfcc" => mfcc::run(&args),
+        other => bail!("unknown benchmark {other:?}: try `pwf bench fabric` or `pwf bench mfcc`"),
+    }
+}
+
+/// The `p` quantile (0–1) of ascending `sorted`, nearest rank.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// The median of `values`.
+pub fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
