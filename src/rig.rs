@@ -276,7 +276,7 @@ pub fn latency_line(latency_ms: &[f64]) -> Option<String> {
     }
     let mut sorted = latency_ms.to_vec();
     sorted.sort_by(f64::total_cmp);
-    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+    let at = |q: f64| crate::bench::percentile(&sorted, q);
     Some(format!(
         "TrialEnd → features p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms over {} trials",
         at(0.5),

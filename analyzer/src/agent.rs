@@ -85,11 +85,12 @@ impl Analyzer {
             self.ended_at.entry(id).or_insert(now);
         }
         let mut ready: Vec<TrialData> = self.collector.take_complete();
+        // Oldest first, so features go out in the order the trials ran.
         let overdue: Vec<String> = self
-            .ended_at
-            .iter()
-            .filter(|(_, at)| now.duration_since(**at) >= self.settle)
-            .map(|(id, _)| id.clone())
+            .collector
+            .waiting()
+            .into_iter()
+            .filter(|id| now.duration_since(self.ended_at[id]) >= self.settle)
             .collect();
         for id in overdue {
             if let Some(data) = self.collector.take_now(&id) {

@@ -85,14 +85,14 @@ impl Extractor {
             }
         };
 
-        let mics: Vec<String> = data.audio.keys().cloned().collect();
+        let mics: Vec<String> = data.audio.iter().map(|(mic, _)| mic.clone()).collect();
         let mut a_play = Some(Vec::new());
-        for mic in &mics {
+        for (mic, chunks) in &data.audio {
             for action in FEATURE_ACTIONS {
                 let block = data
                     .window(action)
                     .ok_or_else(|| format!("the events bracket no {} window", action_name(action)))
-                    .and_then(|w| play_audio::window_audio(&data.audio[mic], w.start_ns, w.end_ns))
+                    .and_then(|w| play_audio::window_audio(chunks, w.start_ns, w.end_ns))
                     .and_then(|audio| self.summary(&audio));
                 match block {
                     Ok(values) => {

@@ -41,9 +41,10 @@ pub struct TrialData {
     pub problems: Vec<MissingFeature>,
     /// Arm states from the trial's first window to its last, by capture time.
     pub arm: Vec<Sample<ArmState>>,
-    /// Audio chunks overlapping the trial, per microphone, by first frame.
-    /// Every expected microphone has an entry, empty if it sent nothing.
-    pub audio: BTreeMap<String, Vec<Sample<AudioChunk>>>,
+    /// Audio chunks overlapping the trial, per microphone in the
+    /// collector's order, by capture time. Every expected microphone has an
+    /// entry, empty if it sent nothing.
+    pub audio: Vec<(String, Vec<Sample<AudioChunk>>)>,
 }
 
 impl TrialData {
@@ -217,10 +218,10 @@ impl Collector {
             return;
         };
         match (sample.body.kind, sample.body.action) {
-            (EventKind::ActionStart, Some(action)) => {
-                if !pending.windows.iter().any(|w| w.action == action) {
-                    pending.started.insert(action, t_ns);
-                }
+            (EventKind::ActionStart, Some(action))
+                if !pending.windows.iter().any(|w| w.action == action) =>
+            {
+                pending.started.insert(action, t_ns);
             }
             (EventKind::ActionEnd, Some(action)) => match pending.started.remove(&action) {
                 Some(start_ns) => pending.windows.push(ActionWindow {
@@ -363,9 +364,12 @@ impl Collector {
         let (arm, audio) = match pending.span() {
             Some((from, until)) => (
                 self.arm.between(from, until),
-                self.audio
+                self.mics
                     .iter()
-                    .map(|(mic, b)| (mic.clone(), b.between(from - MAX_CHUNK_NS, until)))
+                    .map(|mic| {
+                        let chunks = self.audio[mic].between(from - MAX_CHUNK_NS, until);
+                        (mic.clone(), chunks)
+                    })
                     .collect(),
             ),
             None => (
@@ -516,7 +520,8 @@ mod tests {
         assert!(t.problems.is_empty());
         assert_eq!(t.window(Action::Grasp).unwrap().start_ns, 300 * MS);
         assert_eq!(t.arm.len(), 501, "0..=500 ms, inclusive of the span's end");
-        assert_eq!(t.audio["mic"].len(), 50);
+        assert_eq!(t.audio[0].0, "mic");
+        assert_eq!(t.audio[0].1.len(), 50);
         assert!(c.waiting().is_empty());
     }
 

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 
-use super::{percentile, BenchArgs};
+use super::{percentile, simulated_rig, BenchArgs};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{Agent, StreamSpec};
 use pwf_protocol::codec;
@@ -488,38 +488,13 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// The simulated rig at `--speed 1`: zero missed samples, recorder CPU.
+/// The simulated rig at `--speed 1`: zero missed samples, recorder CPU,
+/// analyzer latency.
 async fn real_time_rig(dir: &Path, seconds: u32) -> Result<()> {
-    use clap::Parser;
     // A trial takes about 10 s of rig time.
-    let trials = seconds.div_ceil(10).max(1).to_string();
-    #[derive(Parser)]
-    struct Wrapper {
-        #[command(flatten)]
-        up: crate::rig::UpArgs,
-    }
-    let out = dir.join("rig");
-    let up = Wrapper::try_parse_from([
-        "rig-up",
-        "--sim",
-        "--foods",
-        "apple",
-        "--slices",
-        "1",
-        "--trials",
-        &trials,
-        "--speed",
-        "1",
-        "--side-fps",
-        "30",
-        "--side-size",
-        "1280x720",
-        "--out",
-        out.to_str().context("temp dir is not UTF-8")?,
-    ])?
-    .up;
+    let trials = seconds.div_ceil(10).max(1);
     println!();
-    let report = crate::rig::up_with_report(up).await?;
+    let report = simulated_rig(dir, trials, "1").await?;
     let missed: u64 = report.stats.values().map(|s| s.missed + s.malformed).sum();
     let recorder = report.cpu_s.get("recorder").copied().unwrap_or(f64::NAN) / report.protocol_s;
     println!();
@@ -534,6 +509,9 @@ async fn real_time_rig(dir: &Path, seconds: u32) -> Result<()> {
         "| recorder CPU | {:.0}% of a core | < 50% |",
         100.0 * recorder
     );
+    if let Some(line) = crate::rig::latency_line(&report.analyzer_latency_ms) {
+        println!("| analyzer {line} | | p99 < 50 ms |");
+    }
     for (name, cpu) in report
         .cpu_s
         .iter()

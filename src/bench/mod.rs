@@ -3,19 +3,26 @@
 //! - [`fabric`]: publish paths against raw Zenoh, the recorder against the
 //!   plain `mcap` crate, and the simulated rig at real time (losses, CPU,
 //!   analyzer latency);
-//! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor.
+//! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor;
+//! - [`analyzer`]: the analyzer's latency from a trial's end to its
+//!   features, on the simulated rig at real time and at full speed.
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
+mod analyzer;
 mod fabric;
 mod mfcc;
 
-use anyhow::{bail, Result};
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+
+use crate::rig::RigReport;
 
 /// Options of `pwf bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// What to measure: `fabric` or `mfcc`.
+    /// What to measure: `fabric`, `mfcc` or `analyzer`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -58,7 +65,8 @@ pub async fn run(args: BenchArgs) -> Result<()> {
     match args.what.as_str() {
         "fabric" => fabric::run(&args).await,
         "mfcc" => mfcc::run(&args),
-        other => bail!("unknown benchmark {other:?}: try `pwf bench fabric` or `pwf bench mfcc`"),
+        "analyzer" => analyzer::run(&args).await,
+        other => bail!("unknown benchmark {other:?}: try fabric, mfcc or analyzer"),
     }
 }
 
@@ -71,4 +79,36 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 pub fn median(mut values: Vec<f64>) -> f64 {
     values.sort_by(f64::total_cmp);
     values[values.len() / 2]
+}
+
+/// Runs the simulated rig (apple, slice 1, `trials` trials, side camera
+/// 30 fps 1280×720) at `speed`, recording into `dir`.
+pub async fn simulated_rig(dir: &Path, trials: u32, speed: &str) -> Result<RigReport> {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Wrapper {
+        #[command(flatten)]
+        up: crate::rig::UpArgs,
+    }
+    let out = dir.join(format!("rig-{speed}"));
+    let up = Wrapper::try_parse_from([
+        "rig-up",
+        "--sim",
+        "--foods",
+        "apple",
+        "--slices",
+        "1",
+        "--trials",
+        &trials.to_string(),
+        "--speed",
+        speed,
+        "--side-fps",
+        "30",
+        "--side-size",
+        "1280x720",
+        "--out",
+        out.to_str().context("temp dir is not UTF-8")?,
+    ])?
+    .up;
+    crate::rig::up_with_report(up).await
 }

@@ -110,12 +110,12 @@ pub fn python() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/pwf-venv"));
     let python = venv.join("bin/python");
     let ok = Command::new(&python)
-        .args(["-c", "import zenoh, cbor2, mcap, librosa"])
+        .args(["-c", "import zenoh, cbor2, mcap, librosa, pandas"])
         .status()
         .is_ok_and(|s| s.success());
     assert!(
         ok,
-        "{} lacks eclipse-zenoh, cbor2, mcap or librosa: run .ci/run, which creates the venv",
+        "{} lacks eclipse-zenoh, cbor2, mcap, librosa or pandas: run .ci/run, which creates the venv",
         python.display()
     );
     python
