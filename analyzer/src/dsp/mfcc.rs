@@ -76,7 +76,8 @@ pub struct MfccPlan {
     /// weighs band `m` in coefficient `k`.
     dct_by_band: Vec<f64>,
     n_mfcc: usize,
-    power: Vec<f64>,
+    /// The CPU has AVX2: the kernels run their 256-bit build.
+    wide: bool,
 }
 
 impl MfccPlan {
@@ -123,7 +124,7 @@ impl MfccPlan {
             }));
         }
         Ok(Self {
-            power: vec![0.0; stft.bins()],
+            wide: kernels::wide_available(),
             stft,
             bands,
             dct_by_band,
@@ -148,39 +149,90 @@ impl MfccPlan {
         for first in (0..frames).step_by(FRAME_BLOCK) {
             let count = FRAME_BLOCK.min(frames - first);
             for f in 0..count {
-                self.stft.power(y, first + f, &mut self.power);
-                for (bin, p) in self.power.iter().enumerate() {
-                    block[bin * FRAME_BLOCK + f] = *p;
+                for (bin, c) in self.stft.spectrum(y, first + f).iter().enumerate() {
+                    block[bin * FRAME_BLOCK + f] = c.norm_sqr();
                 }
             }
-            for (m, band) in self.bands.iter().enumerate() {
-                let mut energy = [0.0; FRAME_BLOCK];
-                for (j, w) in band.weights.iter().enumerate() {
-                    let at = (band.first_bin + j) * FRAME_BLOCK;
-                    let row: &[f64; FRAME_BLOCK] =
-                        block[at..at + FRAME_BLOCK].try_into().expect("a block row");
-                    for (e, p) in energy.iter_mut().zip(row) {
-                        *e += w * p;
-                    }
-                }
-                for (f, e) in energy[..count].iter().enumerate() {
-                    db[(first + f) * n_mels + m] = 10.0 * e.max(1e-10).log10();
-                }
-            }
+            let rows = &mut db[first * n_mels..(first + count) * n_mels];
+            kernels::mel_db(self.wide, &self.bands, &block, rows);
         }
         // librosa floors at 80 dB below the peak of the whole matrix.
         let peak = db.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let floor = peak - 80.0;
-        // Orthonormal DCT-II along the mel axis, frame by frame: the
-        // coefficients accumulate side by side over the bands.
         let mut data = vec![0.0; self.n_mfcc * frames];
-        let mut coefficients = vec![0.0; self.n_mfcc];
+        kernels::dct(
+            self.wide,
+            &self.dct_by_band,
+            self.n_mfcc,
+            &db,
+            peak - 80.0,
+            &mut data,
+        );
+        Ok(Mfcc {
+            n_mfcc: self.n_mfcc,
+            frames,
+            data,
+        })
+    }
+}
+
+/// The two hot loops, built for the baseline CPU and again with AVX2, the
+/// one to run chosen at run time. Both builds do the same arithmetic in the
+/// same order, so they give the same values.
+mod kernels {
+    use super::{mel, FRAME_BLOCK};
+
+    /// `10 / ln 10`: dB from a natural logarithm, cheaper than `log10`.
+    const DB_PER_NEPER: f64 = 4.342_944_819_032_518;
+
+    /// Whether this CPU runs the AVX2 builds.
+    pub fn wide_available() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            std::arch::is_x86_feature_detected!("avx2")
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    /// Mel energies in dB of up to FRAME_BLOCK frames, from their power
+    /// spectra stored bin-major in `block` (`block[bin * FRAME_BLOCK + f]`),
+    /// into `rows` (frame-major, one row of bands per frame).
+    ///
+    /// Each weight multiplies a row of independent frames, so the sums
+    /// vectorise instead of waiting on one another; each sum still adds
+    /// its bins in order.
+    #[inline(always)]
+    fn mel_db_body(bands: &[mel::Band], block: &[f64], rows: &mut [f64]) {
+        let n_mels = bands.len();
+        let count = rows.len() / n_mels;
+        for (m, band) in bands.iter().enumerate() {
+            let mut energy = [0.0; FRAME_BLOCK];
+            let first = band.first_bin * FRAME_BLOCK;
+            let span = &block[first..first + band.weights.len() * FRAME_BLOCK];
+            for (w, row) in band.weights.iter().zip(span.chunks_exact(FRAME_BLOCK)) {
+                for (e, p) in energy.iter_mut().zip(row) {
+                    *e += w * p;
+                }
+            }
+            for (f, e) in energy[..count].iter().enumerate() {
+                rows[f * n_mels + m] = DB_PER_NEPER * e.max(1e-10).ln();
+            }
+        }
+    }
+
+    /// The orthonormal DCT-II of every frame of `db` (frame-major), each
+    /// value first floored at `floor`, into `data` (coefficient-major).
+    /// The coefficients of a frame accumulate side by side over the bands.
+    #[inline(always)]
+    fn dct_body(basis_by_band: &[f64], n_mfcc: usize, db: &[f64], floor: f64, data: &mut [f64]) {
+        let n_mels = basis_by_band.len() / n_mfcc;
+        let frames = db.len() / n_mels;
+        let mut coefficients = vec![0.0; n_mfcc];
         for (t, frame_db) in db.chunks_exact(n_mels).enumerate() {
             coefficients.fill(0.0);
-            for (d, basis) in frame_db
-                .iter()
-                .zip(self.dct_by_band.chunks_exact(self.n_mfcc))
-            {
+            for (d, basis) in frame_db.iter().zip(basis_by_band.chunks_exact(n_mfcc)) {
                 let d = d.max(floor);
                 for (c, b) in coefficients.iter_mut().zip(basis) {
                     *c += b * d;
@@ -190,11 +242,47 @@ impl MfccPlan {
                 data[k * frames + t] = *c;
             }
         }
-        Ok(Mfcc {
-            n_mfcc: self.n_mfcc,
-            frames,
-            data,
-        })
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn mel_db_avx2(bands: &[mel::Band], block: &[f64], rows: &mut [f64]) {
+        mel_db_body(bands, block, rows)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn dct_avx2(basis_by_band: &[f64], n_mfcc: usize, db: &[f64], floor: f64, data: &mut [f64]) {
+        dct_body(basis_by_band, n_mfcc, db, floor, data)
+    }
+
+    /// [`mel_db_body`], wide when `wide` (which [`wide_available`] vouches for).
+    pub fn mel_db(wide: bool, bands: &[mel::Band], block: &[f64], rows: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: `wide` comes from `wide_available`: the CPU has AVX2.
+            return unsafe { mel_db_avx2(bands, block, rows) };
+        }
+        let _ = wide;
+        mel_db_body(bands, block, rows)
+    }
+
+    /// [`dct_body`], wide when `wide` (which [`wide_available`] vouches for).
+    pub fn dct(
+        wide: bool,
+        basis_by_band: &[f64],
+        n_mfcc: usize,
+        db: &[f64],
+        floor: f64,
+        data: &mut [f64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if wide {
+            // SAFETY: `wide` comes from `wide_available`: the CPU has AVX2.
+            return unsafe { dct_avx2(basis_by_band, n_mfcc, db, floor, data) };
+        }
+        let _ = wide;
+        dct_body(basis_by_band, n_mfcc, db, floor, data)
     }
 }
 
@@ -214,6 +302,17 @@ mod tests {
             .contains("exceeds n_mels"));
         let err = mfcc(&[0.0, f64::NAN], 22_050, &MfccParams::default()).unwrap_err();
         assert_eq!(err, MfccError::NonFinite(1));
+    }
+
+    #[test]
+    fn the_wide_and_baseline_kernels_give_the_same_values() {
+        let y: Vec<f64> = (0..30_000)
+            .map(|n| (n as f64 * 0.031).sin() * (n as f64 * 0.0007).cos())
+            .collect();
+        let mut plan = MfccPlan::new(44_100, &MfccParams::default()).unwrap();
+        let as_built = plan.compute(&y).unwrap();
+        plan.wide = !plan.wide;
+        assert_eq!(plan.compute(&y).unwrap(), as_built);
     }
 
     #[test]
