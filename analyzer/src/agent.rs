@@ -84,6 +84,9 @@ impl Analyzer {
         for id in self.collector.waiting() {
             self.ended_at.entry(id).or_insert(now);
         }
+        for window in self.collector.take_complete_windows() {
+            self.extractor.work_ahead(&window);
+        }
         let mut ready: Vec<TrialData> = self.collector.take_complete();
         // Oldest first, so features go out in the order the trials ran.
         let overdue: Vec<String> = self

@@ -47,6 +47,20 @@ pub struct TrialData {
     pub audio: Vec<(String, Vec<Sample<AudioChunk>>)>,
 }
 
+/// One ended feature window of a trial that has not ended yet, with its
+/// data: what the analyzer works ahead on.
+#[derive(Debug, Clone)]
+pub struct WindowData {
+    /// The trial's id.
+    pub trial_id: String,
+    /// The window.
+    pub window: ActionWindow,
+    /// Arm states in the window.
+    pub arm: Vec<Sample<ArmState>>,
+    /// Audio chunks overlapping the window, per microphone, as in [`TrialData`].
+    pub audio: Vec<(String, Vec<Sample<AudioChunk>>)>,
+}
+
 impl TrialData {
     /// The window of `action`, if the events bracketed it.
     pub fn window(&self, action: Action) -> Option<&ActionWindow> {
@@ -63,6 +77,8 @@ struct PendingTrial {
     windows: Vec<ActionWindow>,
     problems: Vec<MissingFeature>,
     end_ns: Option<i64>,
+    /// Windows already handed out to work ahead on.
+    ahead: Vec<Action>,
 }
 
 impl PendingTrial {
@@ -73,6 +89,7 @@ impl PendingTrial {
             windows: Vec::new(),
             problems: Vec::new(),
             end_ns: None,
+            ahead: Vec::new(),
         }
     }
 
@@ -324,6 +341,44 @@ impl Collector {
     fn complete(&self, pending: &PendingTrial) -> bool {
         let until = pending.data_end_ns();
         self.arm.covered_ns >= until && self.audio.values().all(|b| b.covered_ns >= until)
+    }
+
+    /// Feature windows of unended trials whose data is complete, each
+    /// once: the analyzer can work on them before their trial ends.
+    pub fn take_complete_windows(&mut self) -> Vec<WindowData> {
+        let covered = self
+            .audio
+            .values()
+            .map(|b| b.covered_ns)
+            .chain([self.arm.covered_ns])
+            .min()
+            .unwrap_or(i64::MIN);
+        let mut out = Vec::new();
+        for pending in self.pending.iter_mut().filter(|p| p.end_ns.is_none()) {
+            for window in &pending.windows {
+                if FEATURE_ACTIONS.contains(&window.action)
+                    && !pending.ahead.contains(&window.action)
+                    && covered >= window.end_ns
+                {
+                    pending.ahead.push(window.action);
+                    out.push(WindowData {
+                        trial_id: pending.trial.id.clone(),
+                        window: window.clone(),
+                        arm: self.arm.between(window.start_ns, window.end_ns),
+                        audio: self
+                            .mics
+                            .iter()
+                            .map(|mic| {
+                                let chunks = self.audio[mic]
+                                    .between(window.start_ns - MAX_CHUNK_NS, window.end_ns);
+                                (mic.clone(), chunks)
+                            })
+                            .collect(),
+                    });
+                }
+            }
+        }
+        out
     }
 
     /// Ended trials whose data is complete, oldest first.
