@@ -108,17 +108,13 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     let sources = args.sources.sources()?;
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
     for file in &args.files {
-        let recording = pwf_recorder::read::read(file)?;
-        let first = recording
-            .messages
-            .iter()
-            .map(|m| m.publish_time_ns)
-            .min()
-            .unwrap_or(0);
-        offline.begin_file(i64::try_from(first).unwrap_or(i64::MAX));
-        for m in &recording.messages {
+        let mut first = true;
+        pwf_recorder::read::for_each_message(file, |m| {
+            if std::mem::take(&mut first) {
+                offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
+            }
             offline.message(&m.topic, &m.schema, &m.data);
-        }
+        })?;
     }
     if let (n @ 1.., Some(first)) = &offline.refused {
         eprintln!("warning: {n} source messages could not be used; the first: {first}");

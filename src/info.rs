@@ -13,8 +13,8 @@ pub struct InfoArgs {
 
 /// Prints channels, counts, rates, duration, gaps and the recorder's counters.
 pub fn run(args: &InfoArgs) -> Result<()> {
-    let recording = pwf_recorder::read::read(&args.file)?;
-    let channels = recording.channels();
+    let recording = pwf_recorder::read::summarize(&args.file)?;
+    let channels = &recording.channels;
     let first = channels
         .values()
         .map(|c| c.first_capture_ns)
@@ -26,7 +26,7 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         .max()
         .unwrap_or(0);
     println!("file:      {}", args.file.display());
-    println!("messages:  {}", recording.messages.len());
+    println!("messages:  {}", recording.messages);
     println!(
         "duration:  {:.3} s (capture time)",
         (last.saturating_sub(first)) as f64 * 1e-9
@@ -37,7 +37,7 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         "{:<34} {:<18} {:>9} {:>11} {:>9} {:>10} {:>6}",
         "topic", "schema", "messages", "MB", "rate Hz", "duration s", "gaps"
     );
-    for (topic, c) in &channels {
+    for (topic, c) in channels {
         println!(
             "{:<34} {:<18} {:>9} {:>11.3} {:>9.2} {:>10.3} {:>6}",
             topic,

@@ -452,16 +452,16 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let published = drained?;
     recorder_stopped.context("stopping the recorder")?;
 
-    let file = pwf_recorder::read::read(&recording)?;
+    let file = pwf_recorder::read::summarize(&recording)?;
     let stats = file.stats();
     println!(
         "protocol done in {protocol_s:.1} s; wrote {} ({} messages, {:.1} MB)",
         recording.display(),
-        file.messages.len(),
+        file.messages,
         std::fs::metadata(&recording)?.len() as f64 / 1e6
     );
     print!("{}", pwf_recorder::stats::table(&stats));
-    let channels = file.channels();
+    let channels = &file.channels;
     let rig_time_s = channels
         .values()
         .map(|c| c.last_capture_ns)

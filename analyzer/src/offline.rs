@@ -39,7 +39,7 @@ impl Offline {
         }
     }
 
-    /// Starts a file whose earliest capture time is `first_capture_ns`.
+    /// Starts a file whose first message was captured at `first_capture_ns`.
     pub fn begin_file(&mut self, first_capture_ns: i64) {
         if first_capture_ns < self.latest_capture_ns {
             self.flush();

@@ -37,71 +37,149 @@ pub struct Recording {
     pub schemas: BTreeMap<String, String>,
 }
 
-/// Reads a complete MCAP file.
-pub fn read(path: &Path) -> Result<Recording, Error> {
-    let bytes = std::fs::read(path).map_err(Error::io(path))?;
-    let mut recording = Recording::default();
+/// A recording's shape without its payloads: what `pwf info` and
+/// `pwf rig up` print, in memory proportional to the channels, not the file.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    /// Messages in the file.
+    pub messages: u64,
+    /// Per-channel summary, by topic.
+    pub channels: BTreeMap<String, ChannelSummary>,
+    /// Metadata records, by name (the last one of each name wins).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+/// The file, mapped rather than read: recordings of a full dataset run to
+/// gigabytes, and the page cache holds them better than the heap.
+fn map(path: &Path) -> Result<memmap2::Mmap, Error> {
+    let file = std::fs::File::open(path).map_err(Error::io(path))?;
+    // SAFETY: the map is read-only and private to this process; a recording
+    // being truncated while read is the one hazard, as with any reader.
+    unsafe { memmap2::Mmap::map(&file) }.map_err(Error::io(path))
+}
+
+/// Calls `each` with every message of a recording, in file order, without
+/// holding the file in memory.
+pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
+    stream(path, |message, _| each(message))
+}
+
+/// Every message with its schema's JSON text, in file order.
+fn stream(path: &Path, mut each: impl FnMut(Message, Option<&[u8]>)) -> Result<(), Error> {
+    let bytes = map(path)?;
     for message in mcap::MessageStream::new(&bytes).map_err(Error::mcap(path))? {
         let message = message.map_err(Error::mcap(path))?;
         let schema = message.channel.schema.as_ref();
-        if let Some(schema) = schema {
-            recording
-                .schemas
-                .entry(schema.name.clone())
-                .or_insert_with(|| String::from_utf8_lossy(&schema.data).into_owned());
-        }
-        recording.messages.push(Message {
-            topic: message.channel.topic.clone(),
-            schema: schema.map(|s| s.name.clone()).unwrap_or_default(),
-            sequence: message.sequence,
-            log_time_ns: message.log_time,
-            publish_time_ns: message.publish_time,
-            data: message.data.into_owned(),
-        });
+        each(
+            Message {
+                topic: message.channel.topic.clone(),
+                schema: schema.map(|s| s.name.clone()).unwrap_or_default(),
+                sequence: message.sequence,
+                log_time_ns: message.log_time,
+                publish_time_ns: message.publish_time,
+                data: message.data.into_owned(),
+            },
+            schema.map(|s| &s.data[..]),
+        );
     }
+    Ok(())
+}
+
+/// The metadata records of a recording, by name.
+pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>, Error> {
+    let bytes = map(path)?;
+    let mut out = BTreeMap::new();
     for record in mcap::read::LinearReader::new(&bytes).map_err(Error::mcap(path))? {
         if let Record::Metadata(m) = record.map_err(Error::mcap(path))? {
-            recording.metadata.insert(m.name, m.metadata);
+            out.insert(m.name, m.metadata);
         }
     }
+    Ok(out)
+}
+
+/// Reads a complete MCAP file into memory.
+pub fn read(path: &Path) -> Result<Recording, Error> {
+    let mut recording = Recording::default();
+    stream(path, |message, schema_json| {
+        if let Some(json) = schema_json {
+            recording
+                .schemas
+                .entry(message.schema.clone())
+                .or_insert_with(|| String::from_utf8_lossy(json).into_owned());
+        }
+        recording.messages.push(message);
+    })?;
+    recording.metadata = metadata(path)?;
     Ok(recording)
+}
+
+/// Summarises a recording, streaming through it.
+pub fn summarize(path: &Path) -> Result<Summary, Error> {
+    let mut summary = Summary::default();
+    for_each_message(path, |m| {
+        summary.messages += 1;
+        add_to_channels(&mut summary.channels, &m);
+    })?;
+    finish_channels(&mut summary.channels);
+    summary.metadata = metadata(path)?;
+    Ok(summary)
+}
+
+fn add_to_channels(channels: &mut BTreeMap<String, ChannelSummary>, m: &Message) {
+    let entry = channels
+        .entry(m.topic.clone())
+        .or_insert_with(|| ChannelSummary {
+            schema: m.schema.clone(),
+            first_capture_ns: m.publish_time_ns,
+            ..Default::default()
+        });
+    entry.count += 1;
+    entry.bytes += m.data.len() as u64;
+    entry.first_capture_ns = entry.first_capture_ns.min(m.publish_time_ns);
+    entry.last_capture_ns = entry.last_capture_ns.max(m.publish_time_ns);
+    entry.sequences.push(m.sequence);
+}
+
+fn finish_channels(channels: &mut BTreeMap<String, ChannelSummary>) {
+    for summary in channels.values_mut() {
+        summary.sequences.sort_unstable();
+    }
+}
+
+/// The recorder's loss counters, from a recording's stats metadata.
+pub fn stats_of(metadata: &BTreeMap<String, BTreeMap<String, String>>) -> Stats {
+    metadata
+        .get(sink::STATS_METADATA)
+        .map(|m| {
+            m.iter()
+                .filter_map(|(k, v)| {
+                    Some((k.clone(), serde_json::from_str::<StreamStats>(v).ok()?))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+impl Summary {
+    /// The recorder's loss counters.
+    pub fn stats(&self) -> Stats {
+        stats_of(&self.metadata)
+    }
 }
 
 impl Recording {
     /// The recorder's loss counters, from the stats metadata.
     pub fn stats(&self) -> Stats {
-        self.metadata
-            .get(sink::STATS_METADATA)
-            .map(|m| {
-                m.iter()
-                    .filter_map(|(k, v)| {
-                        Some((k.clone(), serde_json::from_str::<StreamStats>(v).ok()?))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default()
+        stats_of(&self.metadata)
     }
 
     /// Per-channel summary, by topic.
     pub fn channels(&self) -> BTreeMap<String, ChannelSummary> {
-        let mut out: BTreeMap<String, ChannelSummary> = BTreeMap::new();
+        let mut out = BTreeMap::new();
         for m in &self.messages {
-            let entry = out
-                .entry(m.topic.clone())
-                .or_insert_with(|| ChannelSummary {
-                    schema: m.schema.clone(),
-                    first_capture_ns: m.publish_time_ns,
-                    ..Default::default()
-                });
-            entry.count += 1;
-            entry.bytes += m.data.len() as u64;
-            entry.first_capture_ns = entry.first_capture_ns.min(m.publish_time_ns);
-            entry.last_capture_ns = entry.last_capture_ns.max(m.publish_time_ns);
-            entry.sequences.push(m.sequence);
+            add_to_channels(&mut out, m);
         }
-        for summary in out.values_mut() {
-            summary.sequences.sort_unstable();
-        }
+        finish_channels(&mut out);
         out
     }
 }

@@ -4,8 +4,8 @@
 //! (every process competing for the two cores).
 //!
 //! The baseline is the work alone: the same recording run through
-//! `pwf features`' pipeline (decode every source sample, compute every
-//! trial), per trial. Live latency beyond it is waiting and transport.
+//! `pwf features`' pipeline (read and decode every source sample, compute
+//! every trial), per trial. Live latency beyond it is waiting and transport.
 
 use std::path::Path;
 use std::time::Instant;
@@ -19,7 +19,6 @@ use super::{simulated_rig, BenchArgs};
 
 /// Seconds per trial to compute a recording's features offline.
 fn offline_seconds_per_trial(recording: &Path) -> Result<f64> {
-    let recording = pwf_recorder::read::read(recording)?;
     let sources = SourceArgs {
         arm: "arm".into(),
         mics: "mic-board,mic-hand".into(),
@@ -27,9 +26,9 @@ fn offline_seconds_per_trial(recording: &Path) -> Result<f64> {
     .sources()?;
     let started = Instant::now();
     let mut offline = Offline::new(sources, FeatureConfig::default());
-    for m in &recording.messages {
-        offline.message(&m.topic, &m.schema, &m.data);
-    }
+    pwf_recorder::read::for_each_message(recording, |m| {
+        offline.message(&m.topic, &m.schema, &m.data)
+    })?;
     let trials = offline.finish().len().max(1);
     Ok(started.elapsed().as_secs_f64() / trials as f64)
 }
@@ -50,7 +49,7 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
         println!();
     }
     let _ = std::fs::remove_dir_all(&dir);
-    println!("| simulated rig | TrialEnd → features, live | offline decode + compute per trial | target |");
+    println!("| simulated rig | TrialEnd → features, live | offline read + decode + compute per trial | target |");
     println!("|---|---|---|---|");
     for (label, latency, baseline) in rows {
         let line = crate::rig::latency_line(&latency).unwrap_or_else(|| "no trials".into());
