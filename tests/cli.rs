@@ -87,6 +87,24 @@ fn bad_input_gets_one_clear_error_line() {
         ),
         (
             vec![
+                "features".into(),
+                dir.join("missing.mcap").display().to_string(),
+                "--out".into(),
+                dir.join("features").display().to_string(),
+            ],
+            "missing.mcap: No such file or directory (os error 2)",
+        ),
+        (
+            vec![
+                "agent".into(),
+                "analyzer".into(),
+                "--mics".into(),
+                "Mic!".into(),
+            ],
+            "invalid agent name \"Mic!\"",
+        ),
+        (
+            vec![
                 "tap".into(),
                 "pwf/lab1/**".into(),
                 "--connect".into(),
@@ -116,6 +134,11 @@ fn bad_input_gets_one_clear_error_line() {
         assert!(
             lines[0].starts_with("pwf: ") && lines[0].contains(needle),
             "{args:?}: {stderr}"
+        );
+        let parts: Vec<&str> = lines[0].split(": ").collect();
+        assert!(
+            parts.windows(2).all(|w| w[0] != w[1]),
+            "{args:?}: a cause is printed twice: {stderr}"
         );
     }
 }

@@ -1,16 +1,17 @@
 use std::path::PathBuf;
 
-/// What can go wrong reading or writing recordings.
+/// What can go wrong reading or writing recordings. The cause is the
+/// error's source, so `{:#}` prints it once, after the path.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The file could not be opened, read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
     /// The MCAP library rejected the file or a record.
-    #[error("{path}: not a readable MCAP file: {source}")]
+    #[error("{path}: not a readable MCAP file")]
     Mcap {
         path: PathBuf,
         source: mcap::McapError,
