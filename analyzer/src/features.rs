@@ -67,14 +67,13 @@ impl Extractor {
         arm: &[Sample<ArmState>],
         audio: &[(String, Vec<Sample<AudioChunk>>)],
     ) -> WindowFeatures {
-        let in_window: Vec<Sample<ArmState>> = arm
-            .iter()
-            .filter(|s| window.start_ns <= s.t_ns && s.t_ns < window.end_ns)
-            .cloned()
-            .collect();
+        // `arm` is in capture order: the window is a slice of it.
+        let first = arm.partition_point(|s| s.t_ns < window.start_ns);
+        let end = arm.partition_point(|s| s.t_ns < window.end_ns);
+        let in_window = &arm[first..end.max(first)];
         let proprio = match window.action {
-            Action::Push => proprio::push_depth(&in_window).map(|(z_f, dz)| vec![z_f, dz]),
-            Action::Grasp => proprio::grasp_width(&in_window).map(|w| vec![w]),
+            Action::Push => proprio::push_depth(in_window).map(|(z_f, dz)| vec![z_f, dz]),
+            Action::Grasp => proprio::grasp_width(in_window).map(|w| vec![w]),
             _ => Ok(Vec::new()),
         };
         let audio = audio

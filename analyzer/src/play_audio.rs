@@ -66,6 +66,10 @@ pub fn window_audio(
     let mut filled = vec![false; total];
     for chunk in chunks {
         let body = &chunk.body;
+        let chunk_first = body.first_frame as i64;
+        if chunk_first >= last || chunk_first + body.frames() as i64 <= first {
+            continue;
+        }
         if body.sample_rate_hz != rate {
             return Err(format!(
                 "the sample rate changes from {rate} Hz to {} Hz in the window",

@@ -55,7 +55,7 @@ pub struct WindowData {
     pub trial_id: String,
     /// The window.
     pub window: ActionWindow,
-    /// Arm states in the window.
+    /// Arm states in the window, by capture time.
     pub arm: Vec<Sample<ArmState>>,
     /// Audio chunks overlapping the window, per microphone, as in [`TrialData`].
     pub audio: Vec<(String, Vec<Sample<AudioChunk>>)>,
