@@ -101,15 +101,18 @@ pub fn window_audio(
 /// standard deviations, over frames.
 pub fn mfcc_summary(audio: &WindowAudio, plan: &mut MfccPlan) -> Result<Vec<f64>, String> {
     let m = plan.compute(&audio.samples).map_err(|e| e.to_string())?;
-    let mut out = Vec::with_capacity(2 * m.n_mfcc);
+    let frames = m.frames as f64;
     let rows: Vec<&[f64]> = m.data.chunks_exact(m.frames).collect();
-    for row in &rows {
-        out.push(row.iter().sum::<f64>() / m.frames as f64);
-    }
-    for (row, mean) in rows.iter().zip(out.clone()) {
-        let var = row.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m.frames as f64;
-        out.push(var.sqrt());
-    }
+    let means: Vec<f64> = rows
+        .iter()
+        .map(|row| row.iter().sum::<f64>() / frames)
+        .collect();
+    let spreads = rows
+        .iter()
+        .zip(&means)
+        .map(|(row, mean)| (row.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / frames).sqrt());
+    let mut out = means.clone();
+    out.extend(spreads);
     Ok(out)
 }
 

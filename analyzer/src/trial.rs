@@ -9,7 +9,7 @@
 //! `pwf features` on the recording compute the same features.
 //!
 //! Memory is bounded: samples before the last handed-out trial are dropped,
-//! and so is anything more than [`MAX_BUFFER_NS`] behind the newest sample
+//! and each source keeps at most [`MAX_BUFFER_NS`] behind its newest sample
 //! (a rig without a conductor never ends a trial).
 
 use std::collections::{BTreeMap, VecDeque};
@@ -156,6 +156,9 @@ impl<T: Clone> Buffer<T> {
         }
         self.samples.insert(at, sample);
         self.covered_ns = self.covered_ns.max(covers_until_ns);
+        // Each source keeps at most MAX_BUFFER_NS of its own past.
+        let newest = self.samples.back().map_or(i64::MIN, |s| s.t_ns);
+        self.drop_before(newest.saturating_sub(MAX_BUFFER_NS));
     }
 
     /// Samples with capture time in `[from_ns, until_ns]`.
@@ -172,10 +175,6 @@ impl<T: Clone> Buffer<T> {
         while self.samples.front().is_some_and(|s| s.t_ns < t_ns) {
             self.samples.pop_front();
         }
-    }
-
-    fn newest_ns(&self) -> Option<i64> {
-        self.samples.back().map(|s| s.t_ns)
     }
 }
 
@@ -206,11 +205,6 @@ impl Collector {
             audio,
             done_until_ns: i64::MIN,
         }
-    }
-
-    /// The microphones whose audio the trials carry.
-    pub fn mics(&self) -> &[String] {
-        &self.mics
     }
 
     fn pending_mut(&mut self, trial: &Trial) -> Option<&mut PendingTrial> {
@@ -286,7 +280,6 @@ impl Collector {
         if sample.t_ns >= self.done_until_ns {
             let t = sample.t_ns;
             self.arm.insert(sample, t);
-            self.bound_memory();
         }
     }
 
@@ -302,22 +295,6 @@ impl Collector {
         let rate = i64::from(sample.body.sample_rate_hz.max(1));
         let end = sample.t_ns + sample.body.frames() as i64 * 1_000_000_000 / rate;
         buffer.insert(sample, end);
-        self.bound_memory();
-    }
-
-    fn bound_memory(&mut self) {
-        let newest = self
-            .audio
-            .values()
-            .filter_map(Buffer::newest_ns)
-            .chain(self.arm.newest_ns())
-            .max()
-            .unwrap_or(i64::MIN);
-        let horizon = newest.saturating_sub(MAX_BUFFER_NS);
-        self.arm.drop_before(horizon);
-        for buffer in self.audio.values_mut() {
-            buffer.drop_before(horizon);
-        }
     }
 
     /// Takes a decoded sample from `source`; a sample of another type than
@@ -578,6 +555,23 @@ mod tests {
         assert_eq!(t.audio[0].0, "mic");
         assert_eq!(t.audio[0].1.len(), 50);
         assert!(c.waiting().is_empty());
+    }
+
+    #[test]
+    fn without_trials_a_source_keeps_only_its_recent_past() {
+        let mut c = Collector::new(Vec::new());
+        // 200 s of arm state at 10 Hz, and no events.
+        for seq in 0..2000 {
+            let mut s = arm(seq);
+            s.t_ns = seq as i64 * 100 * MS;
+            c.arm(s);
+        }
+        let kept = &c.arm.samples;
+        assert_eq!(
+            kept.back().unwrap().t_ns - kept.front().unwrap().t_ns,
+            MAX_BUFFER_NS
+        );
+        assert_eq!(kept.len(), 1201);
     }
 
     #[test]

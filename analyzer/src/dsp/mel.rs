@@ -34,24 +34,14 @@ pub fn mel_to_hz(mel: f64) -> f64 {
 /// One mel band: its triangle's weights over the FFT bins it covers.
 ///
 /// Only the non-zero span is kept; a band touches a few bins, not all
-/// `n_fft / 2 + 1`, which makes the mel step cheap next to the FFT.
+/// `n_fft / 2 + 1`, which makes the mel step cheap next to the FFT (see the
+/// mel kernel of [`super::mfcc`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Band {
     /// The first FFT bin with a non-zero weight.
     pub first_bin: usize,
     /// Weights of bins `first_bin..first_bin + weights.len()`.
     pub weights: Vec<f64>,
-}
-
-impl Band {
-    /// The band's energy in a power spectrum.
-    pub fn energy(&self, power: &[f64]) -> f64 {
-        self.weights
-            .iter()
-            .zip(&power[self.first_bin..])
-            .map(|(w, p)| w * p)
-            .sum()
-    }
 }
 
 /// The filterbank, `n_mels` bands over `n_fft / 2 + 1` bins.

@@ -309,10 +309,17 @@ mod tests {
         let y: Vec<f64> = (0..30_000)
             .map(|n| (n as f64 * 0.031).sin() * (n as f64 * 0.0007).cos())
             .collect();
+        // Turning the wide build on where the CPU lacks AVX2 would be
+        // undefined behaviour, so this compares from the wide side.
+        assert!(
+            kernels::wide_available(),
+            "this test compares the AVX2 kernels with the baseline: it needs an AVX2 CPU"
+        );
         let mut plan = MfccPlan::new(44_100, &MfccParams::default()).unwrap();
-        let as_built = plan.compute(&y).unwrap();
-        plan.wide = !plan.wide;
-        assert_eq!(plan.compute(&y).unwrap(), as_built);
+        assert!(plan.wide);
+        let wide = plan.compute(&y).unwrap();
+        plan.wide = false;
+        assert_eq!(plan.compute(&y).unwrap(), wide);
     }
 
     #[test]

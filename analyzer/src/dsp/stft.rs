@@ -1,6 +1,7 @@
-//! Short-time power spectrum as `np.abs(librosa.stft(y))**2` with librosa's
+//! The short-time Fourier transform as `librosa.stft(y)` with librosa's
 //! defaults: periodic Hann window of `n_fft`, centred frames (the signal
-//! padded with `n_fft / 2` zeros on both sides), hop `hop`.
+//! padded with `n_fft / 2` zeros on both sides), hop `hop`. The MFCC
+//! kernels take the power `|X|²` from it frame by frame.
 //!
 //! [`Stft`] is planned once and reused frame after frame: a real-input FFT
 //! (`realfft`, half the work of a complex one) into buffers it owns.
@@ -83,31 +84,18 @@ impl Stft {
             .expect("buffers are sized by the plan");
         &self.spectrum
     }
-
-    /// The power spectrum `|X|²` of frame `index` of `y`, into `out`.
-    pub fn power(&mut self, y: &[f64], index: usize, out: &mut [f64]) {
-        for (p, c) in out.iter_mut().zip(self.spectrum(y, index)) {
-            *p = c.norm_sqr();
-        }
-    }
-}
-
-/// Power spectrogram, `n_fft / 2 + 1` bins per frame, frame-major
-/// (`out[frame][bin]`).
-pub fn power_spectrogram(y: &[f64], n_fft: usize, hop: usize) -> Vec<Vec<f64>> {
-    let mut stft = Stft::new(n_fft, hop);
-    (0..stft.frames(y.len()))
-        .map(|frame| {
-            let mut out = vec![0.0; stft.bins()];
-            stft.power(y, frame, &mut out);
-            out
-        })
-        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn power(stft: &mut Stft, y: &[f64], frame: usize) -> Vec<f64> {
+        stft.spectrum(y, frame)
+            .iter()
+            .map(|c| c.norm_sqr())
+            .collect()
+    }
 
     #[test]
     fn frames_at_the_edges_are_zero_padded_and_a_tone_peaks_at_its_bin() {
@@ -116,15 +104,15 @@ mod tests {
         let y: Vec<f64> = (0..256)
             .map(|n| (std::f64::consts::TAU * 8.0 * n as f64 / n_fft as f64).cos())
             .collect();
-        let power = power_spectrogram(&y, n_fft, 16);
-        assert_eq!(power.len(), frame_count(256, n_fft, 16));
-        let middle = &power[power.len() / 2];
+        let mut stft = Stft::new(n_fft, 16);
+        let frames = stft.frames(y.len());
+        assert_eq!(frames, frame_count(256, n_fft, 16));
+        let middle = power(&mut stft, &y, frames / 2);
         let peak = (0..middle.len()).max_by(|&a, &b| middle[a].total_cmp(&middle[b]));
         assert_eq!(peak, Some(8));
         // The first frame sees only the second half of its window.
-        let mut stft = Stft::new(n_fft, 16);
-        let half: f64 = stft.spectrum(&y, 0).iter().map(|c| c.norm_sqr()).sum();
-        let full: f64 = stft.spectrum(&y, 8).iter().map(|c| c.norm_sqr()).sum();
+        let half: f64 = power(&mut stft, &y, 0).iter().sum();
+        let full: f64 = power(&mut stft, &y, 8).iter().sum();
         assert!(half < 0.75 * full && half > 0.25 * full, "{half} vs {full}");
     }
 
@@ -132,8 +120,7 @@ mod tests {
     fn a_signal_shorter_than_the_window_still_gives_a_frame() {
         let mut stft = Stft::new(2048, 512);
         assert_eq!(stft.frames(10), 1);
-        let mut out = vec![0.0; stft.bins()];
-        stft.power(&[1.0; 10], 0, &mut out);
-        assert!(out[0] > 0.0);
+        assert_eq!(stft.bins(), 1025);
+        assert!(power(&mut stft, &[1.0; 10], 0)[0] > 0.0);
     }
 }
