@@ -59,31 +59,49 @@ pub struct Zenohd {
 }
 
 impl Zenohd {
-    /// Starts zenohd with the loopback config of `deploy/`.
+    /// Starts zenohd with the loopback config of `deploy/` on a free port.
+    ///
+    /// Tests run in parallel and each picks a free port, so another process
+    /// can take the port between the pick and zenohd's bind: zenohd then
+    /// exits, and a connect would reach the other process. A zenohd that is
+    /// not still running once its port answers is retried on a new port.
     pub fn start() -> Self {
-        let port = free_port();
         let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-loopback.json5");
-        let child = Command::new("zenohd")
-            .arg("-c")
-            .arg(&config)
-            .arg(format!("--cfg=listen/endpoints:[\"tcp/127.0.0.1:{port}\"]"))
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("zenohd is not on PATH: .ci/run installs it (cargo install zenohd --version 1.10.2 --locked)");
-        let deadline = Instant::now() + Duration::from_secs(20);
-        while TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(
-                Instant::now() < deadline,
-                "zenohd did not listen on port {port} within 20 s"
-            );
-            std::thread::sleep(Duration::from_millis(50));
+        for _attempt in 0..5 {
+            let port = free_port();
+            let mut child = Command::new("zenohd")
+                .arg("-c")
+                .arg(&config)
+                .arg(format!("--cfg=listen/endpoints:[\"tcp/127.0.0.1:{port}\"]"))
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("zenohd is not on PATH: .ci/run installs it (cargo install zenohd --version 1.10.2 --locked)");
+            let deadline = Instant::now() + Duration::from_secs(20);
+            let exited = loop {
+                if child.try_wait().expect("polling zenohd").is_some() {
+                    break true;
+                }
+                if TcpStream::connect(("127.0.0.1", port)).is_ok() {
+                    // Give a zenohd that lost the bind the moment it takes to exit.
+                    std::thread::sleep(Duration::from_millis(200));
+                    break child.try_wait().expect("polling zenohd").is_some();
+                }
+                assert!(
+                    Instant::now() < deadline,
+                    "zenohd did not listen on port {port} within 20 s"
+                );
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            if !exited {
+                return Self {
+                    child,
+                    endpoint: format!("tcp/127.0.0.1:{port}"),
+                };
+            }
         }
-        Self {
-            child,
-            endpoint: format!("tcp/127.0.0.1:{port}"),
-        }
+        panic!("zenohd exited at start 5 times: is its port range taken, or its config broken?");
     }
 }
 
