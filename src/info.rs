@@ -33,13 +33,20 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     );
     println!("channels:  {}", channels.len());
     println!();
+    let topic_width = channels.keys().map(String::len).max().unwrap_or(0).max(5);
+    let schema_width = channels
+        .values()
+        .map(|c| c.schema.len())
+        .max()
+        .unwrap_or(0)
+        .max(6);
     println!(
-        "{:<34} {:<18} {:>9} {:>11} {:>9} {:>10} {:>6}",
+        "{:<topic_width$} {:<schema_width$} {:>9} {:>11} {:>9} {:>10} {:>6}",
         "topic", "schema", "messages", "MB", "rate Hz", "duration s", "gaps"
     );
     for (topic, c) in channels {
         println!(
-            "{:<34} {:<18} {:>9} {:>11.3} {:>9.2} {:>10.3} {:>6}",
+            "{:<topic_width$} {:<schema_width$} {:>9} {:>11.3} {:>9.2} {:>10.3} {:>6}",
             topic,
             c.schema,
             c.count,

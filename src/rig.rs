@@ -56,6 +56,11 @@ pub struct UpArgs {
     /// `A_play` with.
     #[arg(long, value_name = "FILE")]
     pub pca: Option<PathBuf>,
+    /// Trained models (from `pwf eval`) for the analyzer to embed every
+    /// overhead image with and predict each trial's food, hardness and
+    /// juiciness.
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
 }
 
 /// One spawned agent process.
@@ -378,11 +383,13 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         .map(|(name, head)| spawn(name, command(head, true), &logs))
         .collect::<Result<Vec<_>>>()?;
     let mut analyzer_args = command(&["agent", "analyzer"], false);
-    if let Some(pca) = &args.pca {
-        analyzer_args.extend([
-            "--pca".into(),
-            pca.to_str().context("--pca is not UTF-8")?.into(),
-        ]);
+    for (flag, path) in [("--pca", &args.pca), ("--models", &args.models)] {
+        if let Some(path) = path {
+            let path = path
+                .to_str()
+                .with_context(|| format!("{flag} is not UTF-8"))?;
+            analyzer_args.extend([flag.into(), path.into()]);
+        }
     }
     agents.push(spawn("analyzer", analyzer_args, &logs)?);
     let latency = AnalyzerLatency::watch(&session, &args.rig).await?;

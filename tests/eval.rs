@@ -1,9 +1,14 @@
 //! `pwf eval` on a small simulated set recorded through the fabric: both
-//! tables and both figures come out, and triplet training buys something.
+//! tables and both figures come out, and triplet training buys something;
+//! then the live analyzer runs the models it wrote on a new run.
 
 mod common;
 
+use std::path::Path;
+
 use common::*;
+use pwf_embed::live::LiveModels;
+use pwf_protocol::codec::AnySample;
 use serde_json::Value;
 
 /// A row's score on a task in `results.json`.
@@ -118,4 +123,132 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
     let message = String::from_utf8_lossy(&missing.stderr);
     assert_eq!(message.trim().lines().count(), 1, "{message}");
     assert!(message.contains("nothing.mcap"), "{message}");
+
+    live_analyzer_embeds_every_overhead_image_and_predicts_every_trial(
+        &out.join("models"),
+        &dir.join("live"),
+    );
+}
+
+/// The heads `pwf eval` writes, by key.
+const HEAD_KEYS: [&str; 5] = ["a_play", "p", "a_play_p", "f", "s"];
+
+/// A second run with `--models`: every overhead image's embeddings are
+/// recorded under each head's key and equal what the models compute from
+/// the recorded image; every trial gets its predictions.
+fn live_analyzer_embeds_every_overhead_image_and_predicts_every_trial(models: &Path, out: &Path) {
+    let card: Value =
+        serde_json::from_str(&std::fs::read_to_string(models.join("models.json")).unwrap())
+            .unwrap();
+    let tasks: Vec<&str> = card["predictors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["task"].as_str().unwrap())
+        .collect();
+    assert_eq!(tasks, ["food", "hardness", "juiciness"]);
+
+    let mut rig = pwf();
+    rig.args(["rig", "up", "--sim", "--out"]).arg(out).args([
+        "--foods",
+        "apple,carrot",
+        "--slices",
+        "1",
+        "--trials",
+        "2",
+        "--speed",
+        "max",
+        "--models",
+    ]);
+    run_ok(rig.arg(models));
+    let recording = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a recording");
+    let topics = decoded(&read(&recording));
+    let frames = &topics["pwf/lab1/cam-overhead/color"];
+    assert!(frames.len() >= 4, "{} overhead frames", frames.len());
+
+    let loaded = LiveModels::load(models).unwrap();
+    let offline: Vec<Vec<Vec<f32>>> = frames
+        .iter()
+        .map(|frame| {
+            let AnySample::Image(frame) = frame else {
+                panic!("not an image")
+            };
+            loaded.embed(&pwf_analyzer::embedding::decode_color(&frame.body).unwrap())
+        })
+        .collect();
+    for (head, key) in HEAD_KEYS.iter().enumerate() {
+        let topic = format!("pwf/lab1/analyzer/embedding/{key}");
+        let embeddings = topics.get(&topic).unwrap_or_else(|| panic!("no {topic}"));
+        assert_eq!(embeddings.len(), frames.len(), "{topic}");
+        for (embedding, (frame, expected)) in embeddings.iter().zip(frames.iter().zip(&offline)) {
+            let AnySample::Embedding(embedding) = embedding else {
+                panic!("{topic}: not an embedding")
+            };
+            assert_eq!(embedding.body.image_seq, frame.seq());
+            assert_eq!(
+                embedding.t_ns,
+                frame.t_ns(),
+                "an embedding carries its image's time"
+            );
+            assert_eq!(embedding.body.values.len(), 64);
+            assert!(embedding.body.inference_ms > 0.0);
+            let worst = embedding
+                .body
+                .values
+                .iter()
+                .zip(&expected[head])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-4, "{topic}: live and offline differ by {worst}");
+        }
+    }
+
+    let predictions = &topics["pwf/lab1/analyzer/predictions"];
+    let mut trials: Vec<String> = predictions
+        .iter()
+        .map(|p| {
+            let AnySample::TrialPredictions(p) = p else {
+                panic!("not predictions")
+            };
+            let frame = frames
+                .iter()
+                .position(|f| f.seq() == p.body.image_seq)
+                .unwrap();
+            let answers = loaded.predict(&offline[frame]);
+            let classes: Vec<&str> = p
+                .body
+                .predictions
+                .iter()
+                .map(|q| q.class.as_str())
+                .collect();
+            let expected: Vec<&str> = answers.iter().map(|a| a.class.as_str()).collect();
+            assert_eq!(classes, expected, "{}", p.body.trial.id);
+            p.body.trial.id.clone()
+        })
+        .collect();
+    trials.sort();
+    assert_eq!(
+        trials,
+        [
+            "apple/s01/t0",
+            "apple/s01/t1",
+            "carrot/s01/t0",
+            "carrot/s01/t1"
+        ]
+    );
+
+    // A models directory that is not one: one clear line, before connecting.
+    let bad = pwf()
+        .args(["agent", "analyzer", "--models"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let message = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(message.trim().lines().count(), 1, "{message}");
+    assert!(message.contains("models.json"), "{message}");
 }

@@ -8,6 +8,14 @@
 //! has ended and its data is in. A trial whose data is still incomplete
 //! `--settle-ms` after its end is published anyway, the missing parts
 //! marked. Malformed samples are counted and logged, never fatal.
+//!
+//! Given trained models (`--models DIR`, written by `pwf eval`), it also
+//! embeds every image of the overhead camera on a worker thread
+//! ([`crate::embedding`]) and publishes each embedding on
+//! `pwf/<rig>/analyzer/embedding/<modality>` as soon as it is computed, and
+//! each trial's food, hardness and juiciness predictions on
+//! `pwf/<rig>/analyzer/predictions` once its image is paired with it
+//! ([`crate::captures`]).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -16,12 +24,17 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{self, query_body, Agent, Stream, StreamSpec};
+use pwf_embed::live::LiveModels;
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{AgentName, ControlKey};
-use pwf_protocol::messages::{Command, CommandReply, TrialFeatures};
+use pwf_protocol::messages::{
+    Command, CommandReply, Embedding, Prediction, Trial, TrialFeatures, TrialPredictions,
+};
 use tokio::sync::mpsc;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
+use crate::captures::{Paired, Pairing};
+use crate::embedding::{Embedded, EncodedImage, Worker};
 use crate::features::{Extractor, FeatureConfig};
 use crate::pca::Pca;
 use crate::sources::{Source, SourceArgs};
@@ -39,6 +52,13 @@ pub struct AnalyzerArgs {
     /// it with the missing parts marked, ms.
     #[arg(long, default_value_t = 2000)]
     pub settle_ms: u64,
+    /// Trained models (a directory `pwf eval` wrote): embed every overhead
+    /// image and predict each trial's food, hardness and juiciness.
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
+    /// The overhead camera agent whose images are embedded.
+    #[arg(long, default_value = "cam-overhead")]
+    pub camera: String,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -51,9 +71,83 @@ struct Received {
     payload: Vec<u8>,
 }
 
+/// The live embeddings' outputs and the images waiting for their trials.
+struct LiveOutputs {
+    camera: String,
+    trunk: String,
+    input_size: u32,
+    /// Each head's metric and stream, in the card's order.
+    heads: Vec<(String, Stream<Embedding>)>,
+    predictions: Stream<TrialPredictions>,
+    pairing: Pairing<Embedded>,
+    /// Trials paired with their image, to publish.
+    paired: Vec<(Trial, Embedded)>,
+    embedded: u64,
+}
+
+impl LiveOutputs {
+    fn take_paired(&mut self, paired: Paired<Embedded>) {
+        for id in paired.unmatched {
+            tracing::warn!(
+                "trial {id}: no {} image within capture_before; no predictions",
+                self.camera
+            );
+        }
+        self.paired.extend(paired.pairs);
+    }
+
+    /// Publishes an image's embeddings, and pairs it with its trial.
+    async fn embedded(&mut self, embedded: Embedded) -> Result<()> {
+        for ((metric, stream), values) in self.heads.iter().zip(&embedded.embeddings) {
+            let body = Embedding {
+                metric: metric.clone(),
+                camera: self.camera.clone(),
+                image_seq: embedded.seq,
+                trunk: self.trunk.clone(),
+                input_size: self.input_size,
+                values: values.clone(),
+                inference_ms: embedded.inference_ms,
+            };
+            stream.publish(embedded.t_ns, &body).await?;
+        }
+        self.embedded += 1;
+        tracing::debug!(
+            "image {}: embedded in {:.1} ms",
+            embedded.seq,
+            embedded.inference_ms
+        );
+        let paired = self.pairing.image(embedded.t_ns, embedded);
+        self.take_paired(paired);
+        self.publish_paired().await
+    }
+
+    async fn publish_paired(&mut self) -> Result<()> {
+        for (trial, embedded) in std::mem::take(&mut self.paired) {
+            let predictions = embedded
+                .predictions
+                .iter()
+                .map(|p| Prediction {
+                    task: p.task.clone(),
+                    metric: p.metric.clone(),
+                    class: p.class.clone(),
+                    probability: p.probability,
+                })
+                .collect();
+            let body = TrialPredictions {
+                trial,
+                image_seq: embedded.seq,
+                predictions,
+            };
+            self.predictions.publish(embedded.t_ns, &body).await?;
+        }
+        Ok(())
+    }
+}
+
 /// The analyzer's state between samples.
 struct Analyzer {
     collector: Collector,
+    live: Option<LiveOutputs>,
     extractor: Extractor,
     features: Stream<TrialFeatures>,
     /// When each waiting trial was first seen ended, for `--settle-ms`.
@@ -67,7 +161,13 @@ impl Analyzer {
         let fed = codec::schema_of_encoding(&received.encoding)
             .and_then(|schema| AnySample::decode(schema, &received.payload))
             .map_err(|e| e.to_string())
-            .and_then(|sample| self.collector.feed(&received.source, sample));
+            .and_then(|sample| {
+                if let (AnySample::Event(event), Some(live)) = (&sample, &mut self.live) {
+                    let paired = live.pairing.event(event.t_ns, &event.body);
+                    live.take_paired(paired);
+                }
+                self.collector.feed(&received.source, sample)
+            });
         if let Err(e) = fed {
             self.malformed += 1;
             tracing::warn!(
@@ -120,6 +220,26 @@ impl Analyzer {
             }
             self.features.publish(data.end_ns, &features).await?;
         }
+        if let Some(live) = &mut self.live {
+            live.publish_paired().await?;
+        }
+        Ok(())
+    }
+
+    /// Takes what the embedding worker made of an image.
+    async fn embedded(&mut self, result: Result<Embedded, String>) -> Result<()> {
+        let live = self.live.as_mut().expect("a worker runs only with models");
+        match result {
+            Ok(embedded) => live.embedded(embedded).await?,
+            Err(e) => {
+                self.malformed += 1;
+                tracing::warn!(
+                    "ignoring an image of {} ({} malformed so far): {e}",
+                    live.camera,
+                    self.malformed
+                );
+            }
+        }
         Ok(())
     }
 }
@@ -129,6 +249,13 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let sources = args.sources.sources()?;
     let pca = match &args.pca {
         Some(path) => Some(Pca::load(path)?),
+        None => None,
+    };
+    let models = match &args.models {
+        Some(dir) => Some(
+            LiveModels::load(dir)
+                .with_context(|| format!("loading models from {}", dir.display()))?,
+        ),
         None => None,
     };
     let agent = Agent::start_as(&args.connect, AgentName::analyzer(), "analyzer", "pwf").await?;
@@ -152,8 +279,71 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
         )
         .await?;
 
+    let (embedded_tx, mut embedded_rx) = mpsc::unbounded_channel();
+    let mut live = None;
+    let mut worker = None;
+    if let (Some(models), Some(dir)) = (models, &args.models) {
+        let card = models.card().clone();
+        agent.calibrate("models", dir.display());
+        agent.calibrate("trunk", format!("{} at {} px", card.trunk, card.input_size));
+        let mut heads = Vec::new();
+        for head in &card.heads {
+            let spec = StreamSpec {
+                rate_hz: 0.0,
+                units: "embedding (unitless)",
+                lossless: true,
+            };
+            let stream = agent
+                .stream::<Embedding>(&format!("embedding/{}", head.key), spec)
+                .await?;
+            heads.push((head.metric.clone(), stream));
+        }
+        let predictions = agent
+            .stream::<TrialPredictions>(
+                "predictions",
+                StreamSpec {
+                    rate_hz: 0.0,
+                    units: "class and softmax probability",
+                    lossless: true,
+                },
+            )
+            .await?;
+        live = Some(LiveOutputs {
+            camera: args.camera.clone(),
+            trunk: card.trunk.to_string(),
+            input_size: card.input_size,
+            heads,
+            predictions,
+            pairing: Pairing::default(),
+            paired: Vec::new(),
+            embedded: 0,
+        });
+        worker = Some(Worker::spawn(models, embedded_tx));
+    } else {
+        drop(embedded_tx);
+    }
+
     let (tx, mut rx) = mpsc::unbounded_channel::<Received>();
     let mut subscribers = Vec::new();
+    if let Some(worker) = &worker {
+        let key = format!("pwf/{}/{}/color", agent.rig(), args.camera);
+        let inbox = worker.inbox();
+        let subscriber = agent
+            .session()
+            .declare_subscriber(&key)
+            .history(HistoryConfig::default().detect_late_publishers())
+            .recovery(RecoveryConfig::default().heartbeat())
+            .subscriber_detection()
+            .callback(move |sample| {
+                let _ = inbox.send(EncodedImage {
+                    encoding: sample.encoding().to_string(),
+                    payload: sample.payload().to_bytes().into_owned(),
+                });
+            })
+            .await
+            .map_err(|e| anyhow!("subscribing to {key}: {e}"))?;
+        subscribers.push(subscriber);
+    }
     for (key, source) in sources.keys(agent.rig()) {
         let tx = tx.clone();
         let subscriber = agent
@@ -180,6 +370,7 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
 
     let mut analyzer = Analyzer {
         collector: Collector::new(sources.mics.clone()),
+        live,
         extractor: Extractor::new(FeatureConfig {
             pca,
             ..FeatureConfig::default()
@@ -206,13 +397,18 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
                 analyzer.publish_ready().await?;
             }
             _ = deadline_check.tick() => analyzer.publish_ready().await?,
+            Some(result) = embedded_rx.recv() => analyzer.embedded(result).await?,
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
                 let reply = match query_body::<Command>(&query) {
                     Ok(Command::Status) => {
                         let mut status = agent.status();
+                        let embedded = analyzer
+                            .live
+                            .as_ref()
+                            .map_or(String::new(), |live| format!(", {} images embedded", live.embedded));
                         status.detail = Some(format!(
-                            "{} trials waiting for data, {} malformed samples",
+                            "{} trials waiting for data, {} malformed samples{embedded}",
                             analyzer.ended_at.len(),
                             analyzer.malformed
                         ));
@@ -226,5 +422,8 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
         }
     }
     drop(subscribers);
+    if let Some(worker) = worker {
+        worker.finish();
+    }
     agent.close().await.context("closing the analyzer")
 }

@@ -12,7 +12,11 @@
 //! - [`trial`]: a trial's samples gathered between the conductor's events;
 //! - [`proprio`] and [`play_audio`]: the paper's `P` and `A_play`;
 //! - [`features`]: one trial's features, missing parts marked with reasons;
-//! - [`agent`]: the live analyzer, publishing them as each trial ends;
+//! - [`embedding`]: overhead images through the trained models;
+//! - [`captures`]: which overhead image belongs to which trial;
+//! - [`agent`]: the live analyzer, publishing them as each trial ends (and,
+//!   given trained models, every overhead image's embeddings and each
+//!   trial's predictions);
 //! - [`offline`]: the same features from recordings.
 //!
 //! Like the recorder, the crate builds on the agent runtime of
@@ -27,7 +31,9 @@
 //! ```
 
 pub mod agent;
+pub mod captures;
 pub mod dsp;
+pub mod embedding;
 pub mod features;
 pub mod offline;
 pub mod pca;

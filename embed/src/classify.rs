@@ -8,6 +8,7 @@
 use burn::nn::loss::{CrossEntropyLossConfig, MseLoss, Reduction};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
+use burn::tensor::activation::softmax;
 use serde::{Deserialize, Serialize};
 
 use crate::mlp::{Mlp, MlpShape};
@@ -36,8 +37,10 @@ impl Default for FitConfig {
     }
 }
 
-/// Column means and deviations of the training rows.
-struct Standardizer {
+/// Column means and deviations of the training rows, kept with a fitted
+/// classifier so that new rows are scaled as its training rows were.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Standardizer {
     mean: Vec<f64>,
     scale: Vec<f64>,
 }
@@ -109,6 +112,63 @@ fn training_device() -> Device {
     Device::flex().autodiff()
 }
 
+/// A fitted classifier: what the live analyzer keeps to predict with.
+#[derive(Debug)]
+pub struct Classifier {
+    /// How inputs are scaled before the perceptron.
+    pub standardizer: Standardizer,
+    /// The perceptron, on the inference device.
+    pub model: Mlp,
+}
+
+impl Classifier {
+    /// Fits a classifier of `classes` classes on (`train`, `labels`).
+    pub fn fit(train: &[Vec<f32>], labels: &[usize], classes: usize, config: &FitConfig) -> Self {
+        let device = training_device();
+        let standardizer = Standardizer::fit(train);
+        let targets: Vec<i64> = labels.iter().map(|&l| l as i64).collect();
+        let targets =
+            Tensor::<1, Int>::from_data(TensorData::new(targets, [labels.len()]), &device);
+        let cross_entropy = CrossEntropyLossConfig::new().init(&device);
+        let model = fit(
+            standardizer.tensor(train, &device),
+            classes,
+            config,
+            |logits| cross_entropy.forward(logits, targets.clone()),
+        );
+        Self {
+            standardizer,
+            model: model.to_device(&Device::flex()),
+        }
+    }
+
+    /// Each row's class probabilities (softmax of the logits).
+    pub fn probabilities(&self, rows: &[Vec<f32>]) -> Vec<Vec<f32>> {
+        let logits = self
+            .model
+            .forward(self.standardizer.tensor(rows, &Device::flex()));
+        let [_, classes] = logits.dims();
+        let values: Vec<f32> = softmax(logits, 1)
+            .into_data()
+            .try_into_vec()
+            .expect("float probabilities");
+        values.chunks(classes.max(1)).map(<[f32]>::to_vec).collect()
+    }
+
+    /// Each row's most probable class.
+    pub fn predict(&self, rows: &[Vec<f32>]) -> Vec<usize> {
+        self.model
+            .forward(self.standardizer.tensor(rows, &Device::flex()))
+            .argmax(1)
+            .into_data()
+            .try_into_vec_as::<i64>()
+            .expect("integer classes")
+            .into_iter()
+            .map(|c| c as usize)
+            .collect()
+    }
+}
+
 /// Fits a classifier of `classes` classes on (`train`, `labels`) and
 /// predicts the class of every row of `test`.
 pub fn classify(
@@ -118,27 +178,7 @@ pub fn classify(
     test: &[Vec<f32>],
     config: &FitConfig,
 ) -> Vec<usize> {
-    let device = training_device();
-    let standardizer = Standardizer::fit(train);
-    let targets: Vec<i64> = labels.iter().map(|&l| l as i64).collect();
-    let targets = Tensor::<1, Int>::from_data(TensorData::new(targets, [labels.len()]), &device);
-    let cross_entropy = CrossEntropyLossConfig::new().init(&device);
-    let model = fit(
-        standardizer.tensor(train, &device),
-        classes,
-        config,
-        |logits| cross_entropy.forward(logits, targets.clone()),
-    );
-    let inference = Device::flex();
-    let logits = model.forward(standardizer.tensor(test, &inference));
-    logits
-        .argmax(1)
-        .into_data()
-        .try_into_vec_as::<i64>()
-        .expect("integer classes")
-        .into_iter()
-        .map(|c| c as usize)
-        .collect()
+    Classifier::fit(train, labels, classes, config).predict(test)
 }
 
 /// Fits a regressor on (`train`, `values`) and predicts a value for every
@@ -220,5 +260,12 @@ mod tests {
         assert!(rmse < 0.5, "rmse {rmse}");
         // Seeded: the same fit twice gives the same predictions.
         assert_eq!(predicted, classify(&train, &labels, 3, &test, &config));
+        // The probabilities are a distribution whose mode is the prediction.
+        let classifier = Classifier::fit(&train, &labels, 3, &config);
+        for (p, &class) in classifier.probabilities(&test).iter().zip(&predicted) {
+            assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{p:?}");
+            let mode = (0..3).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap();
+            assert_eq!(mode, class, "{p:?}");
+        }
     }
 }

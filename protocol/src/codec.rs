@@ -9,7 +9,8 @@
 use serde::{de::DeserializeOwned, Serialize};
 
 use crate::messages::{
-    AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick, TrialFeatures,
+    AgentInfo, ArmState, AudioChunk, Embedding, Event, Image, Message, SimTick, TrialFeatures,
+    TrialPredictions,
 };
 use crate::{Error, Sample};
 
@@ -112,6 +113,10 @@ pub enum AnySample {
     SimTick(Sample<SimTick>),
     /// One trial's features, from the analyzer.
     TrialFeatures(Sample<TrialFeatures>),
+    /// One image's embedding, from the analyzer.
+    Embedding(Sample<Embedding>),
+    /// One trial's predictions, from the analyzer.
+    TrialPredictions(Sample<TrialPredictions>),
 }
 
 impl AnySample {
@@ -137,7 +142,9 @@ impl AnySample {
             Event,
             AgentInfo,
             SimTick,
-            TrialFeatures
+            TrialFeatures,
+            Embedding,
+            TrialPredictions
         )
     }
 
@@ -151,6 +158,8 @@ impl AnySample {
             AnySample::AgentInfo(_) => AgentInfo::TYPE_NAME,
             AnySample::SimTick(_) => SimTick::TYPE_NAME,
             AnySample::TrialFeatures(_) => TrialFeatures::TYPE_NAME,
+            AnySample::Embedding(_) => Embedding::TYPE_NAME,
+            AnySample::TrialPredictions(_) => TrialPredictions::TYPE_NAME,
         }
     }
 
@@ -173,6 +182,8 @@ impl AnySample {
             AnySample::AgentInfo(s) => (s.seq, s.t_ns),
             AnySample::SimTick(s) => (s.seq, s.t_ns),
             AnySample::TrialFeatures(s) => (s.seq, s.t_ns),
+            AnySample::Embedding(s) => (s.seq, s.t_ns),
+            AnySample::TrialPredictions(s) => (s.seq, s.t_ns),
         }
     }
 
@@ -230,6 +241,23 @@ impl AnySample {
                 s.body.a_play.as_ref().map_or(0, Vec::len),
                 s.body.missing.len()
             ),
+            AnySample::Embedding(s) => format!(
+                "embedding {} of {} #{}: {} values, {:.1} ms",
+                s.body.metric,
+                s.body.camera,
+                s.body.image_seq,
+                s.body.values.len(),
+                s.body.inference_ms
+            ),
+            AnySample::TrialPredictions(s) => {
+                let answers: Vec<String> = s
+                    .body
+                    .predictions
+                    .iter()
+                    .map(|p| format!("{}={} ({:.2})", p.task, p.class, p.probability))
+                    .collect();
+                format!("predictions {} {}", s.body.trial.id, answers.join(" "))
+            }
         }
     }
 }

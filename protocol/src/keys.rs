@@ -28,6 +28,22 @@ const ANALYZER: &str = "analyzer";
 /// Agent names that would collide with rig-level keys.
 const RESERVED_AGENT_NAMES: &[&str] = &["events", "clock", ANALYZER];
 
+/// A stream name: one valid chunk, or two for the analyzer's outputs.
+fn validate_stream(agent: &str, stream: &str) -> Result<(), Error> {
+    let chunks: Vec<&str> = stream.split('/').collect();
+    let allowed = if agent == ANALYZER { 2 } else { 1 };
+    if chunks.len() > allowed {
+        return Err(Error::InvalidName {
+            what: "stream",
+            name: stream.to_owned(),
+            why: "only the analyzer's outputs have a second chunk",
+        });
+    }
+    chunks
+        .into_iter()
+        .try_for_each(|chunk| validate("stream", chunk))
+}
+
 fn validate(what: &'static str, name: &str) -> Result<(), Error> {
     let fail = |why| Error::InvalidName {
         what,
@@ -197,9 +213,11 @@ pub struct StreamKey {
 }
 
 impl StreamKey {
-    /// Builds an agent's stream key, validating the stream name.
+    /// Builds an agent's stream key, validating the stream name: one chunk,
+    /// or for the analyzer `<output>/<part>` (its embeddings are published
+    /// per modality, `embedding/<modality>`).
     pub fn new(rig: RigName, agent: AgentName, stream: &str) -> Result<Self, Error> {
-        validate("stream", stream)?;
+        validate_stream(&agent.0, stream)?;
         Ok(Self {
             rig,
             agent: agent.0,
@@ -223,12 +241,13 @@ impl StreamKey {
         let rest: Vec<&str> = chunks.collect();
         let (agent, stream) = match rest.as_slice() {
             [single @ ("events" | "clock")] => (String::new(), (*single).to_owned()),
-            [agent, stream] => {
+            [agent, stream @ ..] if !stream.is_empty() => {
                 if *agent != ANALYZER {
                     validate("agent", agent).map_err(|_| fail("the agent name is invalid"))?;
                 }
-                validate("stream", stream).map_err(|_| fail("the stream name is invalid"))?;
-                ((*agent).to_owned(), (*stream).to_owned())
+                let stream = stream.join("/");
+                validate_stream(agent, &stream).map_err(|_| fail("the stream name is invalid"))?;
+                ((*agent).to_owned(), stream)
             }
             _ => return Err(fail("expected pwf/<rig>/<agent>/<stream>")),
         };
@@ -266,6 +285,7 @@ mod tests {
             "pwf/lab1/events",
             "pwf/lab1/clock",
             "pwf/lab1/analyzer/features",
+            "pwf/lab1/analyzer/embedding/a_play",
         ] {
             assert_eq!(StreamKey::parse(text).unwrap().to_string(), text);
         }
@@ -290,6 +310,8 @@ mod tests {
             "pwf/lab1",
             "pwf/lab1/arm",
             "pwf/lab1/arm/state/extra",
+            "pwf/lab1/analyzer/embedding/a_play/extra",
+            "pwf/lab1/analyzer/embedding/",
             "pwf/Lab1/arm/state",
             "pwf/lab1/@live/arm",
         ] {

@@ -2,7 +2,8 @@
 //! (schema encoding `jsonschema`), so a file explains its own CBOR.
 
 use crate::messages::{
-    AgentInfo, ArmState, AudioChunk, Event, Image, Message, SimTick, TrialFeatures,
+    AgentInfo, ArmState, AudioChunk, Embedding, Event, Image, Message, SimTick, TrialFeatures,
+    TrialPredictions,
 };
 use crate::Sample;
 
@@ -39,6 +40,8 @@ pub fn all() -> Vec<(String, String)> {
         entry::<AgentInfo>(),
         entry::<SimTick>(),
         entry::<TrialFeatures>(),
+        entry::<Embedding>(),
+        entry::<TrialPredictions>(),
     ]
 }
 

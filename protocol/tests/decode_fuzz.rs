@@ -20,6 +20,8 @@ fn valid_encodings() -> Vec<Vec<u8>> {
         codec::encode(&examples::agent_info()),
         codec::encode(&examples::sim_tick()),
         codec::encode(&examples::trial_features()),
+        codec::encode(&examples::embedding()),
+        codec::encode(&examples::trial_predictions()),
     ]
 }
 

@@ -25,6 +25,8 @@ fn every_sample_type_round_trips() {
     round_trip(examples::agent_info());
     round_trip(examples::sim_tick());
     round_trip(examples::trial_features());
+    round_trip(examples::embedding());
+    round_trip(examples::trial_predictions());
 }
 
 #[test]

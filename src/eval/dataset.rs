@@ -7,16 +7,17 @@
 //! Trials that lack the image, `P` or `A_play` are left out and counted, each
 //! with its reason.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use image::RgbImage;
+use pwf_analyzer::captures::CaptureWindows;
+use pwf_analyzer::embedding::decode_color;
 use pwf_analyzer::features::FeatureConfig;
 use pwf_analyzer::offline::Offline;
 use pwf_analyzer::sources::Sources;
 use pwf_protocol::codec::AnySample;
-use pwf_protocol::messages::{Action, EventKind, Image, ImageEncoding, TrialFeatures};
+use pwf_protocol::messages::{Image, TrialFeatures};
 
 /// One trial the evaluation can use.
 pub struct Sample {
@@ -87,8 +88,7 @@ pub fn recordings(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
 struct Captures {
     /// Capture time and frame.
     frames: Vec<(i64, Image)>,
-    /// Trial id → (start, end) of its `capture_before`.
-    windows: BTreeMap<String, (i64, Option<i64>)>,
+    windows: CaptureWindows,
 }
 
 impl Captures {
@@ -102,21 +102,7 @@ impl Captures {
                 self.frames.push((sample.t_ns, sample.body))
             }
             Ok(AnySample::Event(sample)) => {
-                let event = sample.body;
-                let (Some(trial), Some(Action::CaptureBefore)) = (event.trial, event.action) else {
-                    return;
-                };
-                match event.kind {
-                    EventKind::ActionStart => {
-                        self.windows.insert(trial.id, (sample.t_ns, None));
-                    }
-                    EventKind::ActionEnd => {
-                        if let Some(window) = self.windows.get_mut(&trial.id) {
-                            window.1 = Some(sample.t_ns);
-                        }
-                    }
-                    _ => {}
-                }
+                self.windows.event(sample.t_ns, &sample.body);
             }
             // Malformed samples are the offline pipeline's to count.
             _ => {}
@@ -125,27 +111,12 @@ impl Captures {
 
     /// The frame captured within `trial_id`'s window.
     fn frame_of(&self, trial_id: &str) -> Result<&Image, String> {
-        let Some(&(start, end)) = self.windows.get(trial_id) else {
-            return Err("no capture_before events".into());
-        };
-        let end = end.ok_or("capture_before never ended")?;
+        let (start, end) = self.windows.window(trial_id)?;
         self.frames
             .iter()
             .find(|(t, _)| (start..=end).contains(t))
             .map(|(_, image)| image)
             .ok_or_else(|| "no overhead frame within capture_before".into())
-    }
-}
-
-/// Decodes a recorded frame.
-fn decode(image: &Image) -> Result<RgbImage, String> {
-    match image.encoding {
-        ImageEncoding::Jpeg | ImageEncoding::Png => image::load_from_memory(&image.data)
-            .map(|decoded| decoded.to_rgb8())
-            .map_err(|e| format!("undecodable overhead frame: {e}")),
-        ImageEncoding::Rgb8 => RgbImage::from_raw(image.width, image.height, image.data.clone())
-            .ok_or_else(|| "an rgb8 frame of the wrong size".into()),
-        ImageEncoding::Mono16 => Err("the overhead frame is a depth image".into()),
     }
 }
 
@@ -188,7 +159,9 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
                 .collect();
             Err(format!("incomplete features ({})", reasons.join("; ")))
         } else {
-            captures.frame_of(&id).and_then(decode)
+            captures
+                .frame_of(&id)
+                .and_then(|frame| decode_color(frame).map_err(|e| format!("overhead frame: {e}")))
         };
         match image {
             Ok(image) => dataset.samples.push(Sample { features: f, image }),

@@ -11,10 +11,13 @@
 //! 4. **classifiers**: 3-layer MLPs on the embeddings and on the baselines'
 //!    inputs, scored as [`protocol`] says;
 //! 5. **report**: the tables, `results.json` and the figures ([`report`],
-//!    [`figures`]).
+//!    [`figures`]);
+//! 6. **live models**: what the live analyzer embeds and predicts with
+//!    ([`live`]), in `REPORT_DIR/models`.
 
 mod dataset;
 mod figures;
+mod live;
 mod protocol;
 mod report;
 mod spaces;
@@ -360,6 +363,11 @@ fn score_rows(
     rows
 }
 
+/// The row of a metric's embedding in the tables.
+fn embedding_row_name(metric: Metric) -> String {
+    format!("Embedding, {}", metric.name())
+}
+
 /// Embeds and scores a table: an embedding per metric, then the baselines.
 fn evaluate(
     training: &Training,
@@ -381,7 +389,7 @@ fn evaluate(
         .zip(&embedders)
         .map(|(m, e)| {
             (
-                format!("Embedding, {}", m.name()),
+                embedding_row_name(*m),
                 training.embed(e, &table.samples, &table.features),
             )
         })
@@ -513,6 +521,26 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             &all,
         )
     })?;
+    let models_dir = args.out.join("models");
+    let live_summary = if args.fine_tune {
+        eprintln!(
+            "live models: not written with --fine-tune (each metric's network has a trunk of its own, \
+             and five trunks per image would be far over the live budget of 50 ms)"
+        );
+        None
+    } else {
+        Some(stages.time("live models", || {
+            live::write(
+                &models_dir,
+                &training,
+                &table1,
+                &Metric::TABLE1,
+                &embedders1,
+                &rows1,
+                &fit,
+            )
+        })?)
+    };
     report::write(
         &args.out,
         &report::Report {
@@ -528,6 +556,13 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             fit: &fit,
         },
     )?;
+    if let Some(summary) = live_summary {
+        println!(
+            "live models → {} ({})",
+            models_dir.display(),
+            summary.join("; ")
+        );
+    }
     println!("report → {}: table1.md, table2.md, results.json, fig_audio_pca.png, fig_embeddings_pca.png", args.out.display());
     Ok(())
 }

@@ -13,6 +13,7 @@
 use std::collections::BTreeMap;
 
 use pwf_embed::classify::{classify, regress, FitConfig};
+use pwf_protocol::messages::{Hardness, Juiciness};
 use rand::seq::IndexedRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -95,14 +96,27 @@ impl Task {
         }
     }
 
+    /// The task as a name in files and messages: `food`, `slice_type`, …
+    pub fn key(self) -> &'static str {
+        match self {
+            Task::Food => "food",
+            Task::Hardness => "hardness",
+            Task::Juiciness => "juiciness",
+            Task::SliceType => "slice_type",
+            Task::Width => "width",
+            Task::Cooked => "cooked",
+        }
+    }
+
     /// Scored leave-one-food-out (else on the split).
     fn leave_one_food_out(self) -> bool {
         matches!(self, Task::Hardness | Task::Juiciness | Task::Cooked)
     }
 }
 
-/// A task's class of each sample, and the number of classes.
-fn classes(task: Task, samples: &[&Sample]) -> (Vec<usize>, usize) {
+/// A task's class of each sample, and the classes' names.
+pub fn classes(task: Task, samples: &[&Sample]) -> (Vec<usize>, Vec<String>) {
+    let named = |names: &[&str]| names.iter().map(|n| (*n).to_owned()).collect();
     match task {
         Task::Food => {
             let names: Vec<String> = samples.iter().map(|s| s.food_item()).collect();
@@ -113,35 +127,35 @@ fn classes(task: Task, samples: &[&Sample]) -> (Vec<usize>, usize) {
                 .iter()
                 .map(|n| distinct.binary_search(n).expect("listed"))
                 .collect();
-            (labels, distinct.len())
+            (labels, distinct)
         }
         Task::Hardness => (
             samples
                 .iter()
                 .map(|s| s.features.trial.hardness as usize)
                 .collect(),
-            3,
+            named(&[Hardness::Hard, Hardness::Medium, Hardness::Soft].map(Hardness::label)),
         ),
         Task::Juiciness => (
             samples
                 .iter()
                 .map(|s| s.features.trial.juiciness as usize)
                 .collect(),
-            3,
+            named(&[Juiciness::Juicy, Juiciness::Medium, Juiciness::Dry].map(Juiciness::label)),
         ),
         Task::SliceType => (
             samples
                 .iter()
                 .map(|s| usize::from(s.features.trial.slice_type) - 1)
                 .collect(),
-            14,
+            (1..=14).map(|t| format!("slice type {t}")).collect(),
         ),
         Task::Cooked => (
             samples
                 .iter()
                 .map(|s| usize::from(s.features.trial.cooked))
                 .collect(),
-            2,
+            named(&["raw", "boiled"]),
         ),
         Task::Width => unreachable!("width is a regression"),
     }
@@ -190,7 +204,8 @@ pub fn score(
             folds: 1,
         };
     }
-    let (labels, count) = classes(task, samples);
+    let (labels, names) = classes(task, samples);
+    let count = names.len();
     let accuracy = |train: &[usize], test: &[usize]| {
         let train_y: Vec<usize> = train.iter().map(|&i| labels[i]).collect();
         let predicted = classify(

@@ -50,6 +50,18 @@ impl Metric {
         }
     }
 
+    /// The name as a key chunk: where the live analyzer publishes this
+    /// metric's embeddings, `pwf/<rig>/analyzer/embedding/<key>`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Metric::APlay => "a_play",
+            Metric::P => "p",
+            Metric::APlayP => "a_play_p",
+            Metric::Food => "f",
+            Metric::SliceType => "s",
+        }
+    }
+
     /// The metrics Table 1 trains embeddings with (A_cut waits for cutting data).
     pub const TABLE1: [Metric; 5] = [
         Metric::APlay,

@@ -105,6 +105,39 @@ pub fn trial_features() -> Sample<TrialFeatures> {
     }
 }
 
+pub fn embedding() -> Sample<Embedding> {
+    Sample {
+        seq: 2,
+        t_ns: 11,
+        body: Embedding {
+            metric: "A_play+P".into(),
+            camera: "cam-overhead".into(),
+            image_seq: 7,
+            trunk: "efficientnet-lite0".into(),
+            input_size: 160,
+            values: vec![0.5, -1.25, 3.0],
+            inference_ms: 31.5,
+        },
+    }
+}
+
+pub fn trial_predictions() -> Sample<TrialPredictions> {
+    Sample {
+        seq: 1,
+        t_ns: 11,
+        body: TrialPredictions {
+            trial: trial(),
+            image_seq: 7,
+            predictions: vec![Prediction {
+                task: "hardness".into(),
+                metric: "P".into(),
+                class: "hard".into(),
+                probability: 0.875,
+            }],
+        },
+    }
+}
+
 pub fn agent_info() -> Sample<AgentInfo> {
     Sample {
         seq: 0,
