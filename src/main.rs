@@ -17,6 +17,14 @@ mod rig;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+/// mimalloc instead of the system allocator. A trunk's forward pass
+/// allocates activations of megabytes layer after layer; glibc hands such
+/// blocks back to the kernel and faults them in again for every image,
+/// mimalloc keeps them. That alone cuts per-image inference at 224 px by
+/// about a quarter on this CPU.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// A distributed sensing fabric for robots that learn food by playing with it.
 #[derive(Parser)]
 #[command(name = "pwf", version, about)]

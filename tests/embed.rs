@@ -111,6 +111,14 @@ fn pretrained_efficientnet_lite0_agrees_with_an_independent_numpy_forward_pass()
         let span = row * 1000..(row + 1) * 1000;
         assert_eq!(top5(&logits[span.clone()]), top5(&expected_f32[span]));
     }
+    // Folding the batch norms into the convolutions changes nothing but
+    // rounding.
+    let folded = trunk.clone().folded();
+    let folded_error = relative_difference(&to_vec(folded.logits(input.clone())), &expected_logits);
+    assert!(
+        folded_error < 1e-4,
+        "folded logits differ by {folded_error:e}"
+    );
     // The comparison can fail: random weights are far from the reference.
     let random_error = relative_difference(&to_vec(untrained.logits(input)), &expected_logits);
     assert!(random_error > 0.1, "{random_error}");

@@ -117,7 +117,10 @@ pub struct Predictor {
 /// The loaded models, on the CPU.
 pub struct LiveModels {
     card: Card,
+    /// As trained, for saving.
     trunk: Trunk,
+    /// Its batch norms folded, for inference.
+    folded: Trunk,
     heads: Vec<Mlp>,
     /// Each classifier with the index of the head it reads.
     classifiers: Vec<(usize, Classifier)>,
@@ -166,6 +169,7 @@ impl LiveModels {
                 heads: head_cards,
                 predictors: predictor_cards,
             },
+            folded: trunk.clone().folded(),
             trunk,
             heads,
             classifiers,
@@ -283,6 +287,7 @@ impl LiveModels {
         }
         Ok(Self {
             card,
+            folded: trunk.clone().folded(),
             trunk,
             heads,
             classifiers,
@@ -293,7 +298,7 @@ impl LiveModels {
     pub fn embed(&self, image: &RgbImage) -> Vec<Vec<f32>> {
         let device = Device::flex();
         let input = preprocess::batch(&[image], self.card.input_size, self.card.trunk, &device);
-        let features = self.trunk.features(input);
+        let features = self.folded.features(input);
         self.heads
             .iter()
             .map(|head| {

@@ -1,6 +1,6 @@
 //! `pwf bench embed`: the live embedding's cost per overhead image —
-//! JPEG decode, resize and normalisation, the frozen trunk and the head, one
-//! image at a time as the analyzer will see them — against the same
+//! JPEG decode, resize and normalisation, the folded trunk and five heads,
+//! one image at a time as the analyzer sees them — against the same
 //! pretrained network run by the independent NumPy implementation of the
 //! tests (float64, so an upper bound; PyTorch cannot be installed here).
 
@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use burn::prelude::*;
 use pwf_agents::world::{catalog, render};
+use pwf_embed::live::{HeadCard, LiveModels};
 use pwf_embed::mlp::Mlp;
 use pwf_embed::net::head_shape;
 use pwf_embed::trunk::{Trunk, TrunkKind};
@@ -71,6 +72,34 @@ fn numpy_seconds_per_image(python: &str, input: &[f32], size: usize) -> Result<f
     timed
 }
 
+/// Five heads (untrained: the time is the same) over the loaded trunk,
+/// as `pwf eval` writes them, at `size`.
+fn live_models(trunk: &Trunk, size: u32) -> LiveModels {
+    let kind = trunk.kind();
+    let heads = ["a_play", "p", "a_play_p", "f", "s"]
+        .iter()
+        .enumerate()
+        .map(|(seed, key)| {
+            let card = HeadCard {
+                metric: (*key).into(),
+                key: (*key).into(),
+                shape: head_shape(kind),
+            };
+            (
+                card,
+                Mlp::seeded(head_shape(kind), seed as u64, &Device::flex()),
+            )
+        })
+        .collect();
+    LiveModels::new(
+        trunk.clone(),
+        size,
+        "pwf bench embed".into(),
+        heads,
+        Vec::new(),
+    )
+}
+
 /// Runs `pwf bench embed`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let python = args.python();
@@ -81,20 +110,20 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         &mut trunk,
         &weights::packaged_efficientnet_lite0(python.as_ref())?,
     )?;
-    let head = Mlp::seeded(head_shape(kind), 0, &device);
     let frames = frames()?;
     println!(
-        "pwf bench embed — {kind}, frozen trunk + embedding head, one 640×480 JPEG overhead frame at a time \
-         (decode, resize, normalise, forward), {IMAGES} frames after 3 warm-up, {} threads",
+        "pwf bench embed — {kind}, the live analyzer's models (folded trunk + 5 embedding heads), \
+         one 640×480 JPEG overhead frame at a time (decode, resize, normalise, forward), \
+         {IMAGES} frames after 3 warm-up, {} threads",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     println!();
     println!("| input | pwf p50 | pwf p99 | NumPy reference (float64) | speed-up | target |");
     println!("|---|---|---|---|---|---|");
     for size in [224u32, 160] {
-        let embed = |jpeg: &[u8]| -> Result<Tensor<2>> {
-            let image = image::load_from_memory(jpeg)?.to_rgb8();
-            Ok(head.forward(trunk.features(preprocess::batch(&[&image], size, kind, &device))))
+        let models = live_models(&trunk, size);
+        let embed = |jpeg: &[u8]| -> Result<Vec<Vec<f32>>> {
+            Ok(models.embed(&image::load_from_memory(jpeg)?.to_rgb8()))
         };
         for jpeg in frames.iter().take(3) {
             embed(jpeg)?;
@@ -103,8 +132,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .iter()
             .map(|jpeg| {
                 let start = Instant::now();
-                let embedding = embed(jpeg)?;
-                let _: Vec<f32> = embedding.into_data().try_into_vec().expect("floats");
+                embed(jpeg)?;
                 Ok(start.elapsed().as_secs_f64() * 1e3)
             })
             .collect::<Result<_>>()?;

@@ -147,7 +147,8 @@ fn pretrained_trunk(args: &EvalArgs, device: &Device) -> Result<Trunk> {
     Ok(trunk)
 }
 
-/// The frozen trunk's features of every image, in batches.
+/// The frozen trunk's features of every image, in batches (`trunk` folded
+/// for speed, as the live analyzer runs it).
 fn trunk_features(trunk: &Trunk, samples: &[Sample], size: u32, device: &Device) -> Vec<Vec<f32>> {
     let progress = bar(samples.len() as u64, "trunk features");
     let dim = trunk.kind().feature_dim();
@@ -434,7 +435,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let device = Device::flex();
     let trunk = pretrained_trunk(args, &device)?;
     let features = stages.time("trunk", || {
-        Ok(trunk_features(&trunk, samples, args.input_size, &device))
+        let folded = trunk.clone().folded();
+        Ok(trunk_features(&folded, samples, args.input_size, &device))
     })?;
     let training = Training {
         args,

@@ -14,7 +14,8 @@
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::activation::relu6;
+
+use super::folding::{conv_bn, fold};
 
 /// Channels of the pooled feature vector the trunk hands to a head.
 pub const FEATURE_DIM: usize = 1280;
@@ -34,6 +35,15 @@ const STAGES: [(usize, usize, usize, usize, usize, usize); 7] = [
     (1, 3, 1, 6, 192, 320),
 ];
 
+/// `min(max(x, 0), 6)`. Burn's `relu6` is one `clamp`, which the CPU
+/// backend runs element by element with a NaN check; its `clamp_min` and
+/// `clamp_max` are vectorised and in place, and two of them are several
+/// times faster (the same values; only a NaN input would differ, and there
+/// is none).
+fn relu6(x: Tensor<4>) -> Tensor<4> {
+    x.clamp_min(0.0).clamp_max(6.0)
+}
+
 /// A bias-free convolution with `SAME` padding.
 fn conv(
     device: &Device,
@@ -50,10 +60,13 @@ fn conv(
         .init(device)
 }
 
-fn batch_norm(device: &Device, channels: usize) -> BatchNorm {
-    BatchNormConfig::new(channels)
-        .with_epsilon(BN_EPSILON)
-        .init(device)
+/// A batch norm; `None` once folded into its convolution.
+fn batch_norm(device: &Device, channels: usize) -> Option<BatchNorm> {
+    Some(
+        BatchNormConfig::new(channels)
+            .with_epsilon(BN_EPSILON)
+            .init(device),
+    )
 }
 
 /// Inverted-residual block: 1×1 expansion, depthwise k×k, 1×1 projection,
@@ -63,9 +76,9 @@ pub struct MbConv {
     expand_conv: Option<Conv2d>,
     bn0: Option<BatchNorm>,
     depthwise_conv: Conv2d,
-    bn1: BatchNorm,
+    bn1: Option<BatchNorm>,
     project_conv: Conv2d,
-    bn2: BatchNorm,
+    bn2: Option<BatchNorm>,
     skip: bool,
 }
 
@@ -84,7 +97,7 @@ impl MbConv {
         } else {
             (
                 Some(conv(device, [input, hidden], 1, 1, 1)),
-                Some(batch_norm(device, hidden)),
+                batch_norm(device, hidden),
             )
         };
         Self {
@@ -100,15 +113,23 @@ impl MbConv {
 
     fn forward(&self, input: Tensor<4>) -> Tensor<4> {
         let mut x = input.clone();
-        if let (Some(expand), Some(bn)) = (&self.expand_conv, &self.bn0) {
-            x = relu6(bn.forward(expand.forward(x)));
+        if let Some(expand) = &self.expand_conv {
+            x = relu6(conv_bn(expand, &self.bn0, x));
         }
-        x = relu6(self.bn1.forward(self.depthwise_conv.forward(x)));
-        x = self.bn2.forward(self.project_conv.forward(x));
+        x = relu6(conv_bn(&self.depthwise_conv, &self.bn1, x));
+        x = conv_bn(&self.project_conv, &self.bn2, x);
         if self.skip {
             x = x + input;
         }
         x
+    }
+
+    fn fold_batch_norms(&mut self) {
+        if let Some(expand) = &mut self.expand_conv {
+            fold(expand, &mut self.bn0);
+        }
+        fold(&mut self.depthwise_conv, &mut self.bn1);
+        fold(&mut self.project_conv, &mut self.bn2);
     }
 }
 
@@ -117,10 +138,10 @@ impl MbConv {
 #[derive(Module, Debug)]
 pub struct EfficientNetLite0 {
     conv_stem: Conv2d,
-    bn0: BatchNorm,
+    bn0: Option<BatchNorm>,
     blocks: Vec<MbConv>,
     conv_head: Conv2d,
-    bn1: BatchNorm,
+    bn1: Option<BatchNorm>,
     fc: Linear,
 }
 
@@ -147,16 +168,24 @@ impl EfficientNetLite0 {
     /// Globally average-pooled features, `[batch, 1280]`, of normalised
     /// `[batch, 3, h, w]` images.
     pub fn features(&self, images: Tensor<4>) -> Tensor<2> {
-        let mut x = relu6(self.bn0.forward(self.conv_stem.forward(images)));
+        let mut x = relu6(conv_bn(&self.conv_stem, &self.bn0, images));
         for block in &self.blocks {
             x = block.forward(x);
         }
-        x = relu6(self.bn1.forward(self.conv_head.forward(x)));
+        x = relu6(conv_bn(&self.conv_head, &self.bn1, x));
         x.mean_dim(3).mean_dim(2).flatten(1, 3)
     }
 
     /// ImageNet logits, `[batch, 1000]`.
     pub fn logits(&self, images: Tensor<4>) -> Tensor<2> {
         self.fc.forward(self.features(images))
+    }
+
+    /// Folds every batch norm into its convolution (see
+    /// [`super::folding`]).
+    pub fn fold_batch_norms(&mut self) {
+        fold(&mut self.conv_stem, &mut self.bn0);
+        self.blocks.iter_mut().for_each(MbConv::fold_batch_norms);
+        fold(&mut self.conv_head, &mut self.bn1);
     }
 }

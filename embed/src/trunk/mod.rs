@@ -8,6 +8,7 @@
 //! layer removed", [`Trunk::logits`] keeps the ImageNet classifier.
 
 pub mod efficientnet;
+mod folding;
 pub mod resnet;
 
 use std::fmt;
@@ -129,5 +130,16 @@ impl Trunk {
             Trunk::EfficientnetLite0(net) => net.logits(images),
             Trunk::Resnet34(net) => net.logits(images),
         }
+    }
+
+    /// The same trunk for inference only, its batch norms folded into the
+    /// convolutions (see [`folding`]): faster, and no longer trainable
+    /// or loadable from torch weights.
+    pub fn folded(mut self) -> Self {
+        match &mut self {
+            Trunk::EfficientnetLite0(net) => net.fold_batch_norms(),
+            Trunk::Resnet34(net) => net.fold_batch_norms(),
+        }
+        self
     }
 }

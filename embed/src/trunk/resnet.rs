@@ -12,6 +12,8 @@ use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
+use super::folding::{conv_bn, fold};
+
 /// Channels of the pooled feature vector the trunk hands to a head.
 pub const FEATURE_DIM: usize = 512;
 
@@ -24,24 +26,25 @@ fn conv(device: &Device, channels: [usize; 2], kernel: usize, stride: usize) -> 
         .init(device)
 }
 
-fn batch_norm(device: &Device, channels: usize) -> BatchNorm {
-    BatchNormConfig::new(channels).init(device)
+/// A batch norm; `None` once folded into its convolution.
+fn batch_norm(device: &Device, channels: usize) -> Option<BatchNorm> {
+    Some(BatchNormConfig::new(channels).init(device))
 }
 
 /// The 1×1 projection of a block's input when its shape changes.
 #[derive(Module, Debug)]
 pub struct Downsample {
     conv: Conv2d,
-    bn: BatchNorm,
+    bn: Option<BatchNorm>,
 }
 
 /// Two 3×3 convolutions with a residual connection.
 #[derive(Module, Debug)]
 pub struct BasicBlock {
     conv1: Conv2d,
-    bn1: BatchNorm,
+    bn1: Option<BatchNorm>,
     conv2: Conv2d,
-    bn2: BatchNorm,
+    bn2: Option<BatchNorm>,
     downsample: Option<Downsample>,
 }
 
@@ -61,13 +64,21 @@ impl BasicBlock {
     }
 
     fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.bn1.forward(self.conv1.forward(input.clone())));
-        let x = self.bn2.forward(self.conv2.forward(x));
+        let x = relu(conv_bn(&self.conv1, &self.bn1, input.clone()));
+        let x = conv_bn(&self.conv2, &self.bn2, x);
         let identity = match &self.downsample {
-            Some(down) => down.bn.forward(down.conv.forward(input)),
+            Some(down) => conv_bn(&down.conv, &down.bn, input),
             None => input,
         };
         relu(x + identity)
+    }
+
+    fn fold_batch_norms(&mut self) {
+        fold(&mut self.conv1, &mut self.bn1);
+        fold(&mut self.conv2, &mut self.bn2);
+        if let Some(down) = &mut self.downsample {
+            fold(&mut down.conv, &mut down.bn);
+        }
     }
 }
 
@@ -92,7 +103,7 @@ fn layer(
 #[derive(Module, Debug)]
 pub struct ResNet34 {
     conv1: Conv2d,
-    bn1: BatchNorm,
+    bn1: Option<BatchNorm>,
     maxpool: MaxPool2d,
     layer1: Vec<BasicBlock>,
     layer2: Vec<BasicBlock>,
@@ -122,15 +133,9 @@ impl ResNet34 {
     /// Globally average-pooled features, `[batch, 512]`, of normalised
     /// `[batch, 3, h, w]` images.
     pub fn features(&self, images: Tensor<4>) -> Tensor<2> {
-        let mut x = relu(self.bn1.forward(self.conv1.forward(images)));
+        let mut x = relu(conv_bn(&self.conv1, &self.bn1, images));
         x = self.maxpool.forward(x);
-        for block in self
-            .layer1
-            .iter()
-            .chain(&self.layer2)
-            .chain(&self.layer3)
-            .chain(&self.layer4)
-        {
+        for block in self.blocks() {
             x = block.forward(x);
         }
         x.mean_dim(3).mean_dim(2).flatten(1, 3)
@@ -139,5 +144,27 @@ impl ResNet34 {
     /// ImageNet logits, `[batch, 1000]`.
     pub fn logits(&self, images: Tensor<4>) -> Tensor<2> {
         self.fc.forward(self.features(images))
+    }
+
+    fn blocks(&self) -> impl Iterator<Item = &BasicBlock> {
+        self.layer1
+            .iter()
+            .chain(&self.layer2)
+            .chain(&self.layer3)
+            .chain(&self.layer4)
+    }
+
+    /// Folds every batch norm into its convolution (see
+    /// [`super::folding`]).
+    pub fn fold_batch_norms(&mut self) {
+        fold(&mut self.conv1, &mut self.bn1);
+        for layer in [
+            &mut self.layer1,
+            &mut self.layer2,
+            &mut self.layer3,
+            &mut self.layer4,
+        ] {
+            layer.iter_mut().for_each(BasicBlock::fold_batch_norms);
+        }
     }
 }
