@@ -94,30 +94,61 @@ struct SimCamera {
     grid: Grid,
 }
 
+/// Encodes a colour frame as `args` say.
+fn color_image(args: &CameraArgs, rgb: image::RgbImage) -> Result<Image> {
+    let (width, height) = (rgb.width(), rgb.height());
+    let (encoding, data) = match args.format {
+        ColorFormat::Jpeg => (ImageEncoding::Jpeg, encode_jpeg(&rgb)),
+        ColorFormat::Png => (ImageEncoding::Png, encode_png(&rgb.into())),
+    };
+    Ok(Image {
+        width,
+        height,
+        encoding,
+        frame_id: format!("{}_color", args.name),
+        data: data.context("encoding colour image")?,
+    })
+}
+
 impl SimCamera {
-    fn color_image(&self, rgb: image::RgbImage) -> Result<Image> {
-        let (width, height) = (rgb.width(), rgb.height());
-        let (encoding, data) = match self.args.format {
-            ColorFormat::Jpeg => (ImageEncoding::Jpeg, encode_jpeg(&rgb)),
-            ColorFormat::Png => (ImageEncoding::Png, encode_png(&rgb.into())),
+    /// Renders and encodes the side view at each `(frame, t_ns)`, the
+    /// frames shared out over the cores: at `--speed max` a tick holds
+    /// several frames, and the side camera is the rig's busiest agent.
+    fn side_frames(&self, state: &SimState, frames: &[(u64, i64)]) -> Result<Vec<Image>> {
+        let trial = state.scene().map(|s| &s.trial);
+        let poses: Vec<_> = frames
+            .iter()
+            .map(|&(frame, t_ns)| (frame, state.kinematics_at(t_ns)))
+            .collect();
+        let (side, args, seed) = (&self.side, &self.args, state.seed());
+        let work = |part: &[(u64, _)]| -> Result<Vec<Image>> {
+            part.iter()
+                .map(|(frame, arm)| color_image(args, side.render(seed, *frame, trial, arm)))
+                .collect()
         };
-        Ok(Image {
-            width,
-            height,
-            encoding,
-            frame_id: format!("{}_color", self.args.name),
-            data: data.context("encoding colour image")?,
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if poses.len() < 2 || cores < 2 {
+            return work(&poses);
+        }
+        std::thread::scope(|scope| {
+            let parts: Vec<_> = poses
+                .chunks(poses.len().div_ceil(cores))
+                .map(|part| scope.spawn(move || work(part)))
+                .collect();
+            let mut images = Vec::with_capacity(poses.len());
+            for part in parts {
+                images.extend(part.join().expect("a side frame's thread panicked")?);
+            }
+            Ok(images)
         })
     }
 }
 
 impl SimAgent for SimCamera {
     async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
-        for (frame, t_ns) in self.grid.take_until(to_ns) {
-            let arm = state.kinematics_at(t_ns);
-            let trial = state.scene().map(|s| &s.trial);
-            let rgb = self.side.render(state.seed(), frame, trial, &arm);
-            let image = self.color_image(rgb)?;
+        let frames = self.grid.take_until(to_ns);
+        let images = self.side_frames(state, &frames)?;
+        for ((_, t_ns), image) in frames.into_iter().zip(images) {
             self.color.publish(t_ns, &image).await?;
         }
         Ok(())
@@ -145,7 +176,7 @@ impl SimAgent for SimCamera {
             self.args.width,
             self.args.height,
         );
-        let image = self.color_image(rgb)?;
+        let image = color_image(&self.args, rgb)?;
         let depth = Image {
             width: depth.width(),
             height: depth.height(),

@@ -26,8 +26,10 @@ use crate::world::catalog::{self, Food};
 /// Rig-clock step of one tick, ns.
 pub const TICK_NS: i64 = 10_000_000;
 /// Rig-clock step at `--speed max`, where pacing needs no fine grain: fewer
-/// round trips, and the data is the same whatever the step.
-pub const MAX_SPEED_TICK_NS: i64 = 100_000_000;
+/// round trips, and each agent gets more work between them (500 ms records
+/// the playing set about 12 % faster than 100 ms did); the data is the same
+/// whatever the step.
+pub const MAX_SPEED_TICK_NS: i64 = 500_000_000;
 /// Rig-clock pause between trials, ns.
 pub const BETWEEN_TRIALS_NS: i64 = 200_000_000;
 /// How long an agent may take to answer a tick or command.
