@@ -68,6 +68,7 @@ impl Worker {
         let thread = std::thread::Builder::new()
             .name("embedding".into())
             .spawn(move || {
+                models.warm_up();
                 for image in inbox {
                     if results.send(embed(&models, &image)).is_err() {
                         break;

@@ -294,6 +294,19 @@ impl LiveModels {
         })
     }
 
+    /// Runs the models a few times on a blank image. The first passes of a
+    /// process allocate and fault in their working memory (the first image
+    /// took 200 ms, the second 120 ms, against 40–70 ms after); the live
+    /// analyzer warms up before its first real image.
+    pub fn warm_up(&self) {
+        let size = self.card.input_size;
+        let blank = RgbImage::from_pixel(size, size, image::Rgb([128, 128, 128]));
+        for _ in 0..3 {
+            let embeddings = self.embed(&blank);
+            self.predict(&embeddings);
+        }
+    }
+
     /// Every head's embedding of `image`, in the card's order of heads.
     pub fn embed(&self, image: &RgbImage) -> Vec<Vec<f32>> {
         let device = Device::flex();

@@ -61,7 +61,9 @@ pub struct EvalArgs {
     /// on its cached features; slow on a CPU.
     #[arg(long)]
     pub fine_tune: bool,
-    /// Square input size of the trunk, px.
+    /// Square input size of the trunk, px: the trunk's native 224, or 160
+    /// for live models that must be cheaper (measured on the full set:
+    /// about 10 points less hardness, a third less inference).
     #[arg(long, default_value_t = 224)]
     pub input_size: u32,
     /// Triplets per step.
