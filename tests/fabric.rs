@@ -4,7 +4,6 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use common::*;
@@ -13,9 +12,10 @@ use pwf_protocol::messages::{Action, EventKind};
 use pwf_recorder::read::Recording;
 
 /// One 2 foods × 2 slices × 2 trials run at `--speed max` through zenohd,
-/// shared by the tests of this file.
-fn recorded_run() -> &'static (PathBuf, Recording) {
-    static RUN: OnceLock<(PathBuf, Recording)> = OnceLock::new();
+/// shared by the tests of this file: its directory, kept in the static, is
+/// never removed.
+fn recorded_run() -> &'static (Scratch, Recording) {
+    static RUN: OnceLock<(Scratch, Recording)> = OnceLock::new();
     RUN.get_or_init(|| {
         let dir = scratch("fabric");
         let zenohd = Zenohd::start();
@@ -35,9 +35,8 @@ fn recorded_run() -> &'static (PathBuf, Recording) {
             stdout.contains("complete: every published sample is in the recording"),
             "{stdout}"
         );
-        let path = dir.join("lab1.mcap");
-        let recording = read(&path);
-        (path, recording)
+        let recording = read(&dir.join("lab1.mcap"));
+        (dir, recording)
     })
 }
 
@@ -191,7 +190,8 @@ fn channels_carry_json_schemas_and_the_file_carries_rig_and_run_metadata() {
 
 #[test]
 fn python_mcap_reader_decodes_every_message_with_cbor2() {
-    let (path, recording) = recorded_run();
+    let (dir, recording) = recorded_run();
+    let path = dir.join("lab1.mcap");
     let output = run_ok(
         std::process::Command::new(python())
             .arg(python_script("read_mcap.py"))

@@ -244,6 +244,24 @@ impl Analyzer {
     }
 }
 
+/// An advanced subscriber to `key`: the publishers' history when the
+/// analyzer joins late, and recovery of what it missed.
+async fn subscribe(
+    agent: &Agent,
+    key: &str,
+    callback: impl Fn(zenoh::sample::Sample) + Send + Sync + 'static,
+) -> Result<zenoh_ext::AdvancedSubscriber<()>> {
+    agent
+        .session()
+        .declare_subscriber(key)
+        .history(HistoryConfig::default().detect_late_publishers())
+        .recovery(RecoveryConfig::default().heartbeat())
+        .subscriber_detection()
+        .callback(callback)
+        .await
+        .map_err(|e| anyhow!("subscribing to {key}: {e}"))
+}
+
 /// Runs the analyzer until SIGINT/SIGTERM.
 pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let sources = args.sources.sources()?;
@@ -326,33 +344,22 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let (tx, mut rx) = mpsc::unbounded_channel::<Received>();
     let mut subscribers = Vec::new();
     if let Some(worker) = &worker {
-        let key = format!("pwf/{}/{}/color", agent.rig(), args.camera);
         let inbox = worker.inbox();
-        let subscriber = agent
-            .session()
-            .declare_subscriber(&key)
-            .history(HistoryConfig::default().detect_late_publishers())
-            .recovery(RecoveryConfig::default().heartbeat())
-            .subscriber_detection()
-            .callback(move |sample| {
+        let key = format!("pwf/{}/{}/color", agent.rig(), args.camera);
+        subscribers.push(
+            subscribe(&agent, &key, move |sample| {
                 let _ = inbox.send(EncodedImage {
                     encoding: sample.encoding().to_string(),
                     payload: sample.payload().to_bytes().into_owned(),
                 });
             })
-            .await
-            .map_err(|e| anyhow!("subscribing to {key}: {e}"))?;
-        subscribers.push(subscriber);
+            .await?,
+        );
     }
     for (key, source) in sources.keys(agent.rig()) {
         let tx = tx.clone();
-        let subscriber = agent
-            .session()
-            .declare_subscriber(&key)
-            .history(HistoryConfig::default().detect_late_publishers())
-            .recovery(RecoveryConfig::default().heartbeat())
-            .subscriber_detection()
-            .callback(move |sample| {
+        subscribers.push(
+            subscribe(&agent, &key, move |sample| {
                 let _ = tx.send(Received {
                     source: source.clone(),
                     key: sample.key_expr().as_str().to_owned(),
@@ -360,9 +367,8 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
                     payload: sample.payload().to_bytes().into_owned(),
                 });
             })
-            .await
-            .map_err(|e| anyhow!("subscribing to {key}: {e}"))?;
-        subscribers.push(subscriber);
+            .await?,
+        );
     }
     drop(tx);
     let commands = agent.control(ControlKey::Cmd).await?;

@@ -183,22 +183,7 @@ impl<T> Pairing<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pwf_protocol::messages::{Hardness, Juiciness};
-
-    fn trial(id: &str) -> Trial {
-        Trial {
-            id: id.into(),
-            food: "apple".into(),
-            cooked: false,
-            slice_type: 1,
-            trial: 0,
-            hardness: Hardness::Hard,
-            juiciness: Juiciness::Medium,
-            thickness_mm: 10.0,
-            angle_deg: 0.0,
-            in_hand: false,
-        }
-    }
+    use crate::trial::tests::trial;
 
     fn event(id: &str, kind: EventKind, action: Action) -> Event {
         Event {

@@ -449,13 +449,14 @@ pub fn action_name(action: Action) -> &'static str {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use pwf_protocol::messages::{Hardness, Juiciness, SampleFormat};
 
     const MS: i64 = 1_000_000;
 
-    fn trial(id: &str) -> Trial {
+    /// A raw apple trial of id `id`, for tests.
+    pub(crate) fn trial(id: &str) -> Trial {
         Trial {
             id: id.into(),
             food: "apple".into(),
