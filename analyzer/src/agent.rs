@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{self, query_body, Agent, Stream, StreamSpec};
-use pwf_embed::live::LiveModels;
+use pwf_embed::live::{Card, LiveModels};
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{AgentName, ControlKey};
 use pwf_protocol::messages::{
@@ -85,7 +85,42 @@ struct LiveOutputs {
     embedded: u64,
 }
 
+/// A lossless stream of a sample now and then (per trial, per image).
+fn per_trial(units: &'static str) -> StreamSpec {
+    StreamSpec {
+        rate_hz: 0.0,
+        units,
+        lossless: true,
+    }
+}
+
 impl LiveOutputs {
+    /// Declares a stream per head of `card` and the predictions' stream.
+    async fn declare(agent: &Agent, card: &Card, camera: &str) -> Result<Self> {
+        agent.calibrate("trunk", format!("{} at {} px", card.trunk, card.input_size));
+        let mut heads = Vec::new();
+        for head in &card.heads {
+            let key = format!("embedding/{}", head.key);
+            let stream = agent
+                .stream::<Embedding>(&key, per_trial("embedding (unitless)"))
+                .await?;
+            heads.push((head.metric.clone(), stream));
+        }
+        let predictions = agent
+            .stream::<TrialPredictions>("predictions", per_trial("class and softmax probability"))
+            .await?;
+        Ok(Self {
+            camera: camera.to_owned(),
+            trunk: card.trunk.to_string(),
+            input_size: card.input_size,
+            heads,
+            predictions,
+            pairing: Pairing::default(),
+            paired: Vec::new(),
+            embedded: 0,
+        })
+    }
+
     fn take_paired(&mut self, paired: Paired<Embedded>) {
         for id in paired.unmatched {
             tracing::warn!(
@@ -287,59 +322,18 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
         agent.calibrate("pca", path.display());
     }
     let features = agent
-        .stream::<TrialFeatures>(
-            "features",
-            StreamSpec {
-                rate_hz: 0.0,
-                units: "m (P), dB-scaled MFCC (A_play)",
-                lossless: true,
-            },
-        )
+        .stream::<TrialFeatures>("features", per_trial("m (P), dB-scaled MFCC (A_play)"))
         .await?;
 
     let (embedded_tx, mut embedded_rx) = mpsc::unbounded_channel();
-    let mut live = None;
-    let mut worker = None;
-    if let (Some(models), Some(dir)) = (models, &args.models) {
-        let card = models.card().clone();
-        agent.calibrate("models", dir.display());
-        agent.calibrate("trunk", format!("{} at {} px", card.trunk, card.input_size));
-        let mut heads = Vec::new();
-        for head in &card.heads {
-            let spec = StreamSpec {
-                rate_hz: 0.0,
-                units: "embedding (unitless)",
-                lossless: true,
-            };
-            let stream = agent
-                .stream::<Embedding>(&format!("embedding/{}", head.key), spec)
-                .await?;
-            heads.push((head.metric.clone(), stream));
+    let (live, worker) = match (models, &args.models) {
+        (Some(models), Some(dir)) => {
+            agent.calibrate("models", dir.display());
+            let live = LiveOutputs::declare(&agent, models.card(), &args.camera).await?;
+            (Some(live), Some(Worker::spawn(models, embedded_tx)))
         }
-        let predictions = agent
-            .stream::<TrialPredictions>(
-                "predictions",
-                StreamSpec {
-                    rate_hz: 0.0,
-                    units: "class and softmax probability",
-                    lossless: true,
-                },
-            )
-            .await?;
-        live = Some(LiveOutputs {
-            camera: args.camera.clone(),
-            trunk: card.trunk.to_string(),
-            input_size: card.input_size,
-            heads,
-            predictions,
-            pairing: Pairing::default(),
-            paired: Vec::new(),
-            embedded: 0,
-        });
-        worker = Some(Worker::spawn(models, embedded_tx));
-    } else {
-        drop(embedded_tx);
-    }
+        _ => (None, None),
+    };
 
     let (tx, mut rx) = mpsc::unbounded_channel::<Received>();
     let mut subscribers = Vec::new();
