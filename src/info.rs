@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use pwf_recorder::offsets::ClockOffsets;
 
 /// Options of `pwf info`.
 #[derive(Debug, clap::Args)]
@@ -15,16 +16,7 @@ pub struct InfoArgs {
 pub fn run(args: &InfoArgs) -> Result<()> {
     let recording = pwf_recorder::read::summarize(&args.file)?;
     let channels = &recording.channels;
-    let first = channels
-        .values()
-        .map(|c| c.first_capture_ns)
-        .min()
-        .unwrap_or(0);
-    let last = channels
-        .values()
-        .map(|c| c.last_capture_ns)
-        .max()
-        .unwrap_or(0);
+    let (first, last) = recording.capture_span_ns();
     println!("file:      {}", args.file.display());
     println!("messages:  {}", recording.messages);
     println!(
@@ -62,6 +54,10 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         println!("recorder counters:");
         print!("{}", pwf_recorder::stats::table(&stats));
     }
+    if !recording.clock_offsets.is_empty() {
+        println!();
+        print!("{}", offsets_table(&recording.clock_offsets));
+    }
     for (name, map) in &recording.metadata {
         if name.starts_with("pwf.run") || name.starts_with("pwf.recovered") {
             println!();
@@ -72,4 +68,46 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Per agent: how often its clock was measured, its offset (median and
+/// range) and the median round trip, in ms.
+fn offsets_table(offsets: &ClockOffsets) -> String {
+    let ms = |ns: i64| ns as f64 * 1e-6;
+    let median = |mut values: Vec<i64>| {
+        values.sort_unstable();
+        values[values.len() / 2]
+    };
+    let width = offsets
+        .agents()
+        .map(|(a, _)| a.len())
+        .max()
+        .unwrap_or(0)
+        .max(5);
+    let mut out =
+        String::from("clock offsets (agent clock − recorder clock, by @time exchanges):\n");
+    out.push_str(&format!(
+        "{:<width$} {:>8} {:>12} {:>12} {:>12} {:>10}\n",
+        "agent", "measured", "median ms", "min ms", "max ms", "rtt ms"
+    ));
+    for (agent, series) in offsets.agents() {
+        let offset: Vec<i64> = series.iter().map(|m| m.offset_ns).collect();
+        let rtt: Vec<i64> = series.iter().map(|m| m.rtt_ns).collect();
+        out.push_str(&format!(
+            "{:<width$} {:>8} {:>+12.3} {:>+12.3} {:>+12.3} {:>10.3}\n",
+            agent,
+            series.len(),
+            ms(median(offset.clone())),
+            ms(*offset
+                .iter()
+                .min()
+                .expect("a measured agent has measurements")),
+            ms(*offset
+                .iter()
+                .max()
+                .expect("a measured agent has measurements")),
+            ms(median(rtt)),
+        ));
+    }
+    out
 }

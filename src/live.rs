@@ -1,4 +1,4 @@
-//! Looking at a live rig: `pwf ls` and `pwf tap`.
+//! Looking at a live rig: `pwf ls`, `pwf tap` and `pwf clock`.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use pwf_agents::connect::ConnectArgs;
 use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::keys::AgentName;
 use pwf_protocol::messages::AgentInfo;
 
 /// Options of `pwf ls`.
@@ -30,6 +31,16 @@ pub struct TapArgs {
     /// Print only the per-stream statistics, once a second.
     #[arg(long)]
     stats_only: bool,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+/// Options of `pwf clock`.
+#[derive(Debug, clap::Args)]
+pub struct ClockArgs {
+    /// NTP-style exchanges per agent; the shortest round trip is kept.
+    #[arg(long, default_value_t = pwf_agents::clock::EXCHANGES)]
+    exchanges: u32,
     #[command(flatten)]
     connect: ConnectArgs,
 }
@@ -88,6 +99,46 @@ pub async fn ls(args: LsArgs) -> Result<()> {
         .close()
         .await
         .map_err(|e| anyhow!("closing session: {e}"))
+}
+
+/// Measures every live agent's clock against this machine's and prints
+/// the offsets; an agent that does not answer `@time` is reported, and
+/// makes the command fail once the others are printed.
+pub async fn clock(args: ClockArgs) -> Result<()> {
+    let session = open(&args.connect).await?;
+    let rig = &args.connect.rig;
+    let names = pwf_agents::runtime::live_agents(&session, rig).await?;
+    if names.is_empty() {
+        println!("no live agents on rig {rig}");
+    }
+    let width = names.iter().map(String::len).max().unwrap_or(0).max(5);
+    println!(
+        "{:<width$} {:>14} {:>12}   (agent clock − this machine's, best of {})",
+        "agent", "offset ms", "rtt ms", args.exchanges
+    );
+    let mut silent = Vec::new();
+    for name in &names {
+        let agent = AgentName::lookup(name)?;
+        match pwf_agents::clock::measure(&session, rig, &agent, args.exchanges).await {
+            Ok(offset) => println!(
+                "{name:<width$} {:>+14.3} {:>12.3}",
+                offset.offset_ns as f64 * 1e-6,
+                offset.rtt_ns as f64 * 1e-6
+            ),
+            Err(e) => {
+                println!("{name:<width$} {e:#}");
+                silent.push(name.clone());
+            }
+        }
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow!("closing session: {e}"))?;
+    if !silent.is_empty() {
+        anyhow::bail!("no clock reading from {}", silent.join(", "));
+    }
+    Ok(())
 }
 
 #[derive(Default)]

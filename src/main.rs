@@ -2,7 +2,7 @@
 //!
 //! Every subcommand is a thin layer over the library crates: `pwf agent …`
 //! runs one agent process, `pwf record`/`play`/`info`/`recover` work with
-//! MCAP files, `pwf ls`/`tap` look at a live rig, and `pwf rig up` starts a
+//! MCAP files, `pwf ls`/`tap`/`clock` look at a live rig, and `pwf rig up` starts a
 //! whole simulated rig, runs the protocol and writes the recording.
 
 mod bench;
@@ -62,6 +62,8 @@ enum Commands {
     Ls(live::LsArgs),
     /// Decode and print samples live, with per-stream rate and gaps.
     Tap(live::TapArgs),
+    /// Measure every live agent's clock offset and round-trip time.
+    Clock(live::ClockArgs),
     /// MFCCs of a WAV file, exactly as librosa computes them, into a .npy.
     Mfcc(mfcc::MfccArgs),
     /// The paper's per-trial features (P, A_play, labels) from recordings.
@@ -143,6 +145,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         }
         Commands::Ls(args) => live::ls(args).await,
         Commands::Tap(args) => live::tap(args).await,
+        Commands::Clock(args) => live::clock(args).await,
         Commands::Bench(args) => bench::run(args).await,
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),

@@ -468,20 +468,8 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         std::fs::metadata(&recording)?.len() as f64 / 1e6
     );
     print!("{}", pwf_recorder::stats::table(&stats));
-    let channels = &file.channels;
-    let rig_time_s = channels
-        .values()
-        .map(|c| c.last_capture_ns)
-        .max()
-        .unwrap_or(0)
-        .saturating_sub(
-            channels
-                .values()
-                .map(|c| c.first_capture_ns)
-                .min()
-                .unwrap_or(0),
-        ) as f64
-        * 1e-9;
+    let (first_ns, last_ns) = file.capture_span_ns();
+    let rig_time_s = (last_ns - first_ns) as f64 * 1e-9;
     let cpu_line: Vec<String> = cpu_s
         .iter()
         .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))

@@ -18,9 +18,13 @@ fn same_seed_gives_identical_bodies_at_real_time_and_at_max_speed() {
     rig_up(&dir.join("max"), &protocol("max"), None);
     let slow = payloads(&read(&dir.join("real-time/lab1.mcap")));
     let fast = payloads(&read(&dir.join("max/lab1.mcap")));
+    let world_topics: Vec<&str> = SIM_TOPICS
+        .into_iter()
+        .filter(|t| *t != CLOCK_OFFSETS_TOPIC)
+        .collect();
     assert_eq!(
-        slow.keys().collect::<Vec<_>>(),
-        SIM_TOPICS.iter().collect::<Vec<_>>()
+        slow.keys().map(String::as_str).collect::<Vec<_>>(),
+        world_topics
     );
     for (topic, bodies) in &slow {
         assert_eq!(bodies.len(), fast[topic].len(), "{topic}: counts differ");

@@ -3,13 +3,14 @@
 
 mod common;
 
+use std::collections::BTreeMap;
 use std::process::Stdio;
 use std::time::Duration;
 
 use common::*;
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec;
-use pwf_protocol::messages::{ArmState, CommandReply, Message};
+use pwf_protocol::messages::{ArmState, Message};
 use pwf_protocol::Sample;
 use zenoh::bytes::Encoding;
 
@@ -232,9 +233,16 @@ fn replaying_a_recording_into_a_second_recorder_gives_the_same_bodies_counts_and
             .args(on_router(&zenohd.endpoint)),
     );
     let original = read(&original_path);
-    let total = original.messages.len() as u64;
+    let expected: BTreeMap<String, u64> = payloads(&original)
+        .into_iter()
+        .map(|(topic, bodies)| (topic, bodies.len() as u64))
+        .collect();
     wait_until("the replayed samples", || {
-        status(&session, "recorder").is_some_and(|c| c.values().sum::<u64>() >= total)
+        status(&session, "recorder").is_some_and(|counts| {
+            expected
+                .iter()
+                .all(|(topic, n)| counts.get(topic).is_some_and(|got| got >= n))
+        })
     });
     assert_eq!(terminate(&mut recorder).code(), Some(0));
 
@@ -242,6 +250,7 @@ fn replaying_a_recording_into_a_second_recorder_gives_the_same_bodies_counts_and
     let order = |r: &pwf_recorder::read::Recording| -> Vec<(String, Vec<u8>)> {
         r.messages
             .iter()
+            .filter(|m| m.topic != CLOCK_OFFSETS_TOPIC)
             .map(|m| (m.topic.clone(), m.data.clone()))
             .collect()
     };
@@ -278,21 +287,7 @@ fn a_late_recorder_gets_what_was_published_before_it_joined_from_the_publishers_
     // while nobody records.
     let epoch = 1_767_225_600_000_000_000i64;
     for k in 1..=50 {
-        let tick = pwf_protocol::messages::SimTick {
-            until_ns: epoch + k * 10_000_000,
-            scene: None,
-        };
-        let replies = zenoh::Wait::wait(
-            session
-                .get("pwf/lab1/mic-board/@tick")
-                .payload(codec::encode(&tick))
-                .encoding(encoding_of::<pwf_protocol::messages::SimTick>()),
-        )
-        .unwrap();
-        let reply = replies.recv().expect("the mic answers ticks");
-        let body: CommandReply =
-            codec::decode_message(&reply.result().unwrap().payload().to_bytes()).unwrap();
-        assert!(body.ok, "{body:?}");
+        tick(&session, "mic-board", epoch + k * 10_000_000);
     }
     let out = dir.join("late.mcap");
     let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");

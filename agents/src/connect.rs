@@ -25,6 +25,17 @@ pub struct ConnectArgs {
     /// Endpoints to listen on, e.g. `tcp/127.0.0.1:0` (repeatable).
     #[arg(long = "listen", value_name = "ENDPOINT")]
     pub listen: Vec<String>,
+    /// For tests of the clock-offset measurement only: run this agent's
+    /// capture clock MS milliseconds ahead (negative: behind) of the
+    /// system clock. Every capture time it stamps and every `@time` answer
+    /// moves by that much, as on a machine whose clock is off.
+    #[arg(
+        long,
+        value_name = "MS",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub clock_skew_ms: f64,
 }
 
 /// The Zenoh session modes an agent may use.
@@ -61,7 +72,13 @@ impl ConnectArgs {
             mode: Some(Mode::Client),
             connect: vec![endpoint.to_owned()],
             listen: Vec::new(),
+            clock_skew_ms: 0.0,
         }
+    }
+
+    /// The capture clock's shift from the system clock, ns.
+    pub fn clock_skew_ns(&self) -> i64 {
+        (self.clock_skew_ms * 1e6).round() as i64
     }
 
     /// These options as command-line arguments, to hand to a child process.
@@ -78,6 +95,9 @@ impl ConnectArgs {
         }
         for endpoint in &self.listen {
             args.extend(["--listen".to_owned(), endpoint.clone()]);
+        }
+        if self.clock_skew_ms != 0.0 {
+            args.extend(["--clock-skew-ms".to_owned(), self.clock_skew_ms.to_string()]);
         }
         args
     }
@@ -146,9 +166,12 @@ mod tests {
             "client",
             "--connect",
             "tcp/127.0.0.1:7447",
+            "--clock-skew-ms",
+            "-12.5",
         ]);
         let again = Cli::parse_from(std::iter::once("x".to_owned()).chain(cli.connect.to_args()));
         assert_eq!(again.connect.to_args(), cli.connect.to_args());
+        assert_eq!(again.connect.clock_skew_ns(), -12_500_000);
         assert!(cli.connect.zenoh_config().is_ok());
     }
 

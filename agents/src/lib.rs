@@ -15,6 +15,7 @@
 
 pub mod arm;
 pub mod camera;
+pub mod clock;
 pub mod conductor;
 pub mod connect;
 pub mod microphone;

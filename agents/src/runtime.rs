@@ -2,7 +2,8 @@
 //!
 //! An [`Agent`] owns one Zenoh session. Starting it declares the agent's
 //! `@info` queryable, which answers the manifest with live per-stream
-//! counters; [`Agent::announce`] then declares its liveliness token
+//! counters, and `@time`, which answers its capture clock for offset
+//! measurements ([`crate::clock`]); [`Agent::announce`] then declares its liveliness token
 //! (`pwf/<rig>/@live/<agent>`) once everything it serves is up. Streams are
 //! declared with [`Agent::stream`]: each is a zenoh-ext advanced publisher
 //! with a history cache and sample-miss heartbeats, so an advanced subscriber
@@ -31,6 +32,7 @@ use zenoh::query::{Query, Queryable};
 use zenoh::Session;
 use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, MissDetectionConfig};
 
+use crate::clock;
 use crate::connect::ConnectArgs;
 
 /// How much of its past a stream keeps for subscribers that missed some:
@@ -77,6 +79,8 @@ pub struct Agent {
     name: AgentName,
     manifest: Arc<Manifest>,
     token: Mutex<Option<zenoh::liveliness::LivelinessToken>>,
+    /// The capture clock's shift from the system clock (tests only).
+    clock_skew_ns: i64,
 }
 
 struct Manifest {
@@ -146,12 +150,15 @@ impl Agent {
             .background()
             .await
             .map_err(|e| anyhow!("declaring {info_key}: {e}"))?;
+        let clock_skew_ns = connect.clock_skew_ns();
+        clock::serve(&session, ControlKey::Time.key(&rig, &name), clock_skew_ns).await?;
         Ok(Self {
             session,
             rig,
             name,
             manifest,
             token: Mutex::new(None),
+            clock_skew_ns,
         })
     }
 
@@ -205,6 +212,7 @@ impl Agent {
         Ok(Stream {
             raw: self.raw_stream(key, &T::wire_schema(), spec).await?,
             last_len: AtomicUsize::new(0),
+            clock_skew_ns: self.clock_skew_ns,
             _type: PhantomData,
         })
     }
@@ -337,6 +345,8 @@ pub struct Stream<T> {
     raw: RawStream,
     /// Size of the last encoded sample: the next buffer's capacity.
     last_len: AtomicUsize,
+    /// Added to every capture time (the agent's clock skew, tests only).
+    clock_skew_ns: i64,
     _type: PhantomData<fn(&T)>,
 }
 
@@ -345,6 +355,7 @@ impl<T: Message> Stream<T> {
     pub async fn publish(&self, t_ns: i64, body: &T) -> Result<()> {
         let seq = self.raw.published();
         let capacity = self.last_len.load(Ordering::Relaxed) + 64;
+        let t_ns = t_ns + self.clock_skew_ns;
         let payload = codec::encode_with_capacity(&Sample { seq, t_ns, body }, capacity);
         self.last_len.store(payload.len(), Ordering::Relaxed);
         self.raw.put(payload).await

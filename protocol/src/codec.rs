@@ -9,8 +9,8 @@
 use serde::{de::DeserializeOwned, Serialize};
 
 use crate::messages::{
-    AgentInfo, ArmState, AudioChunk, Embedding, Event, Image, Message, SimTick, TrialFeatures,
-    TrialPredictions,
+    AgentInfo, ArmState, AudioChunk, ClockOffset, Embedding, Event, Image, Message, SimTick,
+    TrialFeatures, TrialPredictions,
 };
 use crate::{Error, Sample};
 
@@ -117,6 +117,8 @@ pub enum AnySample {
     Embedding(Sample<Embedding>),
     /// One trial's predictions, from the analyzer.
     TrialPredictions(Sample<TrialPredictions>),
+    /// An agent's clock offset, measured by the recorder.
+    ClockOffset(Sample<ClockOffset>),
 }
 
 impl AnySample {
@@ -144,7 +146,8 @@ impl AnySample {
             SimTick,
             TrialFeatures,
             Embedding,
-            TrialPredictions
+            TrialPredictions,
+            ClockOffset
         )
     }
 
@@ -160,6 +163,7 @@ impl AnySample {
             AnySample::TrialFeatures(_) => TrialFeatures::TYPE_NAME,
             AnySample::Embedding(_) => Embedding::TYPE_NAME,
             AnySample::TrialPredictions(_) => TrialPredictions::TYPE_NAME,
+            AnySample::ClockOffset(_) => ClockOffset::TYPE_NAME,
         }
     }
 
@@ -184,6 +188,7 @@ impl AnySample {
             AnySample::TrialFeatures(s) => (s.seq, s.t_ns),
             AnySample::Embedding(s) => (s.seq, s.t_ns),
             AnySample::TrialPredictions(s) => (s.seq, s.t_ns),
+            AnySample::ClockOffset(s) => (s.seq, s.t_ns),
         }
     }
 
@@ -258,6 +263,12 @@ impl AnySample {
                     .collect();
                 format!("predictions {} {}", s.body.trial.id, answers.join(" "))
             }
+            AnySample::ClockOffset(s) => format!(
+                "clock of {}: offset {:+.3} ms, round trip {:.3} ms",
+                s.body.agent,
+                s.body.offset_ns as f64 * 1e-6,
+                s.body.rtt_ns as f64 * 1e-6
+            ),
         }
     }
 }

@@ -7,6 +7,7 @@
 //! pwf/<rig>/<agent>/@info      queryable manifest  (ControlKey::Info)
 //! pwf/<rig>/<agent>/@cmd       queryable commands  (ControlKey::Cmd)
 //! pwf/<rig>/<agent>/@tick      lock-step clock queryable of simulated agents
+//! pwf/<rig>/<agent>/@time      the agent's capture clock, for offsets (ControlKey::Time)
 //! pwf/<rig>/@live/<agent>      liveliness token
 //! ```
 //!
@@ -179,6 +180,8 @@ pub enum ControlKey {
     Cmd,
     /// Lock-step advance of the simulated rig clock.
     Tick,
+    /// The agent's capture clock, read by NTP-style exchanges.
+    Time,
 }
 
 impl ControlKey {
@@ -187,6 +190,7 @@ impl ControlKey {
             ControlKey::Info => "@info",
             ControlKey::Cmd => "@cmd",
             ControlKey::Tick => "@tick",
+            ControlKey::Time => "@time",
         }
     }
 

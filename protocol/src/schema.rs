@@ -2,8 +2,8 @@
 //! (schema encoding `jsonschema`), so a file explains its own CBOR.
 
 use crate::messages::{
-    AgentInfo, ArmState, AudioChunk, Embedding, Event, Image, Message, SimTick, TrialFeatures,
-    TrialPredictions,
+    AgentInfo, ArmState, AudioChunk, ClockOffset, Embedding, Event, Image, Message, SimTick,
+    TrialFeatures, TrialPredictions,
 };
 use crate::Sample;
 
@@ -42,6 +42,7 @@ pub fn all() -> Vec<(String, String)> {
         entry::<TrialFeatures>(),
         entry::<Embedding>(),
         entry::<TrialPredictions>(),
+        entry::<ClockOffset>(),
     ]
 }
 

@@ -22,6 +22,7 @@ fn valid_encodings() -> Vec<Vec<u8>> {
         codec::encode(&examples::trial_features()),
         codec::encode(&examples::embedding()),
         codec::encode(&examples::trial_predictions()),
+        codec::encode(&examples::clock_offset()),
     ]
 }
 

@@ -27,6 +27,7 @@ fn every_sample_type_round_trips() {
     round_trip(examples::trial_features());
     round_trip(examples::embedding());
     round_trip(examples::trial_predictions());
+    round_trip(examples::clock_offset());
 }
 
 #[test]

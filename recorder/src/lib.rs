@@ -5,6 +5,8 @@
 //!   JSON Schema, compressed chunks flushed every second, size/time splits);
 //! - [`record`]: the recorder agent that subscribes to `pwf/<rig>/**`;
 //! - [`read`]: what a file holds, for `pwf info` and for tests;
+//! - [`offsets`]: the agents' clock offsets a file carries, and capture
+//!   times moved onto the recorder's clock with them;
 //! - [`recover`]: turning a file cut off by a crash into a complete one;
 //! - [`replay`]: publishing a file back on its keys at the recorded pace.
 //!
@@ -17,6 +19,7 @@
 //! of `pwf-agents` for connection options and its own liveliness/`@cmd`.
 
 mod error;
+pub mod offsets;
 pub mod read;
 pub mod record;
 pub mod recover;

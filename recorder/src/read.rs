@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use mcap::records::Record;
+use pwf_protocol::messages::{ClockOffset, Message as _};
 
+use crate::offsets::ClockOffsets;
 use crate::stats::{Stats, StreamStats};
 use crate::{sink, Error};
 
@@ -47,6 +49,8 @@ pub struct Summary {
     pub channels: BTreeMap<String, ChannelSummary>,
     /// Metadata records, by name (the last one of each name wins).
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// The agents' measured clock offsets.
+    pub clock_offsets: ClockOffsets,
 }
 
 /// The file, mapped rather than read: recordings of a full dataset run to
@@ -119,6 +123,7 @@ pub fn summarize(path: &Path) -> Result<Summary, Error> {
     for_each_message(path, |m| {
         summary.messages += 1;
         add_to_channels(&mut summary.channels, &m);
+        summary.clock_offsets.add_message(&m.schema, &m.data);
     })?;
     finish_channels(&mut summary.channels);
     summary.metadata = metadata(path)?;
@@ -165,12 +170,39 @@ impl Summary {
     pub fn stats(&self) -> Stats {
         stats_of(&self.metadata)
     }
+
+    /// First and last capture time of the agents' data, ns. The recorder's
+    /// clock offsets are left out: they are stamped on the recorder's clock,
+    /// which a simulated rig's clock does not follow.
+    pub fn capture_span_ns(&self) -> (u64, u64) {
+        let data = self
+            .channels
+            .values()
+            .filter(|c| c.schema != ClockOffset::wire_schema());
+        let (first, last) = data.fold((u64::MAX, 0), |(first, last), c| {
+            (first.min(c.first_capture_ns), last.max(c.last_capture_ns))
+        });
+        if first > last {
+            (0, 0)
+        } else {
+            (first, last)
+        }
+    }
 }
 
 impl Recording {
     /// The recorder's loss counters, from the stats metadata.
     pub fn stats(&self) -> Stats {
         stats_of(&self.metadata)
+    }
+
+    /// The agents' measured clock offsets.
+    pub fn clock_offsets(&self) -> ClockOffsets {
+        let mut offsets = ClockOffsets::default();
+        for m in &self.messages {
+            offsets.add_message(&m.schema, &m.data);
+        }
+        offsets
     }
 
     /// Per-channel summary, by topic.

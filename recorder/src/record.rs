@@ -7,6 +7,11 @@
 //! `seq`, and writes it with the receive time as `log_time` and the capture
 //! time as `publish_time`. `@cmd` answers `Status` with per-key received
 //! counts, which `pwf rig up` uses to know the recording is complete.
+//!
+//! Meanwhile it measures every agent's clock against its own over `@time`
+//! ([`pwf_agents::clock`]) and publishes the offsets on
+//! `pwf/<rig>/<recorder>/clock_offsets`, so they are recorded with the data
+//! they align.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -15,16 +20,21 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{anyhow, Context, Result};
+use pwf_agents::clock;
 use pwf_agents::connect::ConnectArgs;
-use pwf_agents::runtime::{self, query_body, Agent};
+use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{ControlKey, StreamKey};
-use pwf_protocol::messages::{AgentInfo, Command, CommandReply};
+use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
 use pwf_protocol::{schema, time};
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
 use crate::sink::{ChunkCompression, McapSink, SinkOptions};
 use crate::stats::{self, Stats, Verdict};
+
+/// The recorder's stream of clock offsets: one `pwf.ClockOffset/1` per
+/// agent every [`clock::MEASURE_EVERY`], recorded like any other stream.
+pub const CLOCK_OFFSETS_STREAM: &str = "clock_offsets";
 
 /// Options of `pwf record`.
 #[derive(Debug, Clone, clap::Args)]
@@ -236,6 +246,22 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .await
         .map_err(|e| anyhow!("subscribing to liveliness: {e}"))?;
     let commands = agent.control(ControlKey::Cmd).await?;
+    let offsets = agent
+        .stream::<ClockOffset>(
+            CLOCK_OFFSETS_STREAM,
+            StreamSpec {
+                rate_hz: 0.0,
+                units: "ns, agent clock minus recorder clock",
+                lossless: true,
+            },
+        )
+        .await?;
+    let clock = tokio::spawn(clock::keep_measuring(
+        agent.session().clone(),
+        rig.clone(),
+        agent.name().clone(),
+        offsets,
+    ));
     agent.announce().await?;
 
     let shutdown = runtime::shutdown_signal();
@@ -272,6 +298,8 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             }
         }
     }
+    clock.abort();
+    let _ = clock.await;
     subscriber
         .undeclare()
         .await

@@ -4,6 +4,10 @@
 //! Payloads are republished byte for byte — same `seq`, same capture time —
 //! paced by the recorded receive times (`log_time`), scaled by `--rate` or
 //! as fast as possible with `--max`.
+//!
+//! The recorder's clock offsets are not replayed: they describe the
+//! original machines' clocks, stay in the file for analysis, and would
+//! collide with the offsets the recorder of the replay publishes itself.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -14,6 +18,7 @@ use globset::{Glob, GlobMatcher};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{shutdown_signal, Agent, RawStream, StreamSpec};
 use pwf_protocol::keys::{RigName, StreamKey};
+use pwf_protocol::messages::{ClockOffset, Message as _};
 
 use crate::read;
 
@@ -94,6 +99,7 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
         .messages
         .iter()
         .filter(|m| matcher.as_ref().is_none_or(|g| g.is_match(&m.topic)))
+        .filter(|m| m.schema != ClockOffset::wire_schema())
         .collect();
     if messages.is_empty() {
         bail!(

@@ -186,16 +186,25 @@ pub fn decoded(recording: &Recording) -> BTreeMap<String, Vec<AnySample>> {
 }
 
 /// Payloads per topic, in file order: what "identical bodies" compares.
+/// The recorder's clock offsets are left out: they measure this run.
 pub fn payloads(recording: &Recording) -> BTreeMap<String, Vec<Vec<u8>>> {
     let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
-    for m in &recording.messages {
+    for m in recording
+        .messages
+        .iter()
+        .filter(|m| m.topic != CLOCK_OFFSETS_TOPIC)
+    {
         out.entry(m.topic.clone()).or_default().push(m.data.clone());
     }
     out
 }
 
+/// The recorder's measurements of the agents' clocks: recorded with every
+/// run, but of this run's machines, not of the simulated world.
+pub const CLOCK_OFFSETS_TOPIC: &str = "pwf/lab1/recorder/clock_offsets";
+
 /// The streams every simulated playing run records.
-pub const SIM_TOPICS: [&str; 9] = [
+pub const SIM_TOPICS: [&str; 10] = [
     "pwf/lab1/analyzer/features",
     "pwf/lab1/arm/state",
     "pwf/lab1/cam-overhead/color",
@@ -205,6 +214,7 @@ pub const SIM_TOPICS: [&str; 9] = [
     "pwf/lab1/events",
     "pwf/lab1/mic-board/audio",
     "pwf/lab1/mic-hand/audio",
+    CLOCK_OFFSETS_TOPIC,
 ];
 
 /// `pwf rig up --sim` with a protocol, writing into `out`; joins `connect` if given.
@@ -278,4 +288,26 @@ pub fn wait_until(what: &str, mut done: impl FnMut() -> bool) {
         assert!(Instant::now() < deadline, "timed out waiting for {what}");
         std::thread::sleep(Duration::from_millis(100));
     }
+}
+
+/// Advances a simulated agent's rig clock to `until_ns` (between trials), as
+/// the conductor would, and waits for it to have published up to there.
+pub fn tick(session: &zenoh::Session, agent: &str, until_ns: i64) {
+    let tick = pwf_protocol::messages::SimTick {
+        until_ns,
+        scene: None,
+    };
+    let replies = zenoh::Wait::wait(
+        session
+            .get(format!("pwf/lab1/{agent}/@tick"))
+            .payload(codec::encode(&tick))
+            .encoding(encoding_of::<pwf_protocol::messages::SimTick>()),
+    )
+    .unwrap();
+    let reply = replies
+        .recv()
+        .unwrap_or_else(|_| panic!("{agent} does not answer ticks"));
+    let body: CommandReply =
+        codec::decode_message(&reply.result().unwrap().payload().to_bytes()).unwrap();
+    assert!(body.ok, "{agent} refused a tick: {body:?}");
 }

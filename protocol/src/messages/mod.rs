@@ -7,6 +7,7 @@
 
 mod arm;
 mod audio;
+mod clock;
 mod command;
 mod embedding;
 mod event;
@@ -17,6 +18,7 @@ mod tick;
 
 pub use arm::ArmState;
 pub use audio::{AudioChunk, SampleFormat};
+pub use clock::{ClockOffset, ClockReading};
 pub use command::{Command, CommandReply};
 pub use embedding::{Embedding, Prediction, TrialPredictions};
 pub use event::{Action, Event, EventKind, Hardness, Juiciness, Trial};
@@ -58,6 +60,8 @@ message!(AgentInfo, "AgentInfo", 1);
 message!(SimTick, "SimTick", 1);
 message!(TrialFeatures, "TrialFeatures", 1);
 message!(Embedding, "Embedding", 1);
+message!(ClockReading, "ClockReading", 1);
+message!(ClockOffset, "ClockOffset", 1);
 message!(TrialPredictions, "TrialPredictions", 1);
 message!(Command, "Command", 1);
 message!(CommandReply, "CommandReply", 1);

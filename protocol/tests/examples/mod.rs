@@ -194,3 +194,16 @@ pub fn commands() -> Vec<Command> {
         Command::Status,
     ]
 }
+
+pub fn clock_offset() -> Sample<ClockOffset> {
+    Sample {
+        seq: 4,
+        t_ns: 1_767_225_600_000_000_000,
+        body: ClockOffset {
+            agent: "mic-board".into(),
+            offset_ns: 250_000_123,
+            rtt_ns: 180_000,
+            exchanges: 8,
+        },
+    }
+}
