@@ -77,7 +77,9 @@ enum Commands {
 #[derive(Subcommand)]
 enum RigCommand {
     /// Start the agents and the recorder, run the protocol, write the MCAP.
-    Up(rig::UpArgs),
+    Up(Box<rig::UpArgs>),
+    /// Check a rig file and show what a host would start.
+    Check(rig::CheckArgs),
 }
 
 #[derive(Subcommand)]
@@ -105,9 +107,10 @@ fn init_logging() {
 
 async fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        Commands::Rig {
-            command: RigCommand::Up(args),
-        } => rig::up(args).await,
+        Commands::Rig { command } => match command {
+            RigCommand::Up(args) => rig::up(*args).await,
+            RigCommand::Check(args) => rig::check(&args),
+        },
         Commands::Agent { agent } => match agent {
             AgentCommand::Arm(args) => pwf_agents::arm::run(args).await,
             AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,

@@ -1,13 +1,21 @@
-//! `pwf rig up`: a whole rig on this machine, one process per agent.
+//! `pwf rig up`: a rig's agents, one process each, on this machine.
 //!
-//! By default (`--sim`, no `--connect`) it opens its own Zenoh router on
-//! `127.0.0.1` — no zenohd needed — and spawns the recorder, the arm, the
-//! overhead and side cameras, the two contact microphones and the conductor
-//! as separate processes connected to it. When the conductor has run the
-//! protocol, it waits until the recorder has received every sample each
-//! agent reports having published, stops the recorder (which finishes the
-//! MCAP), stops the agents and prints a summary. With `--connect` the
-//! processes join an existing router instead.
+//! With `--sim` (and no rig file) it is the whole simulated rig on one
+//! host: it opens its own Zenoh router on `127.0.0.1` — no zenohd needed —
+//! or joins one given by `--connect`, and spawns the recorder, the arm, the
+//! overhead and side cameras, the two contact microphones, the analyzer and
+//! the conductor. With `--rig-file FILE --host NAME` it starts the agents the
+//! [rig file](file) places on that host, as clients of the rig's router.
+//!
+//! A host with the conductor runs the protocol: when the conductor is done,
+//! it waits until the recorder (here or on another host) has received every
+//! sample each of the rig's agents reports having published, stops its own
+//! agents (a local recorder finishes the MCAP) and prints a summary. A host
+//! without one runs its agents until SIGINT or SIGTERM, as a service would.
+
+mod file;
+
+pub use file::{AgentDef, Kind, Plan, Rig};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -61,6 +69,12 @@ pub struct UpArgs {
     /// juiciness.
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
+    /// A rig file (see `deploy/`): start the agents it puts on `--host`.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["sim", "connect"])]
+    pub rig_file: Option<PathBuf>,
+    /// The rig file's host to start (default: this machine's host name).
+    #[arg(long, value_name = "NAME", requires = "rig_file")]
+    pub host: Option<String>,
 }
 
 /// One spawned agent process.
@@ -168,7 +182,7 @@ async fn status(
 async fn drain(
     session: &zenoh::Session,
     rig: &RigName,
-    agents: &[&str],
+    agents: &[String],
 ) -> Result<BTreeMap<String, u64>> {
     let mut published = BTreeMap::new();
     for agent in agents {
@@ -291,24 +305,157 @@ pub fn latency_line(latency_ms: &[f64]) -> Option<String> {
     ))
 }
 
-/// Runs `pwf rig up` and prints its summary.
-pub async fn up(args: UpArgs) -> Result<()> {
-    up_with_report(args).await.map(|_| ())
+/// Options of `pwf rig check`.
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// The rig file.
+    #[arg(long, value_name = "FILE")]
+    pub rig_file: PathBuf,
+    /// The host whose agents to show (default: this machine's host name).
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
-/// Runs `pwf rig up`, prints its summary and returns what it measured.
-pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
-    if !args.sim {
-        bail!("only the simulated rig can be started here: add --sim");
+/// Checks a rig file and prints the command line of every agent `host`
+/// would start, without starting any.
+pub fn check(args: &CheckArgs) -> Result<()> {
+    let rig = Rig::load(&args.rig_file)?;
+    let host = match &args.host {
+        Some(host) => host.clone(),
+        None => host_name()?,
+    };
+    let plan = rig.plan(&host)?;
+    rig.protocol()?;
+    println!("host {host} of rig {} starts:", plan.rig);
+    for agent in &plan.local {
+        println!("  pwf {}", agent.args.join(" "));
     }
+    Ok(())
+}
+
+/// Runs `pwf rig up` and prints its summary.
+pub async fn up(args: UpArgs) -> Result<()> {
+    let Some(path) = &args.rig_file else {
+        return up_with_report(args).await.map(|_| ());
+    };
+    let rig = Rig::load(path)?;
+    let host = match &args.host {
+        Some(host) => host.clone(),
+        None => host_name()?,
+    };
+    let plan = rig.plan(&host)?;
+    let logs = logs_dir(&args.out)?;
+    if plan.local(Kind::Conductor).is_none() {
+        return serve(&plan, &host, &logs).await;
+    }
+    let hub = ConnectArgs {
+        config: plan.conductor_config.clone(),
+        ..ConnectArgs::client_of(rig.name.clone(), "tcp/127.0.0.1:0")
+    };
+    let hub = ConnectArgs {
+        connect: rig.connect.clone(),
+        ..hub
+    };
+    let session = zenoh::open(hub.zenoh_config()?).await.map_err(|e| {
+        anyhow!(
+            "joining rig {} at {}: {e}",
+            rig.name,
+            rig.connect.join(", ")
+        )
+    })?;
+    let trials = rig.protocol()?.trials()?.len();
+    println!(
+        "host {host} of rig {}: {} trials through {}",
+        rig.name,
+        trials,
+        rig.connect.join(", ")
+    );
+    run_protocol(&session, &plan, trials, &logs)
+        .await
+        .map(|_| ())
+}
+
+/// The machine's host name: the default `--host` of a rig file.
+fn host_name() -> Result<String> {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .context("reading this machine's host name: give --host")?;
+    Ok(name.trim().to_owned())
+}
+
+fn logs_dir(out: &Path) -> Result<PathBuf> {
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    Ok(logs)
+}
+
+/// The simulated rig of `pwf rig up --sim` on one host, `local`, whose
+/// agents join `endpoint`.
+fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig> {
     let (width, height) = args
         .side_size
         .split_once('x')
         .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
         .ok_or_else(|| anyhow!("--side-size {:?} is not WIDTHxHEIGHT", args.side_size))?;
-    let trials = args.protocol.trials()?;
-    let logs = args.out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let out = recording.to_str().context("--out is not UTF-8")?;
+    let (fps, width, height) = (
+        args.side_fps.to_string(),
+        width.to_string(),
+        height.to_string(),
+    );
+    let mut analyzer = AgentDef::new(Kind::Analyzer, &[]);
+    for (flag, path) in [("--pca", &args.pca), ("--models", &args.models)] {
+        if let Some(path) = path {
+            let path = path
+                .to_str()
+                .with_context(|| format!("{flag} is not UTF-8"))?;
+            analyzer.args.extend([flag.into(), path.into()]);
+        }
+    }
+    let agents: BTreeMap<String, AgentDef> = [
+        ("recorder", AgentDef::new(Kind::Recorder, &["--out", out])),
+        ("arm", AgentDef::new(Kind::Arm, &[])),
+        (
+            "cam-overhead",
+            AgentDef::new(Kind::Camera, &["--role", "overhead"]),
+        ),
+        (
+            "cam-side",
+            AgentDef::new(
+                Kind::Camera,
+                &[
+                    "--role", "side", "--fps", &fps, "--width", &width, "--height", &height,
+                ],
+            ),
+        ),
+        ("mic-board", AgentDef::new(Kind::Mic, &["--mount", "board"])),
+        ("mic-hand", AgentDef::new(Kind::Mic, &["--mount", "hand"])),
+        ("analyzer", analyzer),
+        ("conductor", AgentDef::new(Kind::Conductor, &[])),
+    ]
+    .into_iter()
+    .map(|(name, agent)| (name.to_owned(), agent))
+    .collect();
+    Ok(Rig {
+        name: args.rig.clone(),
+        connect: vec![endpoint.to_owned()],
+        config: None,
+        sim_args: args.world.to_args(),
+        protocol_args: args.protocol.to_args(),
+        hosts: [(LOCAL_HOST.to_owned(), agents.keys().cloned().collect())].into(),
+        agents,
+    })
+}
+
+/// The one host of `pwf rig up --sim`.
+const LOCAL_HOST: &str = "local";
+
+/// Runs `pwf rig up --sim`, prints its summary and returns what it measured.
+pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
+    if !args.sim {
+        bail!("only the simulated rig can be started here: add --sim (or give --rig-file)");
+    }
+    let trials = args.protocol.trials()?.len();
+    let logs = logs_dir(&args.out)?;
     let recording = args.out.join(format!("{}.mcap", args.rig));
 
     // The hub every process connects to: ours, or the router given.
@@ -333,78 +480,104 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let session = zenoh::open(hub.zenoh_config()?)
         .await
         .map_err(|e| anyhow!("opening the rig's Zenoh endpoint {endpoint}: {e}"))?;
-    let client = ConnectArgs::client_of(args.rig.clone(), &endpoint).to_args();
-    // Every process gets the same connection; simulated ones the same world.
-    let command = |head: &[&str], world: bool| -> Vec<String> {
-        let mut v: Vec<String> = head.iter().map(|s| (*s).to_owned()).collect();
-        v.extend(client.iter().cloned());
-        if world {
-            v.extend(args.world.to_args());
-        }
-        v
-    };
+    let plan = simulated_rig(&args, &endpoint, &recording)?.plan(LOCAL_HOST)?;
+    println!(
+        "rig {} up on {endpoint}: {trials} trials at speed {}",
+        args.rig, args.protocol.speed
+    );
+    run_protocol(&session, &plan, trials, &logs).await
+}
 
-    let started = Instant::now();
-    let out = recording.to_str().context("--out is not UTF-8")?;
-    let recorder = spawn("recorder", command(&["record", "--out", out], false), &logs)?;
-    let fps = args.side_fps.to_string();
-    let (w, h) = (width.to_string(), height.to_string());
-    let simulated: [(&str, Vec<&str>); 5] = [
-        ("arm", vec!["agent", "arm"]),
-        (
-            "cam-overhead",
-            vec![
-                "agent",
-                "camera",
-                "--name",
-                "cam-overhead",
-                "--role",
-                "overhead",
-            ],
-        ),
-        (
-            "cam-side",
-            vec![
-                "agent", "camera", "--name", "cam-side", "--role", "side", "--fps", &fps,
-                "--width", &w, "--height", &h,
-            ],
-        ),
-        (
-            "mic-board",
-            vec!["agent", "mic", "--name", "mic-board", "--mount", "board"],
-        ),
-        (
-            "mic-hand",
-            vec!["agent", "mic", "--name", "mic-hand", "--mount", "hand"],
-        ),
-    ];
-    let mut agents = simulated
+/// Runs a host's agents that have no conductor until SIGINT or SIGTERM, or
+/// until one of them exits, which is an error.
+async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
+    let mut agents = plan
+        .local
         .iter()
-        .map(|(name, head)| spawn(name, command(head, true), &logs))
+        .map(|p| spawn(&p.name, p.args.clone(), logs))
         .collect::<Result<Vec<_>>>()?;
-    let mut analyzer_args = command(&["agent", "analyzer"], false);
-    for (flag, path) in [("--pca", &args.pca), ("--models", &args.models)] {
-        if let Some(path) = path {
-            let path = path
-                .to_str()
-                .with_context(|| format!("{flag} is not UTF-8"))?;
-            analyzer_args.extend([flag.into(), path.into()]);
+    let names: Vec<&str> = plan.local.iter().map(|p| p.name.as_str()).collect();
+    println!(
+        "host {host} of rig {}: running {} (logs in {}); stop with SIGINT or SIGTERM",
+        plan.rig,
+        names.join(", "),
+        logs.display()
+    );
+    let shutdown = pwf_agents::runtime::shutdown_signal();
+    tokio::pin!(shutdown);
+    let outcome = loop {
+        tokio::select! {
+            _ = &mut shutdown => break Ok(()),
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {
+                if let Some(message) = exited(agents.iter_mut(), logs)? {
+                    break Err(anyhow!(message));
+                }
+            }
+        }
+    };
+    stop_all(agents).await;
+    outcome
+}
+
+/// Why the first agent that exited did, if one has.
+fn exited<'a>(
+    agents: impl IntoIterator<Item = &'a mut Running>,
+    logs: &Path,
+) -> Result<Option<String>> {
+    for process in agents {
+        if let Some(status) = process.child.try_wait()? {
+            return Ok(Some(format!(
+                "{} exited early ({status}); see {}",
+                process.name,
+                logs.join(format!("{}.log", process.name)).display()
+            )));
         }
     }
-    agents.push(spawn("analyzer", analyzer_args, &logs)?);
-    let latency = AnalyzerLatency::watch(&session, &args.rig).await?;
-    let mut conductor_args = command(
-        &["agent", "conductor", "--wait-for", "recorder,analyzer"],
-        true,
-    );
-    conductor_args.extend(args.protocol.to_args());
-    let mut conductor = spawn("conductor", conductor_args, &logs)?;
-    println!(
-        "rig {} up on {endpoint}: {} trials at speed {}",
-        args.rig,
-        trials.len(),
-        args.protocol.speed
-    );
+    Ok(None)
+}
+
+/// Stops agents, logging those that do not stop cleanly.
+async fn stop_all(agents: Vec<Running>) {
+    for agent in agents {
+        if let Err(e) = stop(agent).await {
+            tracing::warn!("{e:#}");
+        }
+    }
+}
+
+/// Starts a host's agents, runs the protocol (its conductor is local),
+/// waits until the recorder holds every sample the rig's agents published,
+/// stops the local agents and reports. With a local recorder the report
+/// reads the finished file.
+async fn run_protocol(
+    session: &zenoh::Session,
+    plan: &Plan,
+    trials: usize,
+    logs: &Path,
+) -> Result<RigReport> {
+    let started = Instant::now();
+    let mut recorder = None;
+    let mut agents = Vec::new();
+    let mut conductor = None;
+    let mut latency = None;
+    for planned in &plan.local {
+        if planned.kind == Kind::Conductor {
+            // Watch before the first trial can end.
+            latency = Some(AnalyzerLatency::watch(session, &plan.rig).await?);
+        }
+        let process = spawn(&planned.name, planned.args.clone(), logs)?;
+        match planned.kind {
+            Kind::Recorder => recorder = Some(process),
+            Kind::Conductor => conductor = Some(process),
+            _ => agents.push(process),
+        }
+    }
+    let mut conductor = conductor.context("run_protocol needs a local conductor")?;
+    let latency = latency.expect("watched with the conductor");
+    let recording = plan
+        .local(Kind::Recorder)
+        .and_then(|r| option_value(&r.args, "out"))
+        .map(PathBuf::from);
 
     // Run the protocol, failing fast if any agent dies meanwhile.
     let outcome: Result<()> = loop {
@@ -416,13 +589,7 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
                 };
             }
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
-                let mut died = None;
-                for process in agents.iter_mut() {
-                    if let Some(status) = process.child.try_wait()? {
-                        died = Some(format!("{} exited early ({status}); see {}", process.name, logs.join(format!("{}.log", process.name)).display()));
-                    }
-                }
-                if let Some(message) = died {
+                if let Some(message) = exited(agents.iter_mut().chain(recorder.as_mut()), logs)? {
                     break Err(anyhow!(message));
                 }
             }
@@ -431,10 +598,13 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let protocol_s = started.elapsed().as_secs_f64();
     let drained = match outcome {
         Ok(()) => {
-            let mut names: Vec<&str> = simulated.iter().map(|(name, _)| *name).collect();
-            names.push("analyzer");
-            match await_features(&session, &args.rig, trials.len()).await {
-                Ok(()) => drain(&session, &args.rig, &names).await,
+            let features = if plan.has_analyzer {
+                await_features(session, &plan.rig, trials).await
+            } else {
+                Ok(())
+            };
+            match features {
+                Ok(()) => drain(session, &plan.rig, &plan.sources).await,
                 Err(e) => Err(e),
             }
         }
@@ -443,22 +613,48 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     let analyzer_latency_ms = latency.finish();
     let cpu_s: BTreeMap<String, f64> = agents
         .iter()
-        .chain(std::iter::once(&recorder))
+        .chain(recorder.as_ref())
         .filter_map(|p| Some((p.name.clone(), cpu_seconds(p)?)))
         .collect();
-    let recorder_stopped = stop(recorder).await;
-    for agent in agents.drain(..) {
-        if let Err(e) = stop(agent).await {
-            tracing::warn!("{e:#}");
-        }
-    }
-    session
-        .close()
-        .await
-        .map_err(|e| anyhow!("closing the rig endpoint: {e}"))?;
+    let recorder_stopped = match recorder {
+        Some(recorder) => stop(recorder).await,
+        None => Ok(()),
+    };
+    stop_all(agents).await;
     let published = drained?;
     recorder_stopped.context("stopping the recorder")?;
 
+    let cpu_line: Vec<String> = cpu_s
+        .iter()
+        .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))
+        .collect();
+    let Some(recording) = recording else {
+        // The recorder is another host's: its Status counts are the report.
+        println!("protocol done in {protocol_s:.1} s; the recorder is on another host");
+        let stats: pwf_recorder::stats::Stats = published
+            .iter()
+            .map(|(key, &received)| {
+                let mut stream = pwf_recorder::stats::StreamStats::default();
+                (0..received).for_each(|seq| {
+                    stream.observe(seq);
+                });
+                (key.clone(), stream)
+            })
+            .collect();
+        print!("{}", pwf_recorder::stats::table(&stats));
+        println!(
+            "CPU here (share of one core over the run): {}",
+            cpu_line.join(", ")
+        );
+        println!("complete: the recorder holds every sample the rig's agents published");
+        return Ok(RigReport {
+            protocol_s,
+            rig_time_s: 0.0,
+            cpu_s,
+            stats,
+            analyzer_latency_ms,
+        });
+    };
     let file = pwf_recorder::read::summarize(&recording)?;
     let stats = file.stats();
     println!(
@@ -470,10 +666,6 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
     print!("{}", pwf_recorder::stats::table(&stats));
     let (first_ns, last_ns) = file.capture_span_ns();
     let rig_time_s = (last_ns - first_ns) as f64 * 1e-9;
-    let cpu_line: Vec<String> = cpu_s
-        .iter()
-        .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))
-        .collect();
     println!(
         "rig time {rig_time_s:.1} s; CPU (share of one core over the run): {}",
         cpu_line.join(", ")
@@ -498,4 +690,11 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         stats,
         analyzer_latency_ms,
     })
+}
+
+/// The value after `--name` in a command line, if there is one.
+fn option_value<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
+    let flag = format!("--{name}");
+    let at = args.iter().position(|a| *a == flag)?;
+    args.get(at + 1).map(String::as_str)
 }

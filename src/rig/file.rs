@@ -1,0 +1,556 @@
+//! Rig files: which agents make up a rig, how each is started, and which
+//! machine runs it.
+//!
+//! ```toml
+//! rig = "lab1"
+//! connect = ["tcp/192.0.2.10:7447"]     # the router every agent is a client of
+//! config = "/etc/pwf/{agent}.json5"     # optional Zenoh config per agent
+//!
+//! [sim]                                 # options of every simulated agent
+//! seed = 1
+//! [protocol]                            # the conductor's protocol
+//! foods = "apple,carrot"
+//! trials = 2
+//!
+//! [hosts]
+//! arm-pc = ["arm", "mic-board"]
+//! control-pc = ["recorder", "conductor"]
+//!
+//! [agents]
+//! arm = { kind = "arm" }
+//! mic-board = { kind = "mic", mount = "board" }
+//! recorder = { kind = "recorder", out = "recordings/lab1.mcap" }
+//! conductor = { kind = "conductor" }
+//! ```
+//!
+//! Every key of an agent's table other than `kind` and `config` is one of
+//! that agent's command-line options (`mount = "board"` is `--mount board`;
+//! `true` is a bare flag; an array repeats the option). `config` paths are
+//! relative to the rig file; `{agent}` in them is the agent's name. A
+//! [`Rig`] is checked whole before anything starts: every agent on exactly
+//! one host, and every agent's command line parsed as `pwf` would parse it,
+//! so a typo is one error line naming the agent, not a child that dies.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Parser;
+use pwf_agents::conductor::ProtocolArgs;
+use pwf_protocol::keys::{AgentName, RigName};
+use serde::Deserialize;
+
+/// What an agent of a rig is, which decides how it is started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// `pwf agent arm`.
+    Arm,
+    /// `pwf agent camera`.
+    Camera,
+    /// `pwf agent mic`.
+    Mic,
+    /// `pwf record`.
+    Recorder,
+    /// `pwf agent analyzer`.
+    Analyzer,
+    /// `pwf agent conductor`: runs the protocol once.
+    Conductor,
+}
+
+impl Kind {
+    /// Agents that follow the simulated world's seed and epoch.
+    fn simulated(self) -> bool {
+        matches!(self, Kind::Arm | Kind::Camera | Kind::Mic | Kind::Conductor)
+    }
+
+    /// Agents whose streams the recording must hold in full.
+    pub fn publishes_data(self) -> bool {
+        matches!(self, Kind::Arm | Kind::Camera | Kind::Mic | Kind::Analyzer)
+    }
+}
+
+/// One agent of a rig: its kind, its own options and Zenoh config.
+#[derive(Debug, Clone)]
+pub struct AgentDef {
+    /// What it is.
+    pub kind: Kind,
+    /// Its command-line options, as `pwf` takes them.
+    pub args: Vec<String>,
+    /// Its Zenoh config file, if it has one of its own.
+    pub config: Option<PathBuf>,
+}
+
+impl AgentDef {
+    /// An agent with options and no Zenoh config of its own.
+    pub fn new(kind: Kind, args: &[&str]) -> Self {
+        Self {
+            kind,
+            args: args.iter().map(|s| (*s).to_owned()).collect(),
+            config: None,
+        }
+    }
+
+    /// The value of option `--name` in its arguments, if given.
+    fn option(&self, name: &str) -> Option<&str> {
+        super::option_value(&self.args, name)
+    }
+}
+
+/// A whole rig: its agents and the machines they run on.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    /// The rig's name, the second chunk of every key.
+    pub name: RigName,
+    /// The router endpoints every agent connects to as a client.
+    pub connect: Vec<String>,
+    /// A Zenoh config for every agent without its own; `{agent}` is its name.
+    pub config: Option<PathBuf>,
+    /// Options every simulated agent gets (`--seed`, `--epoch-ns`).
+    pub sim_args: Vec<String>,
+    /// The conductor's protocol options (`--foods`, `--trials`, …).
+    pub protocol_args: Vec<String>,
+    /// Host name → the agents it runs, in start order.
+    pub hosts: BTreeMap<String, Vec<String>>,
+    /// Agent name → how to start it.
+    pub agents: BTreeMap<String, AgentDef>,
+}
+
+/// One agent process to start on this host.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// Its agent name.
+    pub name: String,
+    /// What it is.
+    pub kind: Kind,
+    /// Its full `pwf` command line, without the program name.
+    pub args: Vec<String>,
+}
+
+/// What `pwf rig up` starts on one host, and what it needs to know of the
+/// rest of the rig.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// The rig's name.
+    pub rig: RigName,
+    /// The agents started here: recorder first, conductor last.
+    pub local: Vec<Planned>,
+    /// Every agent of the rig, on any host, whose streams must be recorded.
+    pub sources: Vec<String>,
+    /// Whether the rig has an analyzer (whose features the run waits for).
+    pub has_analyzer: bool,
+    /// The Zenoh config of this host's conductor, for `rig up`'s own session.
+    pub conductor_config: Option<PathBuf>,
+}
+
+impl Plan {
+    /// The local agent of `kind`, if this host runs one.
+    pub fn local(&self, kind: Kind) -> Option<&Planned> {
+        self.local.iter().find(|p| p.kind == kind)
+    }
+}
+
+/// The rig file as written.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RigToml {
+    rig: String,
+    connect: Vec<String>,
+    #[serde(default)]
+    config: Option<String>,
+    #[serde(default)]
+    sim: toml::Table,
+    #[serde(default)]
+    protocol: toml::Table,
+    hosts: BTreeMap<String, Vec<String>>,
+    agents: BTreeMap<String, toml::Table>,
+}
+
+impl Rig {
+    /// Reads and checks a rig file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let context = || format!("rig file {}", path.display());
+        let text = std::fs::read_to_string(path).with_context(context)?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, base).with_context(context)
+    }
+
+    /// Parses a rig file's text; relative config paths are taken from `base`.
+    pub fn parse(text: &str, base: &Path) -> Result<Self> {
+        let file: RigToml = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|span| 1 + text[..span.start].matches('\n').count());
+            match line {
+                Some(line) => anyhow!("line {line}: {}", e.message().trim()),
+                None => anyhow!("{}", e.message().trim()),
+            }
+        })?;
+        let resolve = |p: &str| base.join(p);
+        let mut agents = BTreeMap::new();
+        for (name, mut table) in file.agents {
+            let kind: Kind = table
+                .remove("kind")
+                .ok_or_else(|| anyhow!("agent {name} has no kind"))?
+                .try_into()
+                .map_err(|e: toml::de::Error| anyhow!("agent {name}: {}", e.message().trim()))?;
+            let config = match table.remove("config") {
+                Some(toml::Value::String(path)) => Some(resolve(&path)),
+                Some(other) => bail!("agent {name}: config must be a path, not {other}"),
+                None => None,
+            };
+            let args = options_to_args(&table).with_context(|| format!("agent {name}"))?;
+            agents.insert(name, AgentDef { kind, args, config });
+        }
+        let rig = Self {
+            name: RigName::new(&file.rig)?,
+            connect: file.connect,
+            config: file.config.as_deref().map(resolve),
+            sim_args: options_to_args(&file.sim).context("[sim]")?,
+            protocol_args: options_to_args(&file.protocol).context("[protocol]")?,
+            hosts: file.hosts,
+            agents,
+        };
+        rig.check()?;
+        Ok(rig)
+    }
+
+    /// Every agent on exactly one host, names valid, at most one conductor.
+    fn check(&self) -> Result<()> {
+        if self.connect.is_empty() {
+            bail!("connect lists no router endpoint");
+        }
+        let mut placed: BTreeMap<&str, &str> = BTreeMap::new();
+        for (host, names) in &self.hosts {
+            for name in names {
+                if !self.agents.contains_key(name) {
+                    bail!("host {host} runs {name}, which [agents] does not define");
+                }
+                if let Some(other) = placed.insert(name, host) {
+                    bail!("{name} is on two hosts, {other} and {host}");
+                }
+            }
+        }
+        for (name, agent) in &self.agents {
+            if !placed.contains_key(name.as_str()) {
+                bail!("agent {name} is on no host");
+            }
+            AgentName::lookup(name)?;
+            if (agent.kind == Kind::Analyzer) != (name == AgentName::analyzer().as_str()) {
+                bail!("the analyzer, and only it, must be named analyzer (not {name})");
+            }
+        }
+        if self.of_kind(Kind::Conductor).count() > 1 {
+            bail!("a rig has at most one conductor");
+        }
+        Ok(())
+    }
+
+    /// The conductor's protocol, as it will parse it.
+    pub fn protocol(&self) -> Result<ProtocolArgs> {
+        #[derive(Parser)]
+        struct Protocol {
+            #[command(flatten)]
+            protocol: ProtocolArgs,
+        }
+        let args = std::iter::once("protocol".to_owned()).chain(self.protocol_args.clone());
+        Protocol::try_parse_from(args)
+            .map(|p| p.protocol)
+            .map_err(|e| anyhow!("[protocol]: {}", first_line(&e)))
+    }
+
+    fn of_kind(&self, kind: Kind) -> impl Iterator<Item = &str> {
+        self.agents
+            .iter()
+            .filter(move |(_, a)| a.kind == kind)
+            .map(|(n, _)| n.as_str())
+    }
+
+    /// What `host` starts, each command line checked as `pwf` parses it.
+    pub fn plan(&self, host: &str) -> Result<Plan> {
+        let names = self.hosts.get(host).ok_or_else(|| {
+            let known: Vec<&str> = self.hosts.keys().map(String::as_str).collect();
+            anyhow!("no host {host} in the rig (hosts: {})", known.join(", "))
+        })?;
+        let mut local = Vec::new();
+        for name in names {
+            let agent = &self.agents[name];
+            let args = self.command_line(name, agent)?;
+            crate::Cli::try_parse_from(std::iter::once("pwf".to_owned()).chain(args.clone()))
+                .map_err(|e| anyhow!("agent {name}: {}", first_line(&e)))?;
+            local.push(Planned {
+                name: name.clone(),
+                kind: agent.kind,
+                args,
+            });
+        }
+        // The recorder must be up before anything publishes; the conductor
+        // starts the protocol, so it comes last.
+        local.sort_by_key(|p| match p.kind {
+            Kind::Recorder => 0,
+            Kind::Conductor => 2,
+            _ => 1,
+        });
+        let conductor_config = self
+            .agents
+            .iter()
+            .find(|(n, a)| a.kind == Kind::Conductor && names.contains(n))
+            .and_then(|(n, a)| self.config_of(n, a));
+        Ok(Plan {
+            rig: self.name.clone(),
+            local,
+            sources: self
+                .agents
+                .iter()
+                .filter(|(_, a)| a.kind.publishes_data())
+                .map(|(n, _)| n.clone())
+                .collect(),
+            has_analyzer: self.of_kind(Kind::Analyzer).next().is_some(),
+            conductor_config,
+        })
+    }
+
+    fn config_of(&self, name: &str, agent: &AgentDef) -> Option<PathBuf> {
+        let template = agent.config.as_ref().or(self.config.as_ref())?;
+        Some(PathBuf::from(
+            template.to_string_lossy().replace("{agent}", name),
+        ))
+    }
+
+    /// The agent's `pwf` command line: subcommand, name, its options, the
+    /// rig's connection and, for simulated agents, the world's options.
+    fn command_line(&self, name: &str, agent: &AgentDef) -> Result<Vec<String>> {
+        let mut args: Vec<String> = match agent.kind {
+            Kind::Arm => vec!["agent".into(), "arm".into(), "--name".into(), name.into()],
+            Kind::Camera => vec![
+                "agent".into(),
+                "camera".into(),
+                "--name".into(),
+                name.into(),
+            ],
+            Kind::Mic => vec!["agent".into(), "mic".into(), "--name".into(), name.into()],
+            Kind::Recorder => vec!["record".into(), "--name".into(), name.into()],
+            Kind::Analyzer => vec!["agent".into(), "analyzer".into()],
+            Kind::Conductor => {
+                let mut args = vec!["agent".into(), "conductor".into()];
+                args.extend(self.conductor_roles(name, agent));
+                args.extend(self.protocol_args.iter().cloned());
+                args
+            }
+        };
+        args.extend(agent.args.iter().cloned());
+        args.extend([
+            "--rig".into(),
+            self.name.to_string(),
+            "--mode".into(),
+            "client".into(),
+        ]);
+        for endpoint in &self.connect {
+            args.extend(["--connect".into(), endpoint.clone()]);
+        }
+        if let Some(config) = self.config_of(name, agent) {
+            let config = config
+                .to_str()
+                .ok_or_else(|| anyhow!("agent {name}: its config path is not UTF-8"))?;
+            args.extend(["--config".into(), config.to_owned()]);
+        }
+        if agent.kind.simulated() {
+            args.extend(self.sim_args.iter().cloned());
+        }
+        Ok(args)
+    }
+
+    /// Who the conductor commands, ticks and waits for, from the rig's
+    /// agents, unless its own options say otherwise.
+    fn conductor_roles(&self, name: &str, conductor: &AgentDef) -> Vec<String> {
+        let role_of = |agent: &AgentDef| agent.option("role").unwrap_or("overhead").to_owned();
+        let cameras = |wanted: bool| -> Vec<&str> {
+            self.agents
+                .iter()
+                .filter(|(_, a)| a.kind == Kind::Camera && (role_of(a) == "overhead") == wanted)
+                .map(|(n, _)| n.as_str())
+                .collect()
+        };
+        let mut clocked: Vec<&str> = self
+            .of_kind(Kind::Arm)
+            .chain(self.of_kind(Kind::Mic))
+            .collect();
+        clocked.extend(cameras(false));
+        clocked.sort_unstable();
+        let others: BTreeSet<&str> = self
+            .agents
+            .keys()
+            .map(String::as_str)
+            .filter(|n| *n != name)
+            .collect();
+        let mut roles = Vec::new();
+        let derived = [
+            ("arm", self.of_kind(Kind::Arm).next().map(str::to_owned)),
+            ("overhead", cameras(true).first().map(|s| (*s).to_owned())),
+            ("clocked", Some(clocked.join(","))),
+            (
+                "wait-for",
+                Some(others.into_iter().collect::<Vec<_>>().join(",")),
+            ),
+        ];
+        for (option, value) in derived {
+            if let (None, Some(value)) = (conductor.option(option), value) {
+                roles.extend([format!("--{option}"), value]);
+            }
+        }
+        roles
+    }
+}
+
+/// The gist of a command-line error: its first line, without `error: `.
+fn first_line(error: &clap::Error) -> String {
+    let message = error.to_string();
+    let first = message.lines().next().unwrap_or_default();
+    first.trim_start_matches("error: ").to_owned()
+}
+
+/// A TOML table of options as command-line arguments, in key order.
+fn options_to_args(table: &toml::Table) -> Result<Vec<String>> {
+    let mut args = Vec::new();
+    for (key, value) in table {
+        let flag = format!("--{}", key.replace('_', "-"));
+        let scalar = |value: &toml::Value| -> Result<String> {
+            Ok(match value {
+                toml::Value::String(s) => s.clone(),
+                toml::Value::Integer(i) => i.to_string(),
+                toml::Value::Float(f) => f.to_string(),
+                other => bail!("option {key} = {other} is neither text nor a number"),
+            })
+        };
+        match value {
+            toml::Value::Boolean(true) => args.push(flag),
+            toml::Value::Boolean(false) => {}
+            toml::Value::Array(items) => {
+                for item in items {
+                    args.extend([flag.clone(), scalar(item)?]);
+                }
+            }
+            other => args.extend([flag, scalar(other)?]),
+        }
+    }
+    Ok(args)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const THREE_HOSTS: &str = r#"
+        rig = "lab1"
+        connect = ["tcp/127.0.0.1:7447"]
+        config = "secured/{agent}.json5"
+        [sim]
+        seed = 3
+        [protocol]
+        foods = "apple"
+        trials = 2
+        [hosts]
+        arm-pc = ["mic-board", "arm"]
+        camera-pc = ["cam-overhead", "cam-side"]
+        control-pc = ["conductor", "recorder", "analyzer"]
+        [agents]
+        arm = { kind = "arm" }
+        mic-board = { kind = "mic", mount = "board" }
+        cam-overhead = { kind = "camera" }
+        cam-side = { kind = "camera", role = "side", fps = 15 }
+        recorder = { kind = "recorder", out = "lab1.mcap", config = "/etc/pwf/rec.json5" }
+        analyzer = { kind = "analyzer" }
+        conductor = { kind = "conductor" }
+    "#;
+
+    fn rig() -> Rig {
+        Rig::parse(THREE_HOSTS, Path::new("/deploy")).unwrap()
+    }
+
+    #[test]
+    fn a_host_starts_its_agents_with_their_options_and_the_rig_s_connection() {
+        let plan = rig().plan("arm-pc").unwrap();
+        let names: Vec<&str> = plan.local.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(names, ["mic-board", "arm"]);
+        assert_eq!(
+            plan.local[0].args.join(" "),
+            "agent mic --name mic-board --mount board --rig lab1 --mode client \
+             --connect tcp/127.0.0.1:7447 --config /deploy/secured/mic-board.json5 --seed 3"
+        );
+        assert_eq!(
+            plan.sources,
+            ["analyzer", "arm", "cam-overhead", "cam-side", "mic-board"]
+        );
+        assert!(plan.has_analyzer && plan.conductor_config.is_none());
+    }
+
+    #[test]
+    fn the_conductor_is_told_whom_to_command_tick_and_wait_for() {
+        let plan = rig().plan("control-pc").unwrap();
+        let order: Vec<Kind> = plan.local.iter().map(|p| p.kind).collect();
+        assert_eq!(order, [Kind::Recorder, Kind::Analyzer, Kind::Conductor]);
+        let conductor = plan.local(Kind::Conductor).unwrap().args.join(" ");
+        assert!(
+            conductor.starts_with(
+                "agent conductor --arm arm --overhead cam-overhead \
+                 --clocked arm,cam-side,mic-board \
+                 --wait-for analyzer,arm,cam-overhead,cam-side,mic-board,recorder \
+                 --foods apple --trials 2 --rig lab1"
+            ),
+            "{conductor}"
+        );
+        let recorder = plan.local(Kind::Recorder).unwrap().args.join(" ");
+        assert!(
+            recorder.ends_with("--config /etc/pwf/rec.json5"),
+            "{recorder}"
+        );
+        assert_eq!(
+            plan.conductor_config,
+            Some(PathBuf::from("/deploy/secured/conductor.json5"))
+        );
+    }
+
+    #[test]
+    fn mistakes_are_one_line_naming_what_is_wrong() {
+        let error = |text: &str| -> String {
+            let rig = Rig::parse(text, Path::new("."));
+            let message = match rig {
+                Ok(rig) => format!("{:#}", rig.plan("arm-pc").unwrap_err()),
+                Err(e) => format!("{e:#}"),
+            };
+            assert!(!message.contains('\n'), "{message}");
+            message
+        };
+        let typo = THREE_HOSTS.replace("mount = \"board\"", "mout = \"board\"");
+        assert!(
+            error(&typo).starts_with("agent mic-board: unexpected argument '--mout'"),
+            "{}",
+            error(&typo)
+        );
+        let twice = THREE_HOSTS.replace(
+            "[\"conductor\", \"recorder\"",
+            "[\"arm\", \"conductor\", \"recorder\"",
+        );
+        assert_eq!(error(&twice), "arm is on two hosts, arm-pc and control-pc");
+        let nowhere = THREE_HOSTS.replace("\"mic-board\", \"arm\"", "\"arm\"");
+        assert_eq!(error(&nowhere), "agent mic-board is on no host");
+        let unknown = THREE_HOSTS.replace("kind = \"arm\"", "kind = \"robot\"");
+        assert!(
+            error(&unknown).starts_with("agent arm: unknown variant `robot`"),
+            "{}",
+            error(&unknown)
+        );
+        let bad_toml = THREE_HOSTS.replace("trials = 2", "trials = ");
+        assert!(
+            error(&bad_toml).starts_with("line 9: "),
+            "{}",
+            error(&bad_toml)
+        );
+        assert!(Rig::parse(THREE_HOSTS, Path::new("."))
+            .unwrap()
+            .plan("laptop")
+            .unwrap_err()
+            .to_string()
+            .starts_with("no host laptop in the rig (hosts: arm-pc, camera-pc, control-pc)"));
+    }
+}
