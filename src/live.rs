@@ -166,9 +166,13 @@ pub async fn tap(args: TapArgs) -> Result<()> {
     let deadline = args
         .duration_s
         .map(|s| started + Duration::from_secs_f64(s));
+    // Ctrl-C (or SIGTERM) ends the tap like --count does: totals still print.
+    let shutdown = pwf_agents::runtime::shutdown_signal();
+    tokio::pin!(shutdown);
     loop {
         let timeout = tokio::time::sleep(Duration::from_millis(200));
         tokio::select! {
+            _ = &mut shutdown => break,
             sample = subscriber.recv_async() => {
                 let sample = sample.map_err(|e| anyhow!("subscriber closed: {e}"))?;
                 let key = sample.key_expr().as_str().to_owned();

@@ -7,45 +7,25 @@ use std::process::Stdio;
 
 use common::*;
 
-/// The simulated rig on two "hosts" of this machine: the sensors on one,
-/// the recorder, analyzer and conductor on the other.
-fn two_host_rig(endpoint: &str, recording: &std::path::Path) -> String {
-    format!(
-        r#"
-rig = "lab1"
-connect = ["{endpoint}"]
-
-[protocol]
-foods = "apple,carrot"
-slices = "1,2"
-trials = 1
-speed = "max"
-
-[hosts]
-sensors = ["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"]
-control = ["conductor", "analyzer", "recorder"]
-
-[agents]
-arm = {{ kind = "arm" }}
-cam-overhead = {{ kind = "camera", role = "overhead" }}
-cam-side = {{ kind = "camera", role = "side" }}
-mic-board = {{ kind = "mic", mount = "board" }}
-mic-hand = {{ kind = "mic", mount = "hand" }}
-recorder = {{ kind = "recorder", out = "{}" }}
-analyzer = {{ kind = "analyzer" }}
-conductor = {{ kind = "conductor" }}
-"#,
-        recording.display()
-    )
-}
-
 #[test]
 fn a_rig_split_over_two_hosts_records_completely() {
     let dir = scratch("rig-file");
     let zenohd = Zenohd::start();
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
-    std::fs::write(&rig_file, two_host_rig(&zenohd.endpoint, &recording)).unwrap();
+    // The sensors on one host; the recorder, analyzer and conductor on the other.
+    let hosts: [(&str, &[&str]); 2] = [
+        (
+            "sensors",
+            &["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"],
+        ),
+        ("control", &["conductor", "analyzer", "recorder"]),
+    ];
+    std::fs::write(
+        &rig_file,
+        sim_rig_file(&zenohd.endpoint, &recording, 1, &hosts),
+    )
+    .unwrap();
     let mut sensors = pwf()
         .args(["rig", "up", "--rig-file"])
         .arg(&rig_file)

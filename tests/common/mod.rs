@@ -2,6 +2,8 @@
 //! PATH, the Python venv, and reading recordings back.
 #![allow(dead_code)] // each test binary uses its own part of this module
 
+pub mod netns;
+
 use std::collections::BTreeMap;
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
@@ -122,6 +124,39 @@ impl Zenohd {
             }
         }
         panic!("zenohd exited at start 5 times: is its port range taken, or its config broken?");
+    }
+}
+
+impl Zenohd {
+    /// Starts zenohd on the router host of `lab` with `deploy/`'s LAN
+    /// config, listening on the router's lab address, port 7447.
+    pub fn start_in(lab: &netns::Lab) -> Self {
+        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5");
+        let router = lab.router_ip().to_owned();
+        let endpoint = format!("tcp/{router}:7447");
+        let mut child = lab
+            .command(lab.router_name(), "zenohd")
+            .arg("-c")
+            .arg(&config)
+            .args(["-l", &endpoint])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("zenohd is not on PATH: .ci/run installs it");
+        // Up once a lab host can open a TCP connection to it.
+        let probe = format!("exec 3<>/dev/tcp/{router}/7447");
+        wait_until("zenohd on the lab router", || {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "zenohd exited at start"
+            );
+            lab.command(lab.host_names()[1], "bash")
+                .args(["-c", &probe])
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        });
+        Self { child, endpoint }
     }
 }
 
@@ -310,4 +345,43 @@ pub fn tick(session: &zenoh::Session, agent: &str, until_ns: i64) {
     let body: CommandReply =
         codec::decode_message(&reply.result().unwrap().payload().to_bytes()).unwrap();
     assert!(body.ok, "{agent} refused a tick: {body:?}");
+}
+
+/// A rig file of the simulated playing rig (2 foods × 2 slices × `trials`
+/// at `--speed max`) joining `endpoint`, its agents placed on `hosts`.
+pub fn sim_rig_file(
+    endpoint: &str,
+    recording: &Path,
+    trials: u32,
+    hosts: &[(&str, &[&str])],
+) -> String {
+    let hosts: String = hosts
+        .iter()
+        .map(|(host, agents)| format!("{host} = {agents:?}\n"))
+        .collect();
+    format!(
+        r#"
+rig = "lab1"
+connect = ["{endpoint}"]
+
+[protocol]
+foods = "apple,carrot"
+slices = "1,2"
+trials = {trials}
+speed = "max"
+
+[hosts]
+{hosts}
+[agents]
+arm = {{ kind = "arm" }}
+cam-overhead = {{ kind = "camera", role = "overhead" }}
+cam-side = {{ kind = "camera", role = "side" }}
+mic-board = {{ kind = "mic", mount = "board" }}
+mic-hand = {{ kind = "mic", mount = "hand" }}
+recorder = {{ kind = "recorder", out = "{}" }}
+analyzer = {{ kind = "analyzer" }}
+conductor = {{ kind = "conductor" }}
+"#,
+        recording.display()
+    )
 }

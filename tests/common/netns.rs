@@ -1,0 +1,205 @@
+//! A lab of separate network hosts on this machine: one network namespace
+//! per host, each joined by a veth pair to a bridge in the first (router)
+//! namespace, on a /24 that exists only inside them. Tests start processes
+//! in a host with [`Lab::command`], cut and restore a host's link, and the
+//! namespaces (with every process left in them) go when the lab is dropped,
+//! also when the test fails.
+//!
+//! Needs root and iproute2 (`.ci/run` installs it); a test fails loudly
+//! without them.
+
+use std::process::{Command, Stdio};
+
+/// The lab's network, private to its namespaces.
+const SUBNET: &str = "10.77.0";
+/// Prefix of every namespace a lab creates, followed by the test's pid.
+const PREFIX: &str = "pwft";
+
+/// One host of the lab.
+pub struct Host {
+    /// The host's role name, e.g. `cameras`.
+    pub name: String,
+    /// Its network namespace.
+    pub netns: String,
+    /// Its address on the lab network.
+    pub ip: String,
+    /// The router's end of its link (in the router's namespace).
+    port: String,
+}
+
+/// A set of network hosts; the first is the router.
+pub struct Lab {
+    hosts: Vec<Host>,
+}
+
+fn ip(args: &[&str]) {
+    let output = Command::new("ip")
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("`ip` is not installed: .ci/run installs iproute2");
+    assert!(
+        output.status.success(),
+        "ip {}: {} (the multi-host tests need root)",
+        args.join(" "),
+        String::from_utf8_lossy(&output.stderr).trim()
+    );
+}
+
+/// Deletes namespaces left by lab tests whose process is gone (killed
+/// before it could clean up), so they never pile up.
+fn sweep_stale() {
+    let Ok(listing) = Command::new("ip").args(["netns", "list"]).output() else {
+        return;
+    };
+    for line in String::from_utf8_lossy(&listing.stdout).lines() {
+        let name = line.split_whitespace().next().unwrap_or_default();
+        let Some(rest) = name.strip_prefix(PREFIX) else {
+            continue;
+        };
+        let pid: Option<u32> = rest.split('-').next().and_then(|p| p.parse().ok());
+        if pid.is_some_and(|pid| !std::path::Path::new(&format!("/proc/{pid}")).exists()) {
+            remove_namespace(name);
+        }
+    }
+}
+
+fn remove_namespace(netns: &str) {
+    // Processes first: a namespace with live processes outlives `del`.
+    if let Ok(pids) = Command::new("ip").args(["netns", "pids", netns]).output() {
+        for pid in String::from_utf8_lossy(&pids.stdout).split_whitespace() {
+            if let Ok(pid) = pid.parse::<i32>() {
+                // SAFETY: kill(2); the pid was listed in the lab's namespace.
+                unsafe {
+                    libc::kill(pid, libc::SIGKILL);
+                }
+            }
+        }
+    }
+    let _ = Command::new("ip").args(["netns", "del", netns]).status();
+}
+
+impl Lab {
+    /// Creates the hosts, `names[0]` being the router at `10.77.0.1`.
+    pub fn new(test: &str, names: &[&str]) -> Self {
+        sweep_stale();
+        let pid = std::process::id();
+        let hosts: Vec<Host> = names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| Host {
+                name: (*name).to_owned(),
+                netns: format!("{PREFIX}{pid}-{test}-{i}"),
+                ip: format!("{SUBNET}.{}", i + 1),
+                port: format!("port{i}"),
+            })
+            .collect();
+        let lab = Self { hosts };
+        for host in &lab.hosts {
+            ip(&["netns", "add", &host.netns]);
+            ip(&["-n", &host.netns, "link", "set", "lo", "up"]);
+        }
+        let router = &lab.hosts[0].netns;
+        ip(&["-n", router, "link", "add", "br0", "type", "bridge"]);
+        ip(&[
+            "-n",
+            router,
+            "addr",
+            "add",
+            &format!("{SUBNET}.1/24"),
+            "dev",
+            "br0",
+        ]);
+        ip(&["-n", router, "link", "set", "br0", "up"]);
+        for host in &lab.hosts[1..] {
+            ip(&[
+                "link",
+                "add",
+                "eth0",
+                "netns",
+                &host.netns,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &host.port,
+                "netns",
+                router,
+            ]);
+            ip(&[
+                "-n", router, "link", "set", &host.port, "master", "br0", "up",
+            ]);
+            ip(&[
+                "-n",
+                &host.netns,
+                "addr",
+                "add",
+                &format!("{}/24", host.ip),
+                "dev",
+                "eth0",
+            ]);
+            ip(&["-n", &host.netns, "link", "set", "eth0", "up"]);
+        }
+        lab
+    }
+
+    /// The host named `name`.
+    pub fn host(&self, name: &str) -> &Host {
+        self.hosts
+            .iter()
+            .find(|h| h.name == name)
+            .unwrap_or_else(|| panic!("no host {name} in the lab"))
+    }
+
+    /// The router's address.
+    pub fn router_ip(&self) -> &str {
+        &self.hosts[0].ip
+    }
+
+    /// The router host's name.
+    pub fn router_name(&self) -> &str {
+        &self.hosts[0].name
+    }
+
+    /// Every host's name, the router first.
+    pub fn host_names(&self) -> Vec<&str> {
+        self.hosts.iter().map(|h| h.name.as_str()).collect()
+    }
+
+    /// `program` to be run on host `name`.
+    pub fn command(&self, name: &str, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut command = Command::new("ip");
+        command
+            .args(["netns", "exec", &self.host(name).netns])
+            .arg(program)
+            .stdin(Stdio::null());
+        command
+    }
+
+    /// Takes host `name`'s link down at the router: a network partition.
+    pub fn cut(&self, name: &str) {
+        let host = self.host(name);
+        ip(&[
+            "-n",
+            &self.hosts[0].netns,
+            "link",
+            "set",
+            &host.port,
+            "down",
+        ]);
+    }
+
+    /// Brings host `name`'s link back up.
+    pub fn restore(&self, name: &str) {
+        let host = self.host(name);
+        ip(&["-n", &self.hosts[0].netns, "link", "set", &host.port, "up"]);
+    }
+}
+
+impl Drop for Lab {
+    fn drop(&mut self) {
+        for host in self.hosts.iter().rev() {
+            remove_namespace(&host.netns);
+        }
+    }
+}
