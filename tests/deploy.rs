@@ -23,7 +23,12 @@ fn a_rig_split_over_two_hosts_records_completely() {
     ];
     std::fs::write(
         &rig_file,
-        sim_rig_file(&zenohd.endpoint, &recording, 1, &hosts),
+        sim_rig_file(
+            &zenohd.endpoint,
+            &recording,
+            &protocol_toml("apple,carrot", "1,2", 1, "max"),
+            &hosts,
+        ),
     )
     .unwrap();
     let mut sensors = pwf()

@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Output, Stdio};
 use std::sync::OnceLock;
+use std::time::{Duration, Instant};
 
 use common::netns::Lab;
 use common::*;
@@ -69,7 +70,12 @@ fn full_run() -> &'static Run {
         let rig_file = dir.join("rig.toml");
         std::fs::write(
             &rig_file,
-            sim_rig_file(&zenohd.endpoint, &recording, 2, &PLACEMENT),
+            sim_rig_file(
+                &zenohd.endpoint,
+                &recording,
+                &protocol_toml("apple,carrot", "1,2", 2, "max"),
+                &PLACEMENT,
+            ),
         )
         .unwrap();
 
@@ -213,5 +219,187 @@ fn e_a_laptop_taps_arm_state_and_audio_live_with_pwf_tap_and_python() {
             .as_u64()
             .unwrap()
             >= 200
+    );
+}
+
+/// Every agent `pwf ls` lists from the laptop, with its streams' published
+/// counts.
+fn listed_on_laptop(lab: &Lab, endpoint: &str) -> BTreeMap<String, BTreeMap<String, u64>> {
+    let output = pwf_on(lab, "laptop")
+        .arg("ls")
+        .args(on_router(endpoint))
+        .output()
+        .unwrap();
+    let mut agents: BTreeMap<String, BTreeMap<String, u64>> = BTreeMap::new();
+    let mut current = None;
+    for line in String::from_utf8_lossy(&output.stdout).lines() {
+        if let Some(stream) = line.strip_prefix("    ") {
+            let words: Vec<&str> = stream.split_whitespace().collect();
+            let published = words.iter().position(|w| *w == "published");
+            if let (Some(agent), Some(at)) = (&current, published) {
+                let count = words[at - 1].parse().unwrap();
+                agents
+                    .get_mut(agent)
+                    .map(|s: &mut BTreeMap<String, u64>| s.insert(words[0].to_owned(), count));
+            }
+        } else if let Some(name) = line.split_whitespace().next() {
+            current = Some(name.to_owned());
+            agents.entry(name.to_owned()).or_default();
+        }
+    }
+    agents
+}
+
+const ALL_AGENTS: [&str; 8] = [
+    "analyzer",
+    "arm",
+    "cam-overhead",
+    "cam-side",
+    "conductor",
+    "mic-board",
+    "mic-hand",
+    "recorder",
+];
+
+/// Waits until the laptop sees all of the rig's agents; returns how long it took.
+fn all_agents_listed(lab: &Lab, endpoint: &str, within: Duration) -> Duration {
+    let started = Instant::now();
+    loop {
+        let listed = listed_on_laptop(lab, endpoint);
+        if ALL_AGENTS.iter().all(|a| listed.contains_key(*a)) {
+            return started.elapsed();
+        }
+        assert!(
+            started.elapsed() < within,
+            "after {within:?} the laptop lists only {:?}",
+            listed.keys()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// A real-time run (1 food × 1 slice × 2 trials, about 20 s) across the
+/// lab, with `disturb` done to it once every agent is up and the protocol
+/// under way. Returns the recording, the control host's report, and what
+/// each agent says it published, listed from the laptop after the run.
+fn disturbed_run(
+    test: &str,
+    disturb: impl FnOnce(&Lab, &mut Zenohd),
+) -> (Recording, String, BTreeMap<String, BTreeMap<String, u64>>) {
+    let dir = scratch(test);
+    let lab = Lab::new(test, &HOSTS);
+    let mut zenohd = Zenohd::start_in(&lab);
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let protocol = protocol_toml("apple", "1", 2, "1");
+    std::fs::write(
+        &rig_file,
+        sim_rig_file(&zenohd.endpoint, &recording, &protocol, &PLACEMENT),
+    )
+    .unwrap();
+    let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
+    let control = pwf_on(&lab, "control")
+        .args(["rig", "up", "--rig-file"])
+        .arg(&rig_file)
+        .args(["--host", "control", "--out"])
+        .arg(dir.join("control"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let control = std::thread::spawn(move || control.wait_with_output().unwrap());
+    all_agents_listed(&lab, &zenohd.endpoint, Duration::from_secs(30));
+    std::thread::sleep(Duration::from_secs(4));
+    disturb(&lab, &mut zenohd);
+    let control = control.join().unwrap();
+    let report = String::from_utf8_lossy(&control.stdout).into_owned();
+    assert!(
+        control.status.success(),
+        "the control host failed:\n{report}\n{}",
+        String::from_utf8_lossy(&control.stderr)
+    );
+    let published = listed_on_laptop(&lab, &zenohd.endpoint);
+    for host in &mut hosts {
+        assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
+    }
+    (read(&recording), report, published)
+}
+
+/// Nothing is lost without being counted: for every stream an agent
+/// published, the recording holds exactly what the recorder counted as
+/// received, and received + missed is what the agent published.
+/// Returns the samples missed and recovered over the sensors' streams.
+fn assert_accounted(
+    recording: &Recording,
+    published: &BTreeMap<String, BTreeMap<String, u64>>,
+) -> (u64, u64) {
+    let stats = recording.stats();
+    let channels = recording.channels();
+    let (mut missed, mut recovered) = (0, 0);
+    // The sensors' hosts still run after the protocol; the control host's
+    // analyzer has stopped (its features were checked by the drain).
+    for agent in ["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"] {
+        let streams = published
+            .get(agent)
+            .unwrap_or_else(|| panic!("{agent} is not listed after the run: {published:?}"));
+        for (key, &sent) in streams {
+            let s = &stats[key];
+            let in_file = channels.get(key).map_or(0, |c| c.count);
+            assert_eq!(s.received, in_file, "{key}: {s:?}");
+            assert_eq!(
+                s.received + s.missed,
+                sent,
+                "{key}: {s:?}, published {sent}"
+            );
+            missed += s.missed;
+            recovered += s.recovered;
+        }
+    }
+    (missed, recovered)
+}
+
+#[test]
+fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
+    let (recording, report, published) = disturbed_run("partition", |lab, _| {
+        lab.cut("cameras");
+        std::thread::sleep(Duration::from_secs(3));
+        lab.restore("cameras");
+    });
+    // The cut was real: the side camera's frames stopped arriving for
+    // about 3 s (receive times), though their capture times are regular.
+    let received: Vec<u64> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == "pwf/lab1/cam-side/color")
+        .map(|m| m.log_time_ns)
+        .collect();
+    let longest_silence = received.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    assert!(longest_silence > 2_500_000_000, "{longest_silence} ns");
+    // The cameras came back by themselves: the run completed and they
+    // are listed again.
+    assert!(published.contains_key("cam-side") && published.contains_key("cam-overhead"));
+    let (missed, recovered) = assert_accounted(&recording, &published);
+    // Three seconds of frames fit in the camera's 10 s history.
+    assert_eq!(missed, 0, "{report}");
+    eprintln!(
+        "partition: frames silent for {:.2} s, {recovered} samples recovered from history, {missed} missed",
+        longest_silence as f64 * 1e-9
+    );
+}
+
+#[test]
+fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
+    let mut back_after = Duration::ZERO;
+    let (recording, report, published) = disturbed_run("restart", |lab, zenohd| {
+        // A crash: SIGKILL, then the same router started again.
+        zenohd.restart_in(lab);
+        back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(5));
+    });
+    assert!(back_after < Duration::from_secs(5), "{back_after:?}");
+    let (missed, recovered) = assert_accounted(&recording, &published);
+    assert_eq!(missed, 0, "{report}");
+    eprintln!(
+        "router restart: all agents back {back_after:?} after zenohd, \
+         {recovered} samples recovered, {missed} missed"
     );
 }

@@ -92,6 +92,9 @@ struct SimCamera {
     color: Stream<Image>,
     depth: Option<Stream<Image>>,
     grid: Grid,
+    /// Capture time of the last capture taken: a conductor that asks again
+    /// (its answer was lost) gets the same answer, not a second image.
+    last_capture_ns: Option<i64>,
 }
 
 /// Encodes a colour frame as `args` say.
@@ -168,6 +171,9 @@ impl SimAgent for SimCamera {
                 "this camera streams; it takes no captures",
             ));
         };
+        if self.last_capture_ns == Some(t_ns) {
+            return Ok(CommandReply::done(t_ns + CAPTURE_NS));
+        }
         let after = action == Action::CaptureAfter;
         let (rgb, depth) = render::overhead(
             self.args.sim.seed,
@@ -187,6 +193,7 @@ impl SimAgent for SimCamera {
         };
         self.color.publish(t_ns, &image).await?;
         depth_stream.publish(t_ns, &depth).await?;
+        self.last_capture_ns = Some(t_ns);
         Ok(CommandReply::done(t_ns + CAPTURE_NS))
     }
 }
@@ -235,6 +242,7 @@ pub async fn run(args: CameraArgs) -> Result<()> {
         args: args.clone(),
         color,
         depth,
+        last_capture_ns: None,
     };
     sim::serve(&agent, &args.sim, !overhead, camera).await?;
     agent.close().await

@@ -32,8 +32,13 @@ pub const TICK_NS: i64 = 10_000_000;
 pub const MAX_SPEED_TICK_NS: i64 = 500_000_000;
 /// Rig-clock pause between trials, ns.
 pub const BETWEEN_TRIALS_NS: i64 = 200_000_000;
-/// How long an agent may take to answer a tick or command.
+/// How long an agent may take to answer a tick or command, retries
+/// included.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+/// Pause before asking again an agent that did not answer: its link or the
+/// router may be coming back (a partition, a router restart). Ticks and
+/// commands are idempotent, so asking twice is safe.
+const RETRY_EVERY: Duration = Duration::from_millis(100);
 
 /// How fast the rig clock runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -235,8 +240,36 @@ impl RigClock<'_> {
         Ok(())
     }
 
-    /// Sends one tick to every clocked agent and waits for all of them.
+    /// Sends one tick to every clocked agent and waits for all of them,
+    /// asking again those that did not answer until [`ANSWER_TIMEOUT`].
     async fn tick(&self, tick: &SimTick) -> Result<()> {
+        let deadline = Instant::now() + ANSWER_TIMEOUT;
+        let mut missing = self.clocked.clone();
+        loop {
+            self.tick_once(tick, &mut missing, deadline).await?;
+            if missing.is_empty() {
+                return Ok(());
+            }
+            if Instant::now() + RETRY_EVERY >= deadline {
+                let list: Vec<String> = missing.into_iter().collect();
+                bail!(
+                    "agents {} did not answer the tick to {}: are they running?",
+                    list.join(", "),
+                    tick.until_ns
+                );
+            }
+            tracing::info!("asking {missing:?} again for the tick to {}", tick.until_ns);
+            tokio::time::sleep(RETRY_EVERY).await;
+        }
+    }
+
+    /// One round of a tick: every clocked agent that answers leaves `missing`.
+    async fn tick_once(
+        &self,
+        tick: &SimTick,
+        missing: &mut BTreeSet<String>,
+        deadline: Instant,
+    ) -> Result<()> {
         let selector = self.agent.rig().all_control(ControlKey::Tick);
         let replies = self
             .agent
@@ -246,10 +279,9 @@ impl RigClock<'_> {
             .encoding(encoding_of::<SimTick>())
             .target(QueryTarget::All)
             .consolidation(ConsolidationMode::None)
-            .timeout(ANSWER_TIMEOUT)
+            .timeout(deadline.saturating_duration_since(Instant::now()))
             .await
             .map_err(|e| anyhow!("sending tick: {e}"))?;
-        let mut missing = self.clocked.clone();
         while let Ok(reply) = replies.recv_async().await {
             let sample = reply
                 .result()
@@ -271,28 +303,25 @@ impl RigClock<'_> {
             }
             missing.remove(&agent);
         }
-        if !missing.is_empty() {
-            let list: Vec<String> = missing.into_iter().collect();
-            bail!(
-                "agents {} did not answer the tick to {}: are they running?",
-                list.join(", "),
-                tick.until_ns
-            );
-        }
         Ok(())
     }
 }
 
-/// Sends a command to one agent's `@cmd` and returns when its action ends.
+/// Sends a command to one agent's `@cmd` and returns when its action ends;
+/// an agent that does not answer is asked again until [`ANSWER_TIMEOUT`].
 async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
-    let body = send_command(
-        agent.session(),
-        agent.rig(),
-        target,
-        command,
-        ANSWER_TIMEOUT,
-    )
-    .await?;
+    let deadline = Instant::now() + ANSWER_TIMEOUT;
+    let body = loop {
+        let remaining = deadline.saturating_duration_since(Instant::now());
+        match send_command(agent.session(), agent.rig(), target, command, remaining).await {
+            Ok(body) => break body,
+            Err(e) if Instant::now() + RETRY_EVERY < deadline => {
+                tracing::info!("asking {target} again: {e:#}");
+                tokio::time::sleep(RETRY_EVERY).await;
+            }
+            Err(e) => return Err(e),
+        }
+    };
     match (body.ok, body.end_ns) {
         (true, Some(end)) => Ok(end),
         _ => bail!(

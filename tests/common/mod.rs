@@ -158,6 +158,14 @@ impl Zenohd {
         });
         Self { child, endpoint }
     }
+
+    /// Kills the lab's zenohd (SIGKILL, as a crash would) and starts it again.
+    pub fn restart_in(&mut self, lab: &netns::Lab) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let fresh = Self::start_in(lab);
+        let _ = std::mem::replace(self, fresh);
+    }
 }
 
 impl Drop for Zenohd {
@@ -347,12 +355,17 @@ pub fn tick(session: &zenoh::Session, agent: &str, until_ns: i64) {
     assert!(body.ok, "{agent} refused a tick: {body:?}");
 }
 
-/// A rig file of the simulated playing rig (2 foods × 2 slices × `trials`
-/// at `--speed max`) joining `endpoint`, its agents placed on `hosts`.
+/// The `[protocol]` of a rig file: `foods` × `slices` × `trials` at `speed`.
+pub fn protocol_toml(foods: &str, slices: &str, trials: u32, speed: &str) -> String {
+    format!("foods = \"{foods}\"\nslices = \"{slices}\"\ntrials = {trials}\nspeed = \"{speed}\"\n")
+}
+
+/// A rig file of the simulated playing rig running `protocol` (see
+/// [`protocol_toml`]) and joining `endpoint`, its agents placed on `hosts`.
 pub fn sim_rig_file(
     endpoint: &str,
     recording: &Path,
-    trials: u32,
+    protocol: &str,
     hosts: &[(&str, &[&str])],
 ) -> String {
     let hosts: String = hosts
@@ -365,11 +378,7 @@ rig = "lab1"
 connect = ["{endpoint}"]
 
 [protocol]
-foods = "apple,carrot"
-slices = "1,2"
-trials = {trials}
-speed = "max"
-
+{protocol}
 [hosts]
 {hosts}
 [agents]
