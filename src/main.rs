@@ -13,6 +13,7 @@ mod live;
 mod mfcc;
 mod npy;
 mod rig;
+mod secure;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -72,6 +73,8 @@ enum Commands {
     Eval(Box<eval::EvalArgs>),
     /// Measure pwf against its baselines (`pwf bench fabric`).
     Bench(bench::BenchArgs),
+    /// A secured rig's CA, certificates, Zenoh configs and access control.
+    Certs(secure::CertsArgs),
 }
 
 #[derive(Subcommand)]
@@ -153,6 +156,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),
         Commands::Eval(args) => eval::run(&args),
+        Commands::Certs(args) => secure::run(&args),
     }
 }
 

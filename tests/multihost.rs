@@ -403,3 +403,174 @@ fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
          {recovered} samples recovered, {missed} missed"
     );
 }
+
+/// `text`, a rig file, with every agent given its own Zenoh config from
+/// `pwf certs`'s folder `tls`.
+fn with_configs(text: &str, tls: &std::path::Path) -> String {
+    text.replacen(
+        "connect = [",
+        &format!(
+            "config = \"{}/{{agent}}.json5\"\nconnect = [",
+            tls.display()
+        ),
+        1,
+    )
+}
+
+/// `pwf ls` on the laptop with Zenoh config `config`.
+fn ls_with(lab: &Lab, config: &std::path::Path) -> Output {
+    pwf_on(lab, "laptop")
+        .args(["ls", "--config"])
+        .arg(config)
+        .output()
+        .unwrap()
+}
+
+/// `tests/python/put_as.py`: `count` samples on `key` as the identity of
+/// `config`, from the laptop.
+fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq: u64) {
+    run_ok(
+        lab.command("laptop", python())
+            .arg(python_script("put_as.py"))
+            .arg(config)
+            .args([key, &count.to_string(), &first_seq.to_string()]),
+    );
+}
+
+#[test]
+fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
+    let dir = scratch("secured");
+    let lab = Lab::new("secure", &HOSTS);
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let tls = dir.join("tls");
+    let endpoint = format!("tls/{}:7447", lab.router_ip());
+    let protocol = protocol_toml("apple", "1", 1, "1");
+    let text = sim_rig_file(&endpoint, &recording, &protocol, &PLACEMENT);
+    std::fs::write(&rig_file, with_configs(&text, &tls)).unwrap();
+    run_ok(
+        pwf()
+            .args(["certs", "--rig-file"])
+            .arg(&rig_file)
+            .args([
+                "--router-address",
+                lab.router_ip(),
+                "--viewer",
+                "laptop",
+                "--out",
+            ])
+            .arg(&tls),
+    );
+    let _zenohd = Zenohd::start_secured_in(&lab, &tls.join("zenohd.json5"));
+    let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
+    let control = pwf_on(&lab, "control")
+        .args(["rig", "up", "--rig-file"])
+        .arg(&rig_file)
+        .args(["--host", "control", "--out"])
+        .arg(dir.join("control"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let control = std::thread::spawn(move || control.wait_with_output().unwrap());
+
+    // The viewer lists every agent and taps the arm.
+    let laptop = tls.join("laptop.json5");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let listing = String::from_utf8_lossy(&ls_with(&lab, &laptop).stdout).into_owned();
+        if ALL_AGENTS
+            .iter()
+            .all(|a| listing.contains(&format!("{a} (")))
+        {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the viewer lists only:\n{listing}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    run_ok(
+        pwf_on(&lab, "laptop")
+            .args([
+                "tap",
+                "pwf/lab1/arm/state",
+                "--count",
+                "100",
+                "--stats-only",
+                "--config",
+            ])
+            .arg(&laptop),
+    );
+
+    // Refused: no client certificate; a wrong password.
+    let laptop_config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&laptop).unwrap()).unwrap();
+    let variant = |name: &str, change: &dyn Fn(&mut serde_json::Value)| {
+        let mut config = laptop_config.clone();
+        change(&mut config);
+        let path = dir.join(name);
+        std::fs::write(&path, config.to_string()).unwrap();
+        path
+    };
+    let no_certificate = variant("no-certificate.json5", &|c| {
+        let tls = &mut c["transport"]["link"]["tls"];
+        tls["enable_mtls"] = false.into();
+        tls.as_object_mut().unwrap().remove("connect_certificate");
+        tls.as_object_mut().unwrap().remove("connect_private_key");
+    });
+    let wrong_password = variant("wrong-password.json5", &|c| {
+        c["transport"]["auth"]["usrpwd"]["password"] = "not-the-password".into();
+    });
+    for refused in [&no_certificate, &wrong_password] {
+        let output = ls_with(&lab, refused);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{} connected", refused.display());
+        assert!(stderr.contains("Unable to connect"), "{stderr}");
+    }
+
+    // Denied at the router: the viewer's put on the arm's key, and the
+    // arm's certificate publishing as the side camera. Allowed, as a
+    // control that the puts do arrive: the arm publishing under its name.
+    put_as(&lab, &laptop, "pwf/lab1/arm/state", 20, 1_000_000);
+    put_as(
+        &lab,
+        &tls.join("arm.json5"),
+        "pwf/lab1/cam-side/color",
+        20,
+        1_000_000,
+    );
+    put_as(&lab, &tls.join("arm.json5"), "pwf/lab1/arm/probe", 20, 0);
+
+    let control = control.join().unwrap();
+    let report = String::from_utf8_lossy(&control.stdout);
+    assert!(
+        control.status.success(),
+        "the secured run failed:\n{report}\n{}",
+        String::from_utf8_lossy(&control.stderr)
+    );
+    assert!(
+        report.contains("complete: every published sample is in the recording"),
+        "{report}"
+    );
+    for host in &mut hosts {
+        assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
+    }
+    let recording = read(&recording);
+    let stats = recording.stats();
+    for key in ["pwf/lab1/arm/state", "pwf/lab1/cam-side/color"] {
+        let s = &stats[key];
+        assert_eq!(
+            (s.missed, s.malformed, s.duplicates),
+            (0, 0, 0),
+            "{key}: {s:?}"
+        );
+        let intruders = decoded(&recording)[key]
+            .iter()
+            .filter(|s| s.seq() >= 1_000_000)
+            .count();
+        assert_eq!(intruders, 0, "{key}");
+    }
+    assert_eq!(stats["pwf/lab1/arm/probe"].received, 20, "the control puts");
+}

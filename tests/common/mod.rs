@@ -132,13 +132,24 @@ impl Zenohd {
     /// config, listening on the router's lab address, port 7447.
     pub fn start_in(lab: &netns::Lab) -> Self {
         let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5");
+        let endpoint = format!("tcp/{}:7447", lab.router_ip());
+        Self::spawn_in(lab, &config, &["-l", &endpoint], endpoint.clone())
+    }
+
+    /// Starts zenohd on the router host of `lab` with a secured config
+    /// (from `pwf certs`), which listens on `tls/<router>:7447`.
+    pub fn start_secured_in(lab: &netns::Lab, config: &Path) -> Self {
+        let endpoint = format!("tls/{}:7447", lab.router_ip());
+        Self::spawn_in(lab, config, &[], endpoint)
+    }
+
+    fn spawn_in(lab: &netns::Lab, config: &Path, args: &[&str], endpoint: String) -> Self {
         let router = lab.router_ip().to_owned();
-        let endpoint = format!("tcp/{router}:7447");
         let mut child = lab
             .command(lab.router_name(), "zenohd")
             .arg("-c")
-            .arg(&config)
-            .args(["-l", &endpoint])
+            .arg(config)
+            .args(args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()

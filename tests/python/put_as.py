@@ -1,0 +1,26 @@
+"""Puts samples with a given Zenoh config (an identity of a secured rig):
+`put_as.py CONFIG KEY COUNT FIRST_SEQ`. Each is a valid pwf.ClockOffset/1
+sample, so a recorder that received one would record it. Prints `put N`;
+a put the router's access control denies is dropped silently, which is
+what the caller checks for."""
+import sys
+import time
+
+import cbor2
+import zenoh
+
+config_path, key, count, first_seq = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+config = zenoh.Config.from_file(config_path)
+with zenoh.open(config) as session:
+    publisher = session.declare_publisher(
+        key,
+        encoding=zenoh.Encoding("application/cbor;pwf.ClockOffset/1"),
+        congestion_control=zenoh.CongestionControl.BLOCK,
+    )
+    for i in range(count):
+        body = {"agent": "intruder", "offset_ns": 0, "rtt_ns": 0, "exchanges": 1}
+        sample = {"seq": first_seq + i, "t_ns": time.time_ns(), "body": body}
+        publisher.put(cbor2.dumps(sample))
+        time.sleep(0.01)
+    time.sleep(0.5)  # let the last puts leave before the session closes
+print(f"put {count}", flush=True)
