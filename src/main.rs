@@ -11,6 +11,7 @@ mod features;
 mod info;
 mod live;
 mod mfcc;
+mod netns;
 mod npy;
 mod rig;
 mod secure;

@@ -64,7 +64,7 @@ fn full_run() -> &'static Run {
     static RUN: OnceLock<Run> = OnceLock::new();
     RUN.get_or_init(|| {
         let dir = scratch("multihost");
-        let lab = Lab::new("full", &HOSTS);
+        let lab = Lab::new("full", &HOSTS).unwrap();
         let zenohd = Zenohd::start_in(&lab);
         let recording = dir.join("lab1.mcap");
         let rig_file = dir.join("rig.toml");
@@ -287,7 +287,7 @@ fn disturbed_run(
     disturb: impl FnOnce(&Lab, &mut Zenohd),
 ) -> (Recording, String, BTreeMap<String, BTreeMap<String, u64>>) {
     let dir = scratch(test);
-    let lab = Lab::new(test, &HOSTS);
+    let lab = Lab::new(test, &HOSTS).unwrap();
     let mut zenohd = Zenohd::start_in(&lab);
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
@@ -361,9 +361,9 @@ fn assert_accounted(
 #[test]
 fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     let (recording, report, published) = disturbed_run("partition", |lab, _| {
-        lab.cut("cameras");
+        lab.set_link("cameras", false).unwrap();
         std::thread::sleep(Duration::from_secs(3));
-        lab.restore("cameras");
+        lab.set_link("cameras", true).unwrap();
     });
     // The cut was real: the side camera's frames stopped arriving for
     // about 3 s (receive times), though their capture times are regular.
@@ -440,7 +440,7 @@ fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq:
 #[test]
 fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let dir = scratch("secured");
-    let lab = Lab::new("secure", &HOSTS);
+    let lab = Lab::new("secure", &HOSTS).unwrap();
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
     let tls = dir.join("tls");

@@ -6,7 +6,9 @@
 //! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor;
 //! - [`analyzer`]: the analyzer's latency from a trial's end to its
 //!   features, on the simulated rig at real time and at full speed;
-//! - [`embed`]: the embedding network's cost per overhead image.
+//! - [`embed`]: the embedding network's cost per overhead image;
+//! - [`multihost`]: the real-time rig across network hosts, through zenohd
+//!   with TLS and access control, against plain TCP.
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
@@ -14,6 +16,7 @@ mod analyzer;
 mod embed;
 mod fabric;
 mod mfcc;
+mod multihost;
 
 use std::path::Path;
 
@@ -24,7 +27,7 @@ use crate::rig::RigReport;
 /// Options of `pwf bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// What to measure: `fabric`, `mfcc`, `analyzer` or `embed`.
+    /// What to measure: `fabric`, `mfcc`, `analyzer`, `embed` or `multihost`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -32,7 +35,8 @@ pub struct BenchArgs {
     /// Also run the simulated rig in real time (1 kHz arm, overhead RGB-D,
     /// side camera 30 fps 1280×720, two 48 kHz microphones, the analyzer)
     /// for about this many seconds, and report losses, CPU and analyzer
-    /// latency; 0 skips it.
+    /// latency; 0 skips it. For `multihost`, how long each of its two
+    /// runs (plain TCP, TLS) lasts, at least 10 s.
     #[arg(long, default_value_t = 60)]
     pub rig_seconds: u32,
     /// The Python with librosa (`pwf bench mfcc`) or the EfficientNet-Lite0
@@ -70,7 +74,10 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "mfcc" => mfcc::run(&args),
         "analyzer" => analyzer::run(&args).await,
         "embed" => embed::run(&args),
-        other => bail!("unknown benchmark {other:?}: try fabric, mfcc, analyzer or embed"),
+        "multihost" => multihost::run(&args).await,
+        other => {
+            bail!("unknown benchmark {other:?}: try fabric, mfcc, analyzer, embed or multihost")
+        }
     }
 }
 

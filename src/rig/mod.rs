@@ -110,7 +110,12 @@ fn spawn(name: &str, args: Vec<String>, logs: &Path) -> Result<Running> {
 
 /// CPU time (user + system) a live child has used so far, s.
 fn cpu_seconds(process: &Running) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{}/stat", process.child.id()?)).ok()?;
+    process_cpu_seconds(process.child.id()?)
+}
+
+/// CPU time (user + system) process `pid` has used so far, s.
+pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the command name, which is in parentheses and may hold spaces.
     let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
     let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;

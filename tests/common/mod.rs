@@ -2,6 +2,7 @@
 //! PATH, the Python venv, and reading recordings back.
 #![allow(dead_code)] // each test binary uses its own part of this module
 
+#[path = "../../src/netns.rs"]
 pub mod netns;
 
 use std::collections::BTreeMap;

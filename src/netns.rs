@@ -1,14 +1,17 @@
 //! A lab of separate network hosts on this machine: one network namespace
 //! per host, each joined by a veth pair to a bridge in the first (router)
-//! namespace, on a /24 that exists only inside them. Tests start processes
-//! in a host with [`Lab::command`], cut and restore a host's link, and the
-//! namespaces (with every process left in them) go when the lab is dropped,
-//! also when the test fails.
+//! namespace, on a /24 that exists only inside them. The multi-host tests
+//! and `pwf bench multihost` start processes in a host with
+//! [`Lab::command`] and cut and restore a host's link; the namespaces (with
+//! every process left in them) go when the lab is dropped, also when a test
+//! fails.
 //!
-//! Needs root and iproute2 (`.ci/run` installs it); a test fails loudly
-//! without them.
+//! Needs root and iproute2 (`.ci/run` installs it). The tests include this
+//! file as a module of their own, so both use the same lab.
 
 use std::process::{Command, Stdio};
+
+use anyhow::{bail, Context, Result};
 
 /// The lab's network, private to its namespaces.
 const SUBNET: &str = "10.77.0";
@@ -32,18 +35,20 @@ pub struct Lab {
     hosts: Vec<Host>,
 }
 
-fn ip(args: &[&str]) {
+fn ip(args: &[&str]) -> Result<()> {
     let output = Command::new("ip")
         .args(args)
         .stdin(Stdio::null())
         .output()
-        .expect("`ip` is not installed: .ci/run installs iproute2");
-    assert!(
-        output.status.success(),
-        "ip {}: {} (the multi-host tests need root)",
-        args.join(" "),
-        String::from_utf8_lossy(&output.stderr).trim()
-    );
+        .context("running `ip`: is iproute2 installed?")?;
+    if !output.status.success() {
+        bail!(
+            "ip {}: {} (a lab of network namespaces needs root)",
+            args.join(" "),
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    }
+    Ok(())
 }
 
 /// Deletes namespaces left by lab tests whose process is gone (killed
@@ -80,8 +85,9 @@ fn remove_namespace(netns: &str) {
 }
 
 impl Lab {
-    /// Creates the hosts, `names[0]` being the router at `10.77.0.1`.
-    pub fn new(test: &str, names: &[&str]) -> Self {
+    /// Creates the hosts, `names[0]` being the router at `10.77.0.1`;
+    /// `label` tells this lab's namespaces from others' of the same process.
+    pub fn new(label: &str, names: &[&str]) -> Result<Self> {
         sweep_stale();
         let pid = std::process::id();
         let hosts: Vec<Host> = names
@@ -89,18 +95,19 @@ impl Lab {
             .enumerate()
             .map(|(i, name)| Host {
                 name: (*name).to_owned(),
-                netns: format!("{PREFIX}{pid}-{test}-{i}"),
+                netns: format!("{PREFIX}{pid}-{label}-{i}"),
                 ip: format!("{SUBNET}.{}", i + 1),
                 port: format!("port{i}"),
             })
             .collect();
+        // Dropped on any error below: what was made so far goes.
         let lab = Self { hosts };
         for host in &lab.hosts {
-            ip(&["netns", "add", &host.netns]);
-            ip(&["-n", &host.netns, "link", "set", "lo", "up"]);
+            ip(&["netns", "add", &host.netns])?;
+            ip(&["-n", &host.netns, "link", "set", "lo", "up"])?;
         }
         let router = &lab.hosts[0].netns;
-        ip(&["-n", router, "link", "add", "br0", "type", "bridge"]);
+        ip(&["-n", router, "link", "add", "br0", "type", "bridge"])?;
         ip(&[
             "-n",
             router,
@@ -109,8 +116,8 @@ impl Lab {
             &format!("{SUBNET}.1/24"),
             "dev",
             "br0",
-        ]);
-        ip(&["-n", router, "link", "set", "br0", "up"]);
+        ])?;
+        ip(&["-n", router, "link", "set", "br0", "up"])?;
         for host in &lab.hosts[1..] {
             ip(&[
                 "link",
@@ -125,10 +132,10 @@ impl Lab {
                 &host.port,
                 "netns",
                 router,
-            ]);
+            ])?;
             ip(&[
                 "-n", router, "link", "set", &host.port, "master", "br0", "up",
-            ]);
+            ])?;
             ip(&[
                 "-n",
                 &host.netns,
@@ -137,13 +144,13 @@ impl Lab {
                 &format!("{}/24", host.ip),
                 "dev",
                 "eth0",
-            ]);
-            ip(&["-n", &host.netns, "link", "set", "eth0", "up"]);
+            ])?;
+            ip(&["-n", &host.netns, "link", "set", "eth0", "up"])?;
         }
-        lab
+        Ok(lab)
     }
 
-    /// The host named `name`.
+    /// The host named `name`; a name not in the lab is a bug of the caller.
     pub fn host(&self, name: &str) -> &Host {
         self.hosts
             .iter()
@@ -176,23 +183,13 @@ impl Lab {
         command
     }
 
-    /// Takes host `name`'s link down at the router: a network partition.
-    pub fn cut(&self, name: &str) {
+    /// Sets host `name`'s link `up` or down at the router: taking it down
+    /// is a network partition. (The multi-host tests use it.)
+    #[allow(dead_code)]
+    pub fn set_link(&self, name: &str, up: bool) -> Result<()> {
         let host = self.host(name);
-        ip(&[
-            "-n",
-            &self.hosts[0].netns,
-            "link",
-            "set",
-            &host.port,
-            "down",
-        ]);
-    }
-
-    /// Brings host `name`'s link back up.
-    pub fn restore(&self, name: &str) {
-        let host = self.host(name);
-        ip(&["-n", &self.hosts[0].netns, "link", "set", &host.port, "up"]);
+        let state = if up { "up" } else { "down" };
+        ip(&["-n", &self.hosts[0].netns, "link", "set", &host.port, state])
     }
 }
 
