@@ -284,19 +284,34 @@ fn all_agents_listed(lab: &Lab, endpoint: &str, within: Duration) -> Duration {
 /// each agent says it published, listed from the laptop after the run.
 fn disturbed_run(
     test: &str,
+    lease_ms: Option<u32>,
     disturb: impl FnOnce(&Lab, &mut Zenohd),
 ) -> (Recording, String, BTreeMap<String, BTreeMap<String, u64>>) {
     let dir = scratch(test);
     let lab = Lab::new(test, &HOSTS).unwrap();
-    let mut zenohd = Zenohd::start_in(&lab);
+    let mut zenohd = Zenohd::start_in_with_lease(&lab, lease_ms);
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
     let protocol = protocol_toml("apple", "1", 2, "1");
-    std::fs::write(
-        &rig_file,
-        sim_rig_file(&zenohd.endpoint, &recording, &protocol, &PLACEMENT),
-    )
-    .unwrap();
+    let mut text = sim_rig_file(&zenohd.endpoint, &recording, &protocol, &PLACEMENT);
+    if let Some(ms) = lease_ms {
+        // Every agent's session declares the same short lease.
+        let config = dir.join("lease.json5");
+        std::fs::write(
+            &config,
+            format!(
+                "{{ scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n  \
+                 transport: {{ link: {{ tx: {{ lease: {ms} }} }} }} }}\n"
+            ),
+        )
+        .unwrap();
+        text = text.replacen(
+            "connect = [",
+            &format!("config = \"{}\"\nconnect = [", config.display()),
+            1,
+        );
+    }
+    std::fs::write(&rig_file, text).unwrap();
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = pwf_on(&lab, "control")
         .args(["rig", "up", "--rig-file"])
@@ -360,11 +375,26 @@ fn assert_accounted(
 
 #[test]
 fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
-    let (recording, report, published) = disturbed_run("partition", |lab, _| {
+    // A 1 s lease: the 3 s cut closes the cameras' sessions, which must
+    // come back by themselves. (With zenoh's default 10 s lease, TCP holds
+    // a 3 s cut and nothing needs recovering.)
+    let mut during_cut = BTreeMap::new();
+    let mut back_after = Duration::ZERO;
+    let (recording, report, published) = disturbed_run("partition", Some(1000), |lab, zenohd| {
         lab.set_link("cameras", false).unwrap();
-        std::thread::sleep(Duration::from_secs(3));
+        std::thread::sleep(Duration::from_millis(2500));
+        during_cut = listed_on_laptop(lab, &zenohd.endpoint);
+        std::thread::sleep(Duration::from_millis(500));
         lab.set_link("cameras", true).unwrap();
+        back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(15));
     });
+    // The cut closed the cameras' sessions: the router dropped their
+    // liveliness while the rest of the rig stayed.
+    assert!(
+        !during_cut.contains_key("cam-side") && during_cut.contains_key("arm"),
+        "listed during the cut: {:?}",
+        during_cut.keys()
+    );
     // The cut was real: the side camera's frames stopped arriving for
     // about 3 s (receive times), though their capture times are regular.
     let received: Vec<u64> = recording
@@ -379,10 +409,14 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     // are listed again.
     assert!(published.contains_key("cam-side") && published.contains_key("cam-overhead"));
     let (missed, recovered) = assert_accounted(&recording, &published);
-    // Three seconds of frames fit in the camera's 10 s history.
+    // Nothing may be missed: a frame lost in flight at the cut is within
+    // the camera's 10 s history. (In lock-step the cameras publish only
+    // on the conductor's ticks, which wait for the link, so little is in
+    // flight: the runs here recovered 0.)
     assert_eq!(missed, 0, "{report}");
     eprintln!(
-        "partition: frames silent for {:.2} s, {recovered} samples recovered from history, {missed} missed",
+        "partition: cameras back {back_after:?} after the link, frames silent for {:.2} s, \
+         {recovered} samples recovered from history, {missed} missed",
         longest_silence as f64 * 1e-9
     );
 }
@@ -390,7 +424,7 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
 #[test]
 fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     let mut back_after = Duration::ZERO;
-    let (recording, report, published) = disturbed_run("restart", |lab, zenohd| {
+    let (recording, report, published) = disturbed_run("restart", None, |lab, zenohd| {
         // A crash: SIGKILL, then the same router started again.
         zenohd.restart_in(lab);
         back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(5));

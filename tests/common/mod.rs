@@ -132,9 +132,18 @@ impl Zenohd {
     /// Starts zenohd on the router host of `lab` with `deploy/`'s LAN
     /// config, listening on the router's lab address, port 7447.
     pub fn start_in(lab: &netns::Lab) -> Self {
+        Self::start_in_with_lease(lab, None)
+    }
+
+    /// [`Zenohd::start_in`], the router declaring a lease of `lease_ms`
+    /// (default 10 s): a link silent for that long is closed.
+    pub fn start_in_with_lease(lab: &netns::Lab, lease_ms: Option<u32>) -> Self {
         let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5");
         let endpoint = format!("tcp/{}:7447", lab.router_ip());
-        Self::spawn_in(lab, &config, &["-l", &endpoint], endpoint.clone())
+        let lease = lease_ms.map(|ms| format!("--cfg=transport/link/tx/lease:{ms}"));
+        let mut args = vec!["-l", &endpoint];
+        args.extend(lease.as_deref());
+        Self::spawn_in(lab, &config, &args, endpoint.clone())
     }
 
     /// Starts zenohd on the router host of `lab` with a secured config
