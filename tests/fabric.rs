@@ -190,29 +190,7 @@ fn channels_carry_json_schemas_and_the_file_carries_rig_and_run_metadata() {
 
 #[test]
 fn every_agent_s_clock_is_measured_and_on_one_machine_agrees_within_half_a_round_trip() {
-    let (_, recording) = recorded_run();
-    let offsets = recording.clock_offsets();
-    let measured: Vec<&str> = offsets.agents().map(|(agent, _)| agent).collect();
-    assert_eq!(
-        measured,
-        [
-            "analyzer",
-            "arm",
-            "cam-overhead",
-            "cam-side",
-            "conductor",
-            "mic-board",
-            "mic-hand"
-        ]
-    );
-    // One machine, one clock: the true offset is 0, and an NTP exchange
-    // errs by at most half its round trip.
-    for (agent, series) in offsets.agents() {
-        for m in series {
-            assert!(m.rtt_ns > 0, "{agent}: {m:?}");
-            assert!(m.offset_ns.abs() <= m.rtt_ns / 2 + 1, "{agent}: {m:?}");
-        }
-    }
+    assert_one_clock(&recorded_run().1);
 }
 
 #[test]

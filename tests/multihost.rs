@@ -48,6 +48,25 @@ fn start_agent_hosts(lab: &Lab, rig_file: &std::path::Path, dir: &std::path::Pat
         .collect()
 }
 
+/// Starts the control host (recorder, analyzer, conductor), which runs
+/// the protocol; join the handle for its output.
+fn start_control_host(
+    lab: &Lab,
+    rig_file: &std::path::Path,
+    dir: &std::path::Path,
+) -> std::thread::JoinHandle<Output> {
+    let control = pwf_on(lab, "control")
+        .args(["rig", "up", "--rig-file"])
+        .arg(rig_file)
+        .args(["--host", "control", "--out"])
+        .arg(dir.join("control"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::spawn(move || control.wait_with_output().unwrap())
+}
+
 /// One full protocol run across the lab, with a laptop tapping it live.
 struct Run {
     _dir: Scratch,
@@ -100,12 +119,11 @@ fn full_run() -> &'static Run {
         assert_eq!(python_lines.next().unwrap().unwrap(), "subscribed");
 
         let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
-        let control = run_ok(
-            pwf_on(&lab, "control")
-                .args(["rig", "up", "--rig-file"])
-                .arg(&rig_file)
-                .args(["--host", "control", "--out"])
-                .arg(dir.join("control")),
+        let control = start_control_host(&lab, &rig_file, &dir).join().unwrap();
+        assert!(
+            control.status.success(),
+            "the control host failed: {}",
+            String::from_utf8_lossy(&control.stderr)
         );
         for host in &mut hosts {
             assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
@@ -153,27 +171,8 @@ fn a_the_full_protocol_across_the_hosts_is_recorded_completely() {
         assert_eq!(seqs, (0..seqs.len() as u64).collect::<Vec<_>>(), "{topic}");
     }
     assert_eq!(streams["pwf/lab1/analyzer/features"].len(), 8);
-    // Every agent's clock was measured across the lab network; one kernel
-    // clock, so the offsets are within half a round trip of 0.
-    let offsets = run.recording.clock_offsets();
-    let measured: Vec<&str> = offsets.agents().map(|(agent, _)| agent).collect();
-    assert_eq!(
-        measured,
-        [
-            "analyzer",
-            "arm",
-            "cam-overhead",
-            "cam-side",
-            "conductor",
-            "mic-board",
-            "mic-hand"
-        ]
-    );
-    for (agent, series) in offsets.agents() {
-        for m in series {
-            assert!(m.offset_ns.abs() <= m.rtt_ns / 2 + 1, "{agent}: {m:?}");
-        }
-    }
+    // Every agent's clock was measured across the lab network.
+    assert_one_clock(&run.recording);
 }
 
 #[test]
@@ -250,23 +249,18 @@ fn listed_on_laptop(lab: &Lab, endpoint: &str) -> BTreeMap<String, BTreeMap<Stri
     agents
 }
 
-const ALL_AGENTS: [&str; 8] = [
-    "analyzer",
-    "arm",
-    "cam-overhead",
-    "cam-side",
-    "conductor",
-    "mic-board",
-    "mic-hand",
-    "recorder",
-];
+/// Every agent of the rig: those whose clocks are measured, and the
+/// recorder that measures them.
+fn all_agents() -> impl Iterator<Item = &'static str> {
+    MEASURED_AGENTS.into_iter().chain(["recorder"])
+}
 
 /// Waits until the laptop sees all of the rig's agents; returns how long it took.
 fn all_agents_listed(lab: &Lab, endpoint: &str, within: Duration) -> Duration {
     let started = Instant::now();
     loop {
         let listed = listed_on_laptop(lab, endpoint);
-        if ALL_AGENTS.iter().all(|a| listed.contains_key(*a)) {
+        if all_agents().all(|a| listed.contains_key(a)) {
             return started.elapsed();
         }
         assert!(
@@ -313,16 +307,7 @@ fn disturbed_run(
     }
     std::fs::write(&rig_file, text).unwrap();
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
-    let control = pwf_on(&lab, "control")
-        .args(["rig", "up", "--rig-file"])
-        .arg(&rig_file)
-        .args(["--host", "control", "--out"])
-        .arg(dir.join("control"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let control = std::thread::spawn(move || control.wait_with_output().unwrap());
+    let control = start_control_host(&lab, &rig_file, &dir);
     all_agents_listed(&lab, &zenohd.endpoint, Duration::from_secs(30));
     std::thread::sleep(Duration::from_secs(4));
     disturb(&lab, &mut zenohd);
@@ -497,26 +482,14 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     );
     let _zenohd = Zenohd::start_secured_in(&lab, &tls.join("zenohd.json5"));
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
-    let control = pwf_on(&lab, "control")
-        .args(["rig", "up", "--rig-file"])
-        .arg(&rig_file)
-        .args(["--host", "control", "--out"])
-        .arg(dir.join("control"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let control = std::thread::spawn(move || control.wait_with_output().unwrap());
+    let control = start_control_host(&lab, &rig_file, &dir);
 
     // The viewer lists every agent and taps the arm.
     let laptop = tls.join("laptop.json5");
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let listing = String::from_utf8_lossy(&ls_with(&lab, &laptop).stdout).into_owned();
-        if ALL_AGENTS
-            .iter()
-            .all(|a| listing.contains(&format!("{a} (")))
-        {
+        if all_agents().all(|a| listing.contains(&format!("{a} ("))) {
             break;
         }
         assert!(

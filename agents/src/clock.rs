@@ -24,7 +24,7 @@ use pwf_protocol::messages::{ClockOffset, ClockReading};
 use pwf_protocol::time::now_ns;
 use zenoh::Session;
 
-use crate::runtime::{encoding_of, live_agents, Stream};
+use crate::runtime::{ask, encoding_of, live_agents, Stream};
 
 /// How often each agent's offset is measured again.
 pub const MEASURE_EVERY: Duration = Duration::from_secs(2);
@@ -101,19 +101,8 @@ pub async fn measure(
     let mut best: Option<Exchange> = None;
     for _ in 0..exchanges {
         let t1 = now_ns();
-        let replies = session
-            .get(&key)
-            .timeout(EXCHANGE_TIMEOUT)
-            .await
-            .map_err(|e| anyhow!("querying {key}: {e}"))?;
-        let reply = replies
-            .recv_async()
-            .await
-            .map_err(|_| anyhow!("{agent} did not answer {key}: is it running?"))?;
+        let sample = ask(session, agent, &key, None, EXCHANGE_TIMEOUT).await?;
         let t4 = now_ns();
-        let sample = reply
-            .result()
-            .map_err(|e| anyhow!("{agent} failed on {key}: {e:?}"))?;
         let reading: ClockReading = codec::decode_message(&sample.payload().to_bytes())?;
         let exchange = Exchange::new(t1, reading.received_ns, reading.sent_ns, t4);
         if best.is_none_or(|b| exchange.rtt_ns < b.rtt_ns) {

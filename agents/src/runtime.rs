@@ -406,21 +406,33 @@ pub async fn send_command(
     timeout: Duration,
 ) -> Result<CommandReply> {
     let key = ControlKey::Cmd.key(rig, agent);
-    let replies = session
-        .get(&key)
-        .payload(codec::encode(command))
-        .encoding(encoding_of::<Command>())
-        .timeout(timeout)
-        .await
-        .map_err(|e| anyhow!("querying {key}: {e}"))?;
+    let request = (codec::encode(command), encoding_of::<Command>());
+    let sample = ask(session, agent, &key, Some(request), timeout).await?;
+    Ok(codec::decode_message(&sample.payload().to_bytes())?)
+}
+
+/// Queries `agent`'s queryable `key` (with a payload and its encoding, if
+/// given) and returns the first answer. No answer within `timeout` is an
+/// error that names the agent.
+pub async fn ask(
+    session: &Session,
+    agent: &AgentName,
+    key: &str,
+    request: Option<(Vec<u8>, Encoding)>,
+    timeout: Duration,
+) -> Result<zenoh::sample::Sample> {
+    let mut get = session.get(key).timeout(timeout);
+    if let Some((payload, encoding)) = request {
+        get = get.payload(payload).encoding(encoding);
+    }
+    let replies = get.await.map_err(|e| anyhow!("querying {key}: {e}"))?;
     let reply = replies
         .recv_async()
         .await
         .map_err(|_| anyhow!("{agent} did not answer {key}: is it running?"))?;
-    let sample = reply
-        .result()
-        .map_err(|e| anyhow!("{agent} failed on {key}: {e:?}"))?;
-    Ok(codec::decode_message(&sample.payload().to_bytes())?)
+    reply
+        .into_result()
+        .map_err(|e| anyhow!("{agent} failed on {key}: {e:?}"))
 }
 
 /// Names of the agents of `rig` whose liveliness token is up now.

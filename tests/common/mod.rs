@@ -415,3 +415,29 @@ conductor = {{ kind = "conductor" }}
         recording.display()
     )
 }
+
+/// The agents of the simulated rig whose clocks the recorder measures.
+pub const MEASURED_AGENTS: [&str; 7] = [
+    "analyzer",
+    "arm",
+    "cam-overhead",
+    "cam-side",
+    "conductor",
+    "mic-board",
+    "mic-hand",
+];
+
+/// Every agent's clock was measured, and all agree: on one machine there
+/// is one kernel clock, the true offset is 0, and an NTP exchange errs by
+/// at most half its round trip.
+pub fn assert_one_clock(recording: &Recording) {
+    let offsets = recording.clock_offsets();
+    let measured: Vec<&str> = offsets.agents().map(|(agent, _)| agent).collect();
+    assert_eq!(measured, MEASURED_AGENTS);
+    for (agent, series) in offsets.agents() {
+        for m in series {
+            assert!(m.rtt_ns > 0, "{agent}: {m:?}");
+            assert!(m.offset_ns.abs() <= m.rtt_ns / 2 + 1, "{agent}: {m:?}");
+        }
+    }
+}
