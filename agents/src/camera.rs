@@ -92,9 +92,10 @@ struct SimCamera {
     color: Stream<Image>,
     depth: Option<Stream<Image>>,
     grid: Grid,
-    /// Capture time of the last capture taken: a conductor that asks again
-    /// (its answer was lost) gets the same answer, not a second image.
-    last_capture_ns: Option<i64>,
+    /// The last capture taken (trial, before/after, time): a conductor that
+    /// asks again (its answer was lost) gets the same answer, not a second
+    /// image.
+    last_capture: Option<(String, Action, i64)>,
 }
 
 /// Encodes a colour frame as `args` say.
@@ -171,7 +172,8 @@ impl SimAgent for SimCamera {
                 "this camera streams; it takes no captures",
             ));
         };
-        if self.last_capture_ns == Some(t_ns) {
+        let capture = (trial.id.clone(), action, t_ns);
+        if self.last_capture.as_ref() == Some(&capture) {
             return Ok(CommandReply::done(t_ns + CAPTURE_NS));
         }
         let after = action == Action::CaptureAfter;
@@ -193,7 +195,7 @@ impl SimAgent for SimCamera {
         };
         self.color.publish(t_ns, &image).await?;
         depth_stream.publish(t_ns, &depth).await?;
-        self.last_capture_ns = Some(t_ns);
+        self.last_capture = Some(capture);
         Ok(CommandReply::done(t_ns + CAPTURE_NS))
     }
 }
@@ -242,7 +244,7 @@ pub async fn run(args: CameraArgs) -> Result<()> {
         args: args.clone(),
         color,
         depth,
-        last_capture_ns: None,
+        last_capture: None,
     };
     sim::serve(&agent, &args.sim, !overhead, camera).await?;
     agent.close().await

@@ -47,10 +47,14 @@ pub struct Exchange {
 impl Exchange {
     /// The NTP estimate from send `t1` and receive `t4` (asker's clock)
     /// and the agent's arrival `t2` and departure `t3` (its clock).
+    /// Computed in 128 bits and saturated, so that a nonsensical answer
+    /// gives a nonsensical (and visible) offset, not an overflow.
     pub fn new(t1: i64, t2: i64, t3: i64, t4: i64) -> Self {
+        let [t1, t2, t3, t4] = [t1, t2, t3, t4].map(i128::from);
+        let saturate = |v: i128| v.clamp(i64::MIN.into(), i64::MAX.into()) as i64;
         Self {
-            offset_ns: ((t2 - t1) + (t3 - t4)) / 2,
-            rtt_ns: (t4 - t1) - (t3 - t2),
+            offset_ns: saturate(((t2 - t1) + (t3 - t4)) / 2),
+            rtt_ns: saturate((t4 - t1) - (t3 - t2)),
         }
     }
 }

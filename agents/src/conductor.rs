@@ -39,6 +39,16 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
 /// router may be coming back (a partition, a router restart). Ticks and
 /// commands are idempotent, so asking twice is safe.
 const RETRY_EVERY: Duration = Duration::from_millis(100);
+/// Longest wait for one attempt's answer before asking again: an answer
+/// lost on a link that stayed up is not waited for until the deadline.
+const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// How long the next attempt may wait, given the overall deadline.
+fn attempt_timeout(deadline: Instant) -> Duration {
+    deadline
+        .saturating_duration_since(Instant::now())
+        .min(ATTEMPT_TIMEOUT)
+}
 
 /// How fast the rig clock runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -279,7 +289,7 @@ impl RigClock<'_> {
             .encoding(encoding_of::<SimTick>())
             .target(QueryTarget::All)
             .consolidation(ConsolidationMode::None)
-            .timeout(deadline.saturating_duration_since(Instant::now()))
+            .timeout(attempt_timeout(deadline))
             .await
             .map_err(|e| anyhow!("sending tick: {e}"))?;
         while let Ok(reply) = replies.recv_async().await {
@@ -312,8 +322,8 @@ impl RigClock<'_> {
 async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
     let deadline = Instant::now() + ANSWER_TIMEOUT;
     let body = loop {
-        let remaining = deadline.saturating_duration_since(Instant::now());
-        match send_command(agent.session(), agent.rig(), target, command, remaining).await {
+        let timeout = attempt_timeout(deadline);
+        match send_command(agent.session(), agent.rig(), target, command, timeout).await {
             Ok(body) => break body,
             Err(e) if Instant::now() + RETRY_EVERY < deadline => {
                 tracing::info!("asking {target} again: {e:#}");

@@ -33,7 +33,8 @@ pub struct ConnectArgs {
         long,
         value_name = "MS",
         default_value_t = 0.0,
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = parse_skew_ms
     )]
     pub clock_skew_ms: f64,
 }
@@ -56,6 +57,16 @@ impl Mode {
             Mode::Client => "client",
             Mode::Router => "router",
         }
+    }
+}
+
+/// A clock skew within a day either way: enough to test with, and far from
+/// overflowing a capture time.
+fn parse_skew_ms(text: &str) -> Result<f64, String> {
+    const DAY_MS: f64 = 86_400_000.0;
+    match text.parse::<f64>() {
+        Ok(ms) if ms.abs() <= DAY_MS => Ok(ms),
+        _ => Err(format!("{text:?} is not a number of ms within ±{DAY_MS}")),
     }
 }
 

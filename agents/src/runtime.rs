@@ -425,7 +425,12 @@ pub async fn ask(
     if let Some((payload, encoding)) = request {
         get = get.payload(payload).encoding(encoding);
     }
-    let replies = get.await.map_err(|e| anyhow!("querying {key}: {e}"))?;
+    // No consolidation: the answer is handed over as it arrives (a clock
+    // exchange times it), not held for the query's end.
+    let replies = get
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .await
+        .map_err(|e| anyhow!("querying {key}: {e}"))?;
     let reply = replies
         .recv_async()
         .await
@@ -467,7 +472,8 @@ pub async fn shutdown_signal() {
     }
 }
 
-fn host_name() -> String {
+/// This machine's host name, as agents report it in their manifest.
+pub fn host_name() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_owned())
         .unwrap_or_else(|_| "unknown".to_owned())

@@ -50,12 +50,16 @@ impl ClockOffsets {
     /// Adds one measurement made at `measured_ns` on the recorder's clock.
     pub fn add(&mut self, measured_ns: i64, offset: &ClockOffset) {
         let series = self.by_agent.entry(offset.agent.clone()).or_default();
-        series.push(Measurement {
-            measured_ns,
-            offset_ns: offset.offset_ns,
-            rtt_ns: offset.rtt_ns,
-        });
-        series.sort_by_key(|m| m.measured_ns);
+        // Recorded in order, so this is almost always the end.
+        let at = series.partition_point(|m| m.measured_ns <= measured_ns);
+        series.insert(
+            at,
+            Measurement {
+                measured_ns,
+                offset_ns: offset.offset_ns,
+                rtt_ns: offset.rtt_ns,
+            },
+        );
     }
 
     /// The agents measured, each with its measurements in time order.
@@ -77,21 +81,23 @@ impl ClockOffsets {
         let first = series.first()?;
         // Where t_ns falls on the recorder's clock, to pick the measurements
         // around it; the offset changes slowly, so one step is enough.
-        let near = t_ns - first.offset_ns;
+        let near = t_ns.saturating_sub(first.offset_ns);
         let after = series.partition_point(|m| m.measured_ns <= near);
         let offset = match (
             after.checked_sub(1).map(|i| series[i]),
             series.get(after).copied(),
         ) {
             (Some(a), Some(b)) => {
-                let span = (b.measured_ns - a.measured_ns) as f64;
-                let along = (near - a.measured_ns) as f64 / span;
-                a.offset_ns + ((b.offset_ns - a.offset_ns) as f64 * along).round() as i64
+                // In f64: whatever a file holds, nothing overflows.
+                let span = b.measured_ns as f64 - a.measured_ns as f64;
+                let along = (near as f64 - a.measured_ns as f64) / span;
+                let change = (b.offset_ns as f64 - a.offset_ns as f64) * along;
+                a.offset_ns.saturating_add(change.round() as i64)
             }
             (Some(only), None) | (None, Some(only)) => only.offset_ns,
             (None, None) => unreachable!("the series is not empty"),
         };
-        Some(t_ns - offset)
+        Some(t_ns.saturating_sub(offset))
     }
 }
 

@@ -154,6 +154,15 @@ fn writer_thread(
     Ok(sink.finish(&stats)?)
 }
 
+/// Aborts a task when dropped (a dropped `JoinHandle` lets it run on).
+struct AbortOnDrop(tokio::task::JoinHandle<()>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
 /// Fetches an agent's manifest as JSON for the rig metadata.
 async fn manifest(agent: &Agent, name: &str) -> Option<String> {
     let key = format!("pwf/{}/{name}/@info", agent.rig());
@@ -256,12 +265,13 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             },
         )
         .await?;
-    let clock = tokio::spawn(clock::keep_measuring(
+    // Stopped when the recorder stops, however it stops.
+    let clock = AbortOnDrop(tokio::spawn(clock::keep_measuring(
         agent.session().clone(),
         rig.clone(),
         agent.name().clone(),
         offsets,
-    ));
+    )));
     agent.announce().await?;
 
     let shutdown = runtime::shutdown_signal();
@@ -298,8 +308,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             }
         }
     }
-    clock.abort();
-    let _ = clock.await;
+    drop(clock);
     subscriber
         .undeclare()
         .await

@@ -153,7 +153,10 @@ fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
         })?;
         tls.join("zenohd.json5")
     } else {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5")
+        // Built in, so an installed pwf needs no source tree.
+        let path = dir.join("zenohd-lan.json5");
+        std::fs::write(&path, include_str!("../../deploy/zenohd-lan.json5"))?;
+        path
     };
     let mut zenohd = lab.command(lab.router_name(), "zenohd");
     zenohd.arg("-c").arg(&zenohd_config);
@@ -195,10 +198,11 @@ fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
     let zenohd_cpu_s = process_cpu_seconds(zenohd.0.id()).unwrap_or(f64::NAN) - zenohd_start;
     let report = String::from_utf8_lossy(&control.stdout);
     if !control.status.success() {
+        let stderr = String::from_utf8_lossy(&control.stderr);
         bail!(
             "the run across hosts ({}) failed: {}",
             if secured { "TLS" } else { "TCP" },
-            String::from_utf8_lossy(&control.stderr).trim()
+            stderr.trim().lines().last().unwrap_or("no message")
         );
     }
     let summary = pwf_recorder::read::summarize(&recording)?;

@@ -40,6 +40,9 @@ use pwf_agents::conductor::ProtocolArgs;
 use pwf_protocol::keys::{AgentName, RigName};
 use serde::Deserialize;
 
+/// The conductor's agent name: the name it runs under.
+const CONDUCTOR: &str = "conductor";
+
 /// What an agent of a rig is, which decides how it is started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -141,6 +144,8 @@ pub struct Plan {
     pub has_analyzer: bool,
     /// The Zenoh config of this host's conductor, for `rig up`'s own session.
     pub conductor_config: Option<PathBuf>,
+    /// The rig's recorder, on whichever host.
+    pub recorder: Option<String>,
 }
 
 impl Plan {
@@ -226,8 +231,10 @@ impl Rig {
                 if !self.agents.contains_key(name) {
                     bail!("host {host} runs {name}, which [agents] does not define");
                 }
-                if let Some(other) = placed.insert(name, host) {
-                    bail!("{name} is on two hosts, {other} and {host}");
+                match placed.insert(name, host) {
+                    Some(other) if other == host => bail!("host {host} lists {name} twice"),
+                    Some(other) => bail!("{name} is on two hosts, {other} and {host}"),
+                    None => {}
                 }
             }
         }
@@ -240,8 +247,16 @@ impl Rig {
                 bail!("the analyzer, and only it, must be named analyzer (not {name})");
             }
         }
-        if self.of_kind(Kind::Conductor).count() > 1 {
-            bail!("a rig has at most one conductor");
+        let conductors: Vec<&str> = self.of_kind(Kind::Conductor).collect();
+        match conductors[..] {
+            [] => {}
+            [CONDUCTOR] => {
+                if self.of_kind(Kind::Recorder).count() != 1 {
+                    bail!("a rig with a conductor needs exactly one recorder");
+                }
+            }
+            [other] => bail!("the conductor must be named {CONDUCTOR} (not {other})"),
+            _ => bail!("a rig has at most one conductor"),
         }
         Ok(())
     }
@@ -307,6 +322,7 @@ impl Rig {
                 .collect(),
             has_analyzer: self.of_kind(Kind::Analyzer).next().is_some(),
             conductor_config,
+            recorder: self.of_kind(Kind::Recorder).next().map(str::to_owned),
         })
     }
 
@@ -534,6 +550,13 @@ mod tests {
         assert_eq!(error(&twice), "arm is on two hosts, arm-pc and control-pc");
         let nowhere = THREE_HOSTS.replace("\"mic-board\", \"arm\"", "\"arm\"");
         assert_eq!(error(&nowhere), "agent mic-board is on no host");
+        let renamed = THREE_HOSTS
+            .replace("[\"conductor\",", "[\"boss\",")
+            .replace("conductor = {", "boss = {");
+        assert_eq!(
+            error(&renamed),
+            "the conductor must be named conductor (not boss)"
+        );
         let unknown = THREE_HOSTS.replace("kind = \"arm\"", "kind = \"robot\"");
         assert!(
             error(&unknown).starts_with("agent arm: unknown variant `robot`"),

@@ -70,7 +70,10 @@ pub struct UpArgs {
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
     /// A rig file (see `deploy/`): start the agents it puts on `--host`.
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["sim", "connect"])]
+    #[arg(long, value_name = "FILE", conflicts_with_all = [
+        "sim", "connect", "foods", "slices", "trials", "cooked", "speed", "seed", "epoch_ns",
+        "side_fps", "side_size", "pca", "models",
+    ])]
     pub rig_file: Option<PathBuf>,
     /// The rig file's host to start (default: this machine's host name).
     #[arg(long, value_name = "NAME", requires = "rig_file")]
@@ -187,6 +190,7 @@ async fn status(
 async fn drain(
     session: &zenoh::Session,
     rig: &RigName,
+    recorder: &str,
     agents: &[String],
 ) -> Result<BTreeMap<String, u64>> {
     let mut published = BTreeMap::new();
@@ -195,7 +199,7 @@ async fn drain(
     }
     let deadline = Instant::now() + DRAIN_TIMEOUT;
     loop {
-        let received = status(session, rig, "recorder").await?;
+        let received = status(session, rig, recorder).await?;
         let behind: Vec<String> = published
             .iter()
             .filter(|(key, &n)| received.get(*key).copied().unwrap_or(0) < n)
@@ -325,10 +329,10 @@ pub struct CheckArgs {
 /// would start, without starting any.
 pub fn check(args: &CheckArgs) -> Result<()> {
     let rig = Rig::load(&args.rig_file)?;
-    let host = match &args.host {
-        Some(host) => host.clone(),
-        None => host_name()?,
-    };
+    let host = args
+        .host
+        .clone()
+        .unwrap_or_else(pwf_agents::runtime::host_name);
     let plan = rig.plan(&host)?;
     rig.protocol()?;
     println!("host {host} of rig {} starts:", plan.rig);
@@ -344,10 +348,10 @@ pub async fn up(args: UpArgs) -> Result<()> {
         return up_with_report(args).await.map(|_| ());
     };
     let rig = Rig::load(path)?;
-    let host = match &args.host {
-        Some(host) => host.clone(),
-        None => host_name()?,
-    };
+    let host = args
+        .host
+        .clone()
+        .unwrap_or_else(pwf_agents::runtime::host_name);
     let plan = rig.plan(&host)?;
     let logs = logs_dir(&args.out)?;
     if plan.local(Kind::Conductor).is_none() {
@@ -378,13 +382,6 @@ pub async fn up(args: UpArgs) -> Result<()> {
     run_protocol(&session, &plan, trials, &logs)
         .await
         .map(|_| ())
-}
-
-/// The machine's host name: the default `--host` of a rig file.
-fn host_name() -> Result<String> {
-    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .context("reading this machine's host name: give --host")?;
-    Ok(name.trim().to_owned())
 }
 
 fn logs_dir(out: &Path) -> Result<PathBuf> {
@@ -590,7 +587,7 @@ async fn run_protocol(
             status = conductor.child.wait() => {
                 let status = status?;
                 break if status.success() { Ok(()) } else {
-                    Err(anyhow!("the conductor failed ({status}); see {}", logs.join("conductor.log").display()))
+                    Err(anyhow!("the conductor failed ({status}); see {}", logs.join(format!("{}.log", conductor.name)).display()))
                 };
             }
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
@@ -609,7 +606,13 @@ async fn run_protocol(
                 Ok(())
             };
             match features {
-                Ok(()) => drain(session, &plan.rig, &plan.sources).await,
+                Ok(()) => {
+                    let recorder = plan
+                        .recorder
+                        .as_deref()
+                        .context("the rig has no recorder")?;
+                    drain(session, &plan.rig, recorder, &plan.sources).await
+                }
                 Err(e) => Err(e),
             }
         }
@@ -634,19 +637,14 @@ async fn run_protocol(
         .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))
         .collect();
     let Some(recording) = recording else {
-        // The recorder is another host's: its Status counts are the report.
+        // The recorder is another host's: the drain saw it hold every
+        // sample the agents published, which is the report.
         println!("protocol done in {protocol_s:.1} s; the recorder is on another host");
-        let stats: pwf_recorder::stats::Stats = published
-            .iter()
-            .map(|(key, &received)| {
-                let mut stream = pwf_recorder::stats::StreamStats::default();
-                (0..received).for_each(|seq| {
-                    stream.observe(seq);
-                });
-                (key.clone(), stream)
-            })
-            .collect();
-        print!("{}", pwf_recorder::stats::table(&stats));
+        let width = published.keys().map(String::len).max().unwrap_or(0).max(6);
+        println!("{:<width$} {:>10}", "stream", "recorded");
+        for (key, n) in &published {
+            println!("{key:<width$} {n:>10}");
+        }
         println!(
             "CPU here (share of one core over the run): {}",
             cpu_line.join(", ")
@@ -656,7 +654,7 @@ async fn run_protocol(
             protocol_s,
             rig_time_s: 0.0,
             cpu_s,
-            stats,
+            stats: Default::default(),
             analyzer_latency_ms,
         });
     };

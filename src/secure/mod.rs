@@ -27,7 +27,7 @@ use rand::distr::{Alphanumeric, SampleString};
 use serde_json::json;
 
 use crate::rig::{Kind, Rig};
-pub use acl::{Identity, Role};
+use acl::{Identity, Role};
 
 /// Options of `pwf certs`.
 #[derive(Debug, clap::Args)]
@@ -66,16 +66,31 @@ fn role_of(kind: Kind) -> Role {
 
 fn write(path: &Path, text: &str, secret: bool) -> Result<()> {
     use std::io::Write;
-    use std::os::unix::fs::OpenOptionsExt;
+    use std::os::unix::fs::PermissionsExt;
+    let context = || format!("writing {}", path.display());
     let mut file = std::fs::OpenOptions::new()
         .write(true)
         .create(true)
         .truncate(true)
-        .mode(if secret { 0o600 } else { 0o644 })
         .open(path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    file.write_all(text.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
+        .with_context(context)?;
+    // Set before writing, also on a file that existed with other modes.
+    let mode = if secret { 0o600 } else { 0o644 };
+    file.set_permissions(std::fs::Permissions::from_mode(mode))
+        .with_context(context)?;
+    file.write_all(text.as_bytes()).with_context(context)
+}
+
+/// Names of the files `pwf certs` writes for the rig itself: an identity of
+/// the same name would overwrite them.
+const RESERVED: [&str; 4] = ["ca", "router", "users", "zenohd"];
+
+/// `tls/<address>:<port>`, with an IPv6 address in brackets.
+fn tls_endpoint(address: &str, port: u16) -> String {
+    match address.parse::<std::net::IpAddr>() {
+        Ok(std::net::IpAddr::V6(v6)) => format!("tls/[{v6}]:{port}"),
+        _ => format!("tls/{address}:{port}"),
+    }
 }
 
 fn json5(value: &serde_json::Value) -> String {
@@ -95,13 +110,23 @@ pub fn run(args: &CertsArgs) -> Result<()> {
         .collect();
     for viewer in &args.viewers {
         pwf_protocol::keys::AgentName::new(viewer).with_context(|| format!("--viewer {viewer}"))?;
-        if rig.agents.contains_key(viewer) {
-            bail!("--viewer {viewer} is already an agent of the rig");
+        if identities.iter().any(|i| i.name == *viewer) {
+            bail!("--viewer {viewer} is already an identity of the rig");
         }
         identities.push(Identity {
             name: viewer.clone(),
             role: Role::Viewer,
         });
+    }
+    if let Some(clash) = identities
+        .iter()
+        .find(|i| RESERVED.contains(&i.name.as_str()))
+    {
+        bail!(
+            "an identity may not be named {}: pwf certs writes {}.* for the rig itself",
+            clash.name,
+            clash.name
+        );
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -118,7 +143,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
     write(&args.out.join("router.pem"), &router.cert_pem, false)?;
     write(&args.out.join("router.key"), &router.key_pem, true)?;
 
-    let endpoint = format!("tls/{}:{}", args.router_addresses[0], args.port);
+    let endpoint = tls_endpoint(&args.router_addresses[0], args.port);
     let mut users = String::new();
     for identity in &identities {
         let name = &identity.name;
@@ -161,7 +186,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
         .router_addresses
         .iter()
         .filter(|a| a.parse::<std::net::IpAddr>().is_ok())
-        .map(|a| format!("tls/{a}:{}", args.port))
+        .map(|a| tls_endpoint(a, args.port))
         .collect();
     if listen.is_empty() {
         bail!("give the router's IP address as one --router-address: it listens on it");
