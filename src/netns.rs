@@ -9,7 +9,8 @@
 //! Needs root and iproute2 (`.ci/run` installs it). The tests include this
 //! file as a module of their own, so both use the same lab.
 
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
@@ -168,11 +169,6 @@ impl Lab {
         &self.hosts[0].name
     }
 
-    /// Every host's name, the router first.
-    pub fn host_names(&self) -> Vec<&str> {
-        self.hosts.iter().map(|h| h.name.as_str()).collect()
-    }
-
     /// `program` to be run on host `name`.
     pub fn command(&self, name: &str, program: impl AsRef<std::ffi::OsStr>) -> Command {
         let mut command = Command::new("ip");
@@ -181,6 +177,33 @@ impl Lab {
             .arg(program)
             .stdin(Stdio::null());
         command
+    }
+
+    /// Waits until `server`, started on the router host, accepts TCP
+    /// connections on `port` from the lab's other hosts; its exit, or 20 s
+    /// without an answer, is an error.
+    pub fn wait_for_router_port(&self, server: &mut Child, port: u16) -> Result<()> {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let router = self.router_ip();
+        let probe = format!("exec 3<>/dev/tcp/{router}/{port}");
+        loop {
+            if server.try_wait()?.is_some() {
+                bail!("the server on the lab's router exited at start");
+            }
+            let up = self
+                .command(&self.hosts[1].name, "bash")
+                .args(["-c", &probe])
+                .stderr(Stdio::null())
+                .status()?
+                .success();
+            if up {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                bail!("nothing listened on {router}:{port} within 20 s");
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
     }
 
     /// Sets host `name`'s link `up` or down at the router: taking it down

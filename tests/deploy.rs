@@ -25,6 +25,7 @@ fn a_rig_split_over_two_hosts_records_completely() {
         &rig_file,
         sim_rig_file(
             &zenohd.endpoint,
+            None,
             &recording,
             &protocol_toml("apple,carrot", "1,2", 1, "max"),
             &hosts,

@@ -100,6 +100,7 @@ fn full_run() -> &'static Run {
             &rig_file,
             sim_rig_file(
                 &zenohd.endpoint,
+                None,
                 &recording,
                 &protocol_toml("apple,carrot", "1,2", 2, "max"),
                 &PLACEMENT,
@@ -297,9 +298,8 @@ fn disturbed_run(
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
     let protocol = protocol_toml("apple", "1", 2, "1");
-    let mut text = sim_rig_file(&zenohd.endpoint, &recording, &protocol, &PLACEMENT);
-    if let Some(ms) = lease_ms {
-        // Every agent's session declares the same short lease.
+    // With a lease, every agent's session declares the same short lease.
+    let config = lease_ms.map(|ms| {
         let config = dir.join("lease.json5");
         std::fs::write(
             &config,
@@ -309,12 +309,15 @@ fn disturbed_run(
             ),
         )
         .unwrap();
-        text = text.replacen(
-            "connect = [",
-            &format!("config = \"{}\"\nconnect = [", config.display()),
-            1,
-        );
-    }
+        config.display().to_string()
+    });
+    let text = sim_rig_file(
+        &zenohd.endpoint,
+        config.as_deref(),
+        &recording,
+        &protocol,
+        &PLACEMENT,
+    );
     std::fs::write(&rig_file, text).unwrap();
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir);
@@ -433,19 +436,6 @@ fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     );
 }
 
-/// `text`, a rig file, with every agent given its own Zenoh config from
-/// `pwf certs`'s folder `tls`.
-fn with_configs(text: &str, tls: &std::path::Path) -> String {
-    text.replacen(
-        "connect = [",
-        &format!(
-            "config = \"{}/{{agent}}.json5\"\nconnect = [",
-            tls.display()
-        ),
-        1,
-    )
-}
-
 /// `pwf ls` on the laptop with Zenoh config `config`.
 fn ls_with(lab: &Lab, config: &std::path::Path) -> Output {
     pwf_on(lab, "laptop")
@@ -476,8 +466,10 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let tls = dir.join("tls");
     let endpoint = format!("tls/{}:7447", lab.router_ip());
     let protocol = protocol_toml("apple", "1", 1, "1");
-    let text = sim_rig_file(&endpoint, &recording, &protocol, &PLACEMENT);
-    std::fs::write(&rig_file, with_configs(&text, &tls)).unwrap();
+    // Every agent with its own config from `pwf certs`.
+    let configs = format!("{}/{{agent}}.json5", tls.display());
+    let text = sim_rig_file(&endpoint, Some(&configs), &recording, &protocol, &PLACEMENT);
+    std::fs::write(&rig_file, text).unwrap();
     run_ok(
         pwf()
             .args(["certs", "--rig-file"])

@@ -14,6 +14,14 @@ use std::collections::BTreeMap;
 use pwf_protocol::codec;
 use pwf_protocol::messages::{ClockOffset, Message};
 
+/// Whether messages of `schema` are clock offsets: measurements of the
+/// recording machines' clocks rather than data of the rig. It runs on every
+/// message of a file, so the schema name is built once.
+pub fn is_clock_offset(schema: &str) -> bool {
+    static NAME: std::sync::LazyLock<String> = std::sync::LazyLock::new(ClockOffset::wire_schema);
+    schema == NAME.as_str()
+}
+
 /// One measurement of one agent's clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Measurement {
@@ -34,11 +42,7 @@ pub struct ClockOffsets {
 impl ClockOffsets {
     /// Takes in a recorded message if it is a clock offset; others are ignored.
     pub fn add_message(&mut self, schema: &str, data: &[u8]) {
-        // Cheap test first: this runs on every message of a file.
-        let named = schema
-            .strip_prefix("pwf.")
-            .is_some_and(|rest| rest.starts_with(ClockOffset::TYPE_NAME));
-        if !named || schema != ClockOffset::wire_schema() {
+        if !is_clock_offset(schema) {
             return;
         }
         match codec::decode::<ClockOffset>(data) {

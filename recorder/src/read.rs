@@ -5,9 +5,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use mcap::records::Record;
-use pwf_protocol::messages::{ClockOffset, Message as _};
 
-use crate::offsets::ClockOffsets;
+use crate::offsets::{is_clock_offset, ClockOffsets};
 use crate::stats::{Stats, StreamStats};
 use crate::{sink, Error};
 
@@ -178,7 +177,7 @@ impl Summary {
         let data = self
             .channels
             .values()
-            .filter(|c| c.schema != ClockOffset::wire_schema());
+            .filter(|c| !is_clock_offset(&c.schema));
         let (first, last) = data.fold((u64::MAX, 0), |(first, last), c| {
             (first.min(c.first_capture_ns), last.max(c.last_capture_ns))
         });

@@ -18,8 +18,8 @@ use globset::{Glob, GlobMatcher};
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{shutdown_signal, Agent, RawStream, StreamSpec};
 use pwf_protocol::keys::{RigName, StreamKey};
-use pwf_protocol::messages::{ClockOffset, Message as _};
 
+use crate::offsets::is_clock_offset;
 use crate::read;
 
 /// Options of `pwf play`.
@@ -99,7 +99,7 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
         .messages
         .iter()
         .filter(|m| matcher.as_ref().is_none_or(|g| g.is_match(&m.topic)))
-        .filter(|m| m.schema != ClockOffset::wire_schema())
+        .filter(|m| !is_clock_offset(&m.schema))
         .collect();
     if messages.is_empty() {
         bail!(

@@ -8,7 +8,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 
@@ -170,7 +169,7 @@ fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
             .spawn()
             .context("starting zenohd (is it on PATH?)")?,
     );
-    wait_for_port(&lab, &router, &mut zenohd.0)?;
+    lab.wait_for_router_port(&mut zenohd.0, 7447)?;
     let zenohd_start = process_cpu_seconds(zenohd.0.id()).unwrap_or(0.0);
 
     let _hosts = Hosts(
@@ -226,31 +225,6 @@ impl Drop for ZenohdChild {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
-    }
-}
-
-/// Waits until zenohd accepts TCP connections on the lab's router.
-fn wait_for_port(lab: &Lab, router: &str, zenohd: &mut Child) -> Result<()> {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let probe = format!("exec 3<>/dev/tcp/{router}/7447");
-    loop {
-        if zenohd.try_wait()?.is_some() {
-            bail!("zenohd exited at start");
-        }
-        // From the first host after the router.
-        let up = lab
-            .command(lab.host_names()[1], "bash")
-            .args(["-c", &probe])
-            .stderr(Stdio::null())
-            .status()?
-            .success();
-        if up {
-            return Ok(());
-        }
-        if Instant::now() > deadline {
-            bail!("zenohd did not listen on {router}:7447 within 20 s");
-        }
-        std::thread::sleep(Duration::from_millis(100));
     }
 }
 

@@ -154,7 +154,6 @@ impl Zenohd {
     }
 
     fn spawn_in(lab: &netns::Lab, config: &Path, args: &[&str], endpoint: String) -> Self {
-        let router = lab.router_ip().to_owned();
         let mut child = lab
             .command(lab.router_name(), "zenohd")
             .arg("-c")
@@ -164,19 +163,8 @@ impl Zenohd {
             .stderr(Stdio::null())
             .spawn()
             .expect("zenohd is not on PATH: .ci/run installs it");
-        // Up once a lab host can open a TCP connection to it.
-        let probe = format!("exec 3<>/dev/tcp/{router}/7447");
-        wait_until("zenohd on the lab router", || {
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "zenohd exited at start"
-            );
-            lab.command(lab.host_names()[1], "bash")
-                .args(["-c", &probe])
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success())
-        });
+        lab.wait_for_router_port(&mut child, 7447)
+            .unwrap_or_else(|e| panic!("zenohd on the lab router: {e:#}"));
         Self { child, endpoint }
     }
 
@@ -382,9 +370,11 @@ pub fn protocol_toml(foods: &str, slices: &str, trials: u32, speed: &str) -> Str
 }
 
 /// A rig file of the simulated playing rig running `protocol` (see
-/// [`protocol_toml`]) and joining `endpoint`, its agents placed on `hosts`.
+/// [`protocol_toml`]) and joining `endpoint`, its agents placed on `hosts`,
+/// every agent with Zenoh config `config` if given (`{agent}` is its name).
 pub fn sim_rig_file(
     endpoint: &str,
+    config: Option<&str>,
     recording: &Path,
     protocol: &str,
     hosts: &[(&str, &[&str])],
@@ -393,10 +383,12 @@ pub fn sim_rig_file(
         .iter()
         .map(|(host, agents)| format!("{host} = {agents:?}\n"))
         .collect();
+    let config = config.map_or(String::new(), |c| format!("config = {c:?}\n"));
     format!(
         r#"
 rig = "lab1"
 connect = ["{endpoint}"]
+{config}
 
 [protocol]
 {protocol}
