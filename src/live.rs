@@ -81,6 +81,14 @@ pub async fn ls(args: LsArgs) -> Result<()> {
                     "{} ({} {}) on {} pid {}",
                     i.name, i.kind, i.backend, i.host, i.pid
                 );
+                if !i.calibration.is_empty() {
+                    let entries: Vec<String> = i
+                        .calibration
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect();
+                    println!("    {}", entries.join("  "));
+                }
                 for s in i.streams {
                     println!(
                         "    {:<36} {:<18} {:>8.1} Hz  {:>9} published{}",

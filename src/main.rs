@@ -66,6 +66,9 @@ enum Commands {
     Tap(live::TapArgs),
     /// Measure every live agent's clock offset and round-trip time.
     Clock(live::ClockArgs),
+    /// A microphone agent, as `pwf agent mic`; `pwf mic --list` shows the
+    /// input devices to capture from.
+    Mic(pwf_agents::microphone::MicArgs),
     /// MFCCs of a WAV file, exactly as librosa computes them, into a .npy.
     Mfcc(mfcc::MfccArgs),
     /// The paper's per-trial features (P, A_play, labels) from recordings.
@@ -90,9 +93,9 @@ enum RigCommand {
 enum AgentCommand {
     /// A simulated 7-DoF arm with the playing skills.
     Arm(pwf_agents::arm::ArmArgs),
-    /// A simulated camera (overhead RGB-D or side view).
+    /// A camera (overhead RGB-D or side view): simulated or an image folder.
     Camera(pwf_agents::camera::CameraArgs),
-    /// A simulated contact microphone.
+    /// A contact microphone: simulated, a WAV file, or a real device.
     Mic(pwf_agents::microphone::MicArgs),
     /// The conductor: runs the playing protocol once.
     Conductor(pwf_agents::conductor::ConductorArgs),
@@ -153,6 +156,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Ls(args) => live::ls(args).await,
         Commands::Tap(args) => live::tap(args).await,
         Commands::Clock(args) => live::clock(args).await,
+        Commands::Mic(args) => pwf_agents::microphone::run(args).await,
         Commands::Bench(args) => bench::run(args).await,
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),

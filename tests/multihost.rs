@@ -262,7 +262,38 @@ fn listed_on_laptop(lab: &Lab, endpoint: &str) -> BTreeMap<String, BTreeMap<Stri
 /// Every agent of the rig: those whose clocks are measured, and the
 /// recorder that measures them.
 fn all_agents() -> impl Iterator<Item = &'static str> {
-    MEASURED_AGENTS.into_iter().chain(["recorder"])
+    MEASURED_AGENTS
+        .into_iter()
+        .chain(["recorder", WRIST_CAMERA])
+}
+
+/// The disturbed runs' extra camera: it streams an image folder at 10 fps
+/// on its own (wall) clock, not in lock-step with the conductor, so it
+/// goes on publishing while its host is cut off or the router is down.
+const WRIST_CAMERA: &str = "cam-wrist";
+
+/// Where the disturbed runs put their agents: the wrist camera is on the
+/// camera host.
+const DISTURBED_PLACEMENT: [(&str, &[&str]); 3] = [
+    ("arm-mics", &["arm", "mic-board", "mic-hand"]),
+    ("cameras", &["cam-overhead", "cam-side", WRIST_CAMERA]),
+    ("control", &["recorder", "analyzer", "conductor"]),
+];
+
+/// A folder of a few small PNGs, and the wrist camera's rig-file entry
+/// streaming it.
+fn wrist_camera(dir: &std::path::Path) -> String {
+    let images = dir.join("wrist-images");
+    std::fs::create_dir_all(&images).unwrap();
+    for i in 0..5u8 {
+        image::RgbImage::from_pixel(64, 48, image::Rgb([i * 50, 100, 200]))
+            .save(images.join(format!("frame-{i}.png")))
+            .unwrap();
+    }
+    format!(
+        "{WRIST_CAMERA} = {{ kind = \"camera\", role = \"side\", fps = 10, folder = {:?}, repeat = true }}\n",
+        images.display().to_string()
+    )
 }
 
 /// Waits until the laptop sees all of the rig's agents; returns how long it took.
@@ -282,9 +313,9 @@ fn all_agents_listed(lab: &Lab, endpoint: &str, within: Duration) -> Duration {
     }
 }
 
-/// A real-time run (1 food × 1 slice × 2 trials, about 20 s) across the
-/// lab, with `disturb` done to it once every agent is up and the protocol
-/// under way. Returns the recording, the control host's report, and what
+/// A real-time run (1 food × 1 slice × 2 trials, about 20 s, and the
+/// free-running wrist camera) across the lab, with `disturb` done to it
+/// once every agent is up and the protocol under way. Returns the recording, the control host's report, and what
 /// each agent says it published, listed from the laptop after the run.
 fn disturbed_run(
     test: &str,
@@ -311,13 +342,14 @@ fn disturbed_run(
         .unwrap();
         config.display().to_string()
     });
+    // [agents] is the file's last table: the wrist camera joins it.
     let text = sim_rig_file(
         &zenohd.endpoint,
         config.as_deref(),
         &recording,
         &protocol,
-        &PLACEMENT,
-    );
+        &DISTURBED_PLACEMENT,
+    ) + &wrist_camera(&dir);
     std::fs::write(&rig_file, text).unwrap();
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir);
@@ -351,7 +383,14 @@ fn assert_accounted(
     let (mut missed, mut recovered) = (0, 0);
     // The sensors' hosts still run after the protocol; the control host's
     // analyzer has stopped (its features were checked by the drain).
-    for agent in ["arm", "cam-overhead", "cam-side", "mic-board", "mic-hand"] {
+    for agent in [
+        "arm",
+        "cam-overhead",
+        "cam-side",
+        WRIST_CAMERA,
+        "mic-board",
+        "mic-hand",
+    ] {
         let streams = published
             .get(agent)
             .unwrap_or_else(|| panic!("{agent} is not listed after the run: {published:?}"));
@@ -378,11 +417,14 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     // a 3 s cut and nothing needs recovering.)
     let mut during_cut = BTreeMap::new();
     let mut back_after = Duration::ZERO;
+    let (mut cut_ns, mut restored_ns) = (0, 0);
     let (recording, report, published) = disturbed_run("partition", Some(1000), |lab, zenohd| {
         lab.set_link("cameras", false).unwrap();
+        cut_ns = pwf_protocol::time::now_ns() as u64;
         std::thread::sleep(Duration::from_millis(2500));
         during_cut = listed_on_laptop(lab, &zenohd.endpoint);
         std::thread::sleep(Duration::from_millis(500));
+        restored_ns = pwf_protocol::time::now_ns() as u64;
         lab.set_link("cameras", true).unwrap();
         back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(15));
     });
@@ -407,15 +449,37 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     // are listed again.
     assert!(published.contains_key("cam-side") && published.contains_key("cam-overhead"));
     let (missed, recovered) = assert_accounted(&recording, &published);
-    // Nothing may be missed: a frame lost in flight at the cut is within
-    // the camera's 10 s history. (In lock-step the cameras publish only
-    // on the conductor's ticks, which wait for the link, so little is in
-    // flight: the runs here recovered 0.)
+    // Nothing may be missed: what the cameras published while cut off
+    // fits in their 10 s history.
     assert_eq!(missed, 0, "{report}");
+    // The lock-step cameras published nothing while cut off (the
+    // conductor's ticks wait for them). The wrist camera went on: each
+    // frame it captured while the link was down reached the recorder
+    // only after the link was back, recovered from the camera's history.
+    let wrist_in_cut: Vec<(u64, u64)> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == format!("pwf/lab1/{WRIST_CAMERA}/color"))
+        .filter(|m| m.publish_time_ns > cut_ns + 100_000_000 && m.publish_time_ns < restored_ns)
+        .map(|m| (m.publish_time_ns, m.log_time_ns))
+        .collect();
+    assert!(
+        wrist_in_cut.len() >= 25,
+        "{} wrist frames captured during the 3 s cut",
+        wrist_in_cut.len()
+    );
+    assert!(
+        wrist_in_cut
+            .iter()
+            .all(|&(_, received)| received > restored_ns),
+        "a frame captured during the cut arrived before the link was back"
+    );
     eprintln!(
-        "partition: cameras back {back_after:?} after the link, frames silent for {:.2} s, \
-         {recovered} samples recovered from history, {missed} missed",
-        longest_silence as f64 * 1e-9
+        "partition: cameras back {back_after:?} after the link, side frames silent for {:.2} s; \
+         {} wrist frames captured during the cut recovered from history, {missed} samples missed \
+         (recorder's gap-fill count {recovered})",
+        longest_silence as f64 * 1e-9,
+        wrist_in_cut.len()
     );
 }
 

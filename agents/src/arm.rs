@@ -11,7 +11,7 @@ use anyhow::Result;
 use pwf_protocol::messages::{ArmState, Command, CommandReply};
 
 use crate::connect::ConnectArgs;
-use crate::runtime::{Agent, Stream, StreamSpec};
+use crate::runtime::{Agent, OnCommand, Stream, StreamSpec};
 use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
 use crate::world::noise;
 use crate::world::plan::{ActionPlan, Kinematics};
@@ -85,7 +85,9 @@ impl SimAgent for SimArm {
         }
         Ok(())
     }
+}
 
+impl OnCommand for SimArm {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
         match command {
             Command::Skill {

@@ -316,6 +316,72 @@ impl Agent {
     }
 }
 
+/// What an agent does with the commands of `@cmd` other than `Status`,
+/// which the runtime answers itself.
+#[allow(async_fn_in_trait)]
+pub trait OnCommand {
+    /// Handles `command`; an error is the reply's refusal.
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+        Ok(CommandReply::refused(format!(
+            "unsupported command {command:?}"
+        )))
+    }
+}
+
+/// The commands of an agent that takes none but `Status`.
+pub struct StatusOnly;
+
+impl OnCommand for StatusOnly {}
+
+/// Answers one query on `@cmd`: `Status` from the manifest, anything else
+/// from `handler`, a bad payload or a failure as a refusal.
+pub async fn answer_command(
+    agent: &Agent,
+    query: Query,
+    handler: &mut impl OnCommand,
+) -> Result<()> {
+    let reply = match query_body::<Command>(&query) {
+        Ok(Command::Status) => agent.status(),
+        Ok(command) => handler
+            .on_command(command)
+            .await
+            .unwrap_or_else(|e| CommandReply::refused(format!("{e:#}"))),
+        Err(e) => CommandReply::refused(format!("{e:#}")),
+    };
+    agent.reply(&query, ControlKey::Cmd, &reply).await
+}
+
+/// Runs an agent that captures on its own clock (a device, a file) until
+/// SIGINT/SIGTERM: announces it, serves `@cmd` with `handler`, and drives
+/// `capture`, the loop that publishes. A capture that ends (a file played
+/// to its end) leaves the agent up, answering `Status`, so the rig can
+/// still count what it published; a capture that fails ends the agent.
+pub async fn serve_free_running(
+    agent: &Agent,
+    capture: impl std::future::Future<Output = Result<()>>,
+    handler: &mut impl OnCommand,
+) -> Result<()> {
+    let commands = agent.control(ControlKey::Cmd).await?;
+    agent.announce().await?;
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown, capture);
+    let mut capturing = true;
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => return Ok(()),
+            done = &mut capture, if capturing => {
+                done?;
+                tracing::info!("{}: capture finished; serving until stopped", agent.name());
+                capturing = false;
+            }
+            query = commands.recv_async() => {
+                let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
+                answer_command(agent, query, handler).await?;
+            }
+        }
+    }
+}
+
 /// Replies to a query with a CBOR payload, from a task, so callbacks never block.
 pub fn reply_in_background(query: Query, payload: Vec<u8>, encoding: Encoding) {
     let key = query.key_expr().clone().into_owned();

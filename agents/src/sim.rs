@@ -8,11 +8,11 @@
 
 use anyhow::Result;
 use pwf_protocol::keys::ControlKey;
-use pwf_protocol::messages::{ActionPhase, Command, CommandReply, Scene, SimTick, Trial};
+use pwf_protocol::messages::{ActionPhase, CommandReply, Scene, SimTick, Trial};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
-use crate::runtime::{self, query_body, Agent};
+use crate::runtime::{self, query_body, Agent, OnCommand};
 use crate::world::plan::{slice_position_m, ActionPlan, Kinematics};
 
 /// Options of every simulated agent.
@@ -146,15 +146,9 @@ impl Grid {
 
 /// What a simulated agent does on each tick and each command.
 #[allow(async_fn_in_trait)]
-pub trait SimAgent {
+pub trait SimAgent: OnCommand {
     /// Publishes every sample in `(from, to]` for the state's scene.
     async fn on_tick(&mut self, state: &SimState, from_ns: i64, to_ns: i64) -> Result<()>;
-    /// Handles a command other than `Status`.
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
-        Ok(CommandReply::refused(format!(
-            "unsupported command {command:?}"
-        )))
-    }
 }
 
 /// Runs a simulated agent until SIGINT/SIGTERM: serves `@tick` (if
@@ -190,12 +184,7 @@ pub async fn serve<A: SimAgent>(
             }
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow::anyhow!("command queryable closed: {e}"))?;
-                let reply = match query_body::<Command>(&query) {
-                    Ok(Command::Status) => agent.status(),
-                    Ok(command) => sim.on_command(command).await.unwrap_or_else(|e| CommandReply::refused(format!("{e:#}"))),
-                    Err(e) => CommandReply::refused(format!("{e:#}")),
-                };
-                agent.reply(&query, ControlKey::Cmd, &reply).await?;
+                runtime::answer_command(agent, query, &mut sim).await?;
             }
         }
     }

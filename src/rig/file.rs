@@ -62,7 +62,7 @@ pub enum Kind {
 }
 
 impl Kind {
-    /// Agents that follow the simulated world's seed and epoch.
+    /// Kinds the simulated world can stand in for.
     fn simulated(self) -> bool {
         matches!(self, Kind::Arm | Kind::Camera | Kind::Mic | Kind::Conductor)
     }
@@ -97,6 +97,18 @@ impl AgentDef {
     /// The value of option `--name` in its arguments, if given.
     fn option(&self, name: &str) -> Option<&str> {
         super::option_value(&self.args, name)
+    }
+
+    /// Whether it computes its data from the simulated world, on the rig
+    /// clock's ticks: a simulated kind without a real source (a WAV file,
+    /// a device, an image folder), which publishes on its own clock.
+    fn simulated(&self) -> bool {
+        let sources: &[&str] = match self.kind {
+            Kind::Mic => &pwf_agents::microphone::SOURCE_OPTIONS,
+            Kind::Camera => &pwf_agents::camera::SOURCE_OPTIONS,
+            _ => &[],
+        };
+        self.kind.simulated() && !sources.iter().any(|o| self.option(o).is_some())
     }
 }
 
@@ -370,7 +382,7 @@ impl Rig {
                 .ok_or_else(|| anyhow!("agent {name}: its config path is not UTF-8"))?;
             args.extend(["--config".into(), config.to_owned()]);
         }
-        if agent.kind.simulated() {
+        if agent.simulated() {
             args.extend(self.sim_args.iter().cloned());
         }
         Ok(args)
@@ -390,8 +402,9 @@ impl Rig {
         let mut clocked: Vec<&str> = self
             .of_kind(Kind::Arm)
             .chain(self.of_kind(Kind::Mic))
+            .chain(cameras(false))
+            .filter(|n| self.agents[*n].simulated())
             .collect();
-        clocked.extend(cameras(false));
         clocked.sort_unstable();
         let others: BTreeSet<&str> = self
             .agents

@@ -1,44 +1,14 @@
-//! The simulated contact microphone agent: `audio` in 10 ms chunks of f32
-//! PCM at 48 kHz, synthesised from the contact physics of the scene
-//! (see [`crate::world::sound`]).
+//! Simulated contact sound: 10 ms chunks of f32 PCM synthesised from the
+//! contact physics of the scene (see [`crate::world::sound`]), published as
+//! the rig clock's ticks reach them.
 
 use anyhow::Result;
 use pwf_protocol::messages::{AudioChunk, SampleFormat};
 
-use crate::connect::ConnectArgs;
-use crate::runtime::{Agent, Stream, StreamSpec};
-use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
+use super::{MicArgs, MountArg, CHUNKS_PER_S};
+use crate::runtime::{Agent, OnCommand, Stream};
+use crate::sim::{self, Grid, SimAgent, SimState};
 use crate::world::sound::{self, Mount, PlacedCue};
-
-/// Chunks per second: 10 ms chunks.
-pub const CHUNKS_PER_S: u32 = 100;
-
-/// Where the microphone is mounted (what it hears loudest).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum MountArg {
-    /// Under the cutting board.
-    Board,
-    /// On the gripper.
-    Hand,
-}
-
-/// Options of `pwf agent mic`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct MicArgs {
-    /// Agent name.
-    #[arg(long, default_value = "mic-board")]
-    pub name: String,
-    /// Mounting point.
-    #[arg(long, value_enum, default_value = "board")]
-    pub mount: MountArg,
-    /// Sample rate, Hz; a multiple of 100 so chunks are whole frames.
-    #[arg(long, default_value_t = 48_000)]
-    pub sample_rate_hz: u32,
-    #[command(flatten)]
-    pub connect: ConnectArgs,
-    #[command(flatten)]
-    pub sim: SimArgs,
-}
 
 struct SimMic {
     audio: Stream<AudioChunk>,
@@ -50,6 +20,8 @@ struct SimMic {
     cues: Vec<PlacedCue>,
     cue_origin_ns: Option<i64>,
 }
+
+impl OnCommand for SimMic {}
 
 impl SimAgent for SimMic {
     async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
@@ -88,26 +60,9 @@ impl SimAgent for SimMic {
     }
 }
 
-/// Runs a simulated contact microphone until SIGINT/SIGTERM.
-pub async fn run(args: MicArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.sample_rate_hz % CHUNKS_PER_S == 0 && args.sample_rate_hz > 0,
-        "--sample-rate-hz {} is not a positive multiple of {CHUNKS_PER_S}",
-        args.sample_rate_hz
-    );
-    let agent = Agent::start(&args.connect, &args.name, "microphone", "sim").await?;
-    agent.calibrate("sample_rate_hz", args.sample_rate_hz);
-    agent.calibrate("mount", format!("{:?}", args.mount).to_lowercase());
-    let audio = agent
-        .stream::<AudioChunk>(
-            "audio",
-            StreamSpec {
-                rate_hz: f64::from(CHUNKS_PER_S),
-                units: "f32 PCM, full scale 1",
-                lossless: true,
-            },
-        )
-        .await?;
+/// Publishes simulated contact sound on `audio` as the rig clock's ticks
+/// advance, until SIGINT/SIGTERM.
+pub(super) async fn serve(agent: &Agent, args: &MicArgs, audio: Stream<AudioChunk>) -> Result<()> {
     let epoch_ns = args.sim.epoch_ns;
     let mic = SimMic {
         audio,
@@ -124,6 +79,5 @@ pub async fn run(args: MicArgs) -> Result<()> {
         cues: Vec::new(),
         cue_origin_ns: None,
     };
-    sim::serve(&agent, &args.sim, true, mic).await?;
-    agent.close().await
+    sim::serve(agent, &args.sim, true, mic).await
 }

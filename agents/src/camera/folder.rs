@@ -1,0 +1,200 @@
+//! A folder of images as a camera: its PNG and JPEG files, in name order,
+//! published as they are (no re-encoding), stamped with the wall clock when
+//! each is taken. A side camera streams them at `--fps`; an overhead camera
+//! takes the next one on each `Capture`, with its depth image if the folder
+//! has a `depth/` subfolder holding a 16-bit PNG of the same name.
+
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use pwf_protocol::messages::{Command, CommandReply, Image, ImageEncoding};
+use pwf_protocol::time;
+
+use super::{CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
+use crate::runtime::{serve_free_running, Agent, OnCommand, StatusOnly};
+
+/// The folder's images, in order, and where the next one is.
+pub(super) struct Images {
+    dir: PathBuf,
+    files: Vec<PathBuf>,
+    depth_dir: Option<PathBuf>,
+    next: usize,
+    repeat: bool,
+}
+
+impl Images {
+    /// Lists `dir`'s images; a folder without any is an error.
+    pub(super) fn open(dir: &Path, repeat: bool) -> Result<Self> {
+        let entries =
+            std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?;
+        let mut files = Vec::new();
+        for entry in entries {
+            let path = entry?.path();
+            let extension = path
+                .extension()
+                .and_then(|e| e.to_str())
+                .map(str::to_ascii_lowercase);
+            if matches!(extension.as_deref(), Some("png" | "jpg" | "jpeg")) && path.is_file() {
+                files.push(path);
+            }
+        }
+        if files.is_empty() {
+            bail!("{}: no PNG or JPEG images in the folder", dir.display());
+        }
+        files.sort();
+        let depth_dir = Some(dir.join("depth")).filter(|d| d.is_dir());
+        Ok(Self {
+            dir: dir.to_owned(),
+            files,
+            depth_dir,
+            next: 0,
+            repeat,
+        })
+    }
+
+    /// Whether the folder has depth images.
+    pub(super) fn has_depth(&self) -> bool {
+        self.depth_dir.is_some()
+    }
+
+    /// The next image file, or `None` once all are taken (without `repeat`).
+    fn take(&mut self) -> Option<PathBuf> {
+        if self.next == self.files.len() {
+            if !self.repeat {
+                return None;
+            }
+            self.next = 0;
+        }
+        self.next += 1;
+        Some(self.files[self.next - 1].clone())
+    }
+
+    /// The depth image paired with colour image `color`.
+    fn depth_of(&self, color: &Path) -> Option<PathBuf> {
+        let name = color.file_stem()?;
+        Some(self.depth_dir.as_ref()?.join(name).with_extension("png"))
+    }
+}
+
+/// Reads an image file as a frame, its encoding and size from its header.
+fn load(path: &Path, frame_id: String) -> Result<Image> {
+    let data = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let encoding = match image::guess_format(&data) {
+        Ok(image::ImageFormat::Png) => ImageEncoding::Png,
+        Ok(image::ImageFormat::Jpeg) => ImageEncoding::Jpeg,
+        _ => bail!("{}: not a PNG or JPEG file", path.display()),
+    };
+    let (width, height) = image::ImageReader::new(Cursor::new(&data))
+        .with_guessed_format()?
+        .into_dimensions()
+        .with_context(|| format!("reading the header of {}", path.display()))?;
+    Ok(Image {
+        width,
+        height,
+        encoding,
+        frame_id,
+        data,
+    })
+}
+
+/// Serves the folder as `args.role` says until SIGINT/SIGTERM.
+pub(super) async fn serve(
+    agent: &Agent,
+    args: &CameraArgs,
+    streams: Streams,
+    images: Images,
+) -> Result<()> {
+    agent.calibrate("images", images.files.len());
+    let first = load(&images.files[0], String::new())?;
+    agent.calibrate("width_px", first.width);
+    agent.calibrate("height_px", first.height);
+    let mut camera = FolderCamera {
+        color_id: format!("{}_color", args.name),
+        depth_id: format!("{}_depth", args.name),
+        streams,
+        images,
+        last_capture: LastCapture::default(),
+    };
+    match args.role {
+        CameraRole::Overhead => {
+            serve_free_running(agent, std::future::pending(), &mut camera).await
+        }
+        CameraRole::Side => {
+            let fps = args.fps;
+            anyhow::ensure!(fps > 0, "--fps must be positive for a streaming camera");
+            serve_free_running(agent, camera.stream(fps), &mut StatusOnly).await
+        }
+    }
+}
+
+struct FolderCamera {
+    color_id: String,
+    depth_id: String,
+    streams: Streams,
+    images: Images,
+    last_capture: LastCapture,
+}
+
+impl FolderCamera {
+    /// Publishes the next image (and its depth), stamped now; `false` once
+    /// the folder is used up.
+    async fn publish_next(&mut self) -> Result<bool> {
+        let Some(path) = self.images.take() else {
+            return Ok(false);
+        };
+        let t_ns = time::now_ns();
+        let color = load(&path, self.color_id.clone())?;
+        self.streams.color.publish(t_ns, &color).await?;
+        if let Some(depth_stream) = &self.streams.depth {
+            let depth_path = self
+                .images
+                .depth_of(&path)
+                .context("a depth folder without a name to pair")?;
+            depth_stream
+                .publish(t_ns, &load(&depth_path, self.depth_id.clone())?)
+                .await?;
+        }
+        Ok(true)
+    }
+
+    /// Streams the images at `fps`, frame `k` due `k / fps` s after the
+    /// first, until the folder is used up.
+    async fn stream(mut self, fps: u32) -> Result<()> {
+        let started = tokio::time::Instant::now();
+        for frame in 0u64.. {
+            let due = Duration::from_nanos(frame * 1_000_000_000 / u64::from(fps));
+            tokio::time::sleep_until(started + due).await;
+            if !self.publish_next().await? {
+                break;
+            }
+        }
+        tracing::info!("{}: all images sent", self.images.dir.display());
+        Ok(())
+    }
+}
+
+impl OnCommand for FolderCamera {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+        let Command::Capture {
+            trial,
+            action,
+            t_ns,
+        } = command
+        else {
+            return Ok(CommandReply::refused("cameras take only Capture"));
+        };
+        if !self.last_capture.is_repeat(&trial.id, action, t_ns) {
+            if !self.publish_next().await? {
+                return Ok(CommandReply::refused(format!(
+                    "all {} images of {} are taken",
+                    self.images.files.len(),
+                    self.images.dir.display()
+                )));
+            }
+            self.last_capture.answered(&trial.id, action, t_ns);
+        }
+        Ok(CommandReply::done(t_ns + CAPTURE_NS))
+    }
+}

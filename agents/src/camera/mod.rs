@@ -1,0 +1,193 @@
+//! The camera agent: `color` and, for RGB-D cameras, 16-bit `depth`,
+//! either captured on the conductor's `Capture` command (the overhead
+//! role) or streamed at `--fps` (the side role), whatever the source:
+//!
+//! - the simulated render of the scene, on the rig clock ([`sim`]);
+//! - a folder of PNG or JPEG images, on the wall clock (`--folder`, [`folder`]).
+
+mod folder;
+mod sim;
+
+use std::io::Cursor;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use image::ImageFormat;
+use pwf_protocol::messages::{Action, Image, ImageEncoding};
+
+use crate::connect::ConnectArgs;
+use crate::runtime::{Agent, Stream, StreamSpec};
+use crate::sim::SimArgs;
+
+/// The options that make a camera follow a real source instead of the
+/// simulated world (and so not the rig clock's ticks).
+pub const SOURCE_OPTIONS: [&str; 1] = ["folder"];
+
+/// How long an overhead capture takes (exposure and readout), ns.
+pub const CAPTURE_NS: i64 = 33_000_000;
+
+/// Which camera an agent simulates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraRole {
+    /// Overhead RGB-D: colour + depth, captured on command.
+    Overhead,
+    /// Side view: colour streamed at `--fps`.
+    Side,
+}
+
+/// Colour encoding of a camera's `color` stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ColorFormat {
+    /// Lossy, small.
+    Jpeg,
+    /// Lossless.
+    Png,
+}
+
+/// Options of `pwf agent camera`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CameraArgs {
+    /// Agent name.
+    #[arg(long, default_value = "cam-overhead")]
+    pub name: String,
+    /// Which camera.
+    #[arg(long, value_enum, default_value = "overhead")]
+    pub role: CameraRole,
+    /// Image width, px.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Image height, px.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Frames per second (side camera).
+    #[arg(long, default_value_t = 15)]
+    pub fps: u32,
+    /// Colour encoding of rendered frames.
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub format: ColorFormat,
+    /// Publish the PNG or JPEG images of this folder, in name order, as
+    /// they are, instead of rendering; 16-bit PNGs of the same name in its
+    /// `depth/` subfolder are the depth images.
+    #[arg(long)]
+    pub folder: Option<PathBuf>,
+    /// Start the folder over when its images run out.
+    #[arg(long, requires = "folder")]
+    pub repeat: bool,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+/// JPEG quality of colour streams.
+const JPEG_QUALITY: u8 = 85;
+
+/// Encodes a colour frame as JPEG with `jpeg-encoder`, whose AVX2 path is
+/// several times faster than `image`'s encoder: what lets a 1280×720 side
+/// camera keep 30 fps.
+fn encode_jpeg(rgb: &image::RgbImage) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(rgb.as_raw().len() / 8);
+    let (width, height) = (u16::try_from(rgb.width())?, u16::try_from(rgb.height())?);
+    jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(
+        rgb.as_raw(),
+        width,
+        height,
+        jpeg_encoder::ColorType::Rgb,
+    )?;
+    Ok(out)
+}
+
+/// Encodes an image as PNG (8-bit colour or 16-bit depth).
+fn encode_png(img: &image::DynamicImage) -> Result<Vec<u8>> {
+    let mut out = Cursor::new(Vec::new());
+    img.write_to(&mut out, ImageFormat::Png)?;
+    Ok(out.into_inner())
+}
+
+/// Encodes a colour frame as `args` say.
+fn color_image(args: &CameraArgs, rgb: image::RgbImage) -> Result<Image> {
+    let (width, height) = (rgb.width(), rgb.height());
+    let (encoding, data) = match args.format {
+        ColorFormat::Jpeg => (ImageEncoding::Jpeg, encode_jpeg(&rgb)),
+        ColorFormat::Png => (ImageEncoding::Png, encode_png(&rgb.into())),
+    };
+    Ok(Image {
+        width,
+        height,
+        encoding,
+        frame_id: format!("{}_color", args.name),
+        data: data.context("encoding colour image")?,
+    })
+}
+
+/// A camera's streams: colour, and depth for an RGB-D camera.
+struct Streams {
+    color: Stream<Image>,
+    depth: Option<Stream<Image>>,
+}
+
+impl Streams {
+    /// Declares them. Captured frames are lossless; a streamed frame lost
+    /// in flight is counted, never worth stalling the arm for.
+    async fn declare(agent: &Agent, args: &CameraArgs, depth: bool) -> Result<Self> {
+        let overhead = args.role == CameraRole::Overhead;
+        let rate = if overhead { 0.0 } else { f64::from(args.fps) };
+        let color = agent
+            .stream::<Image>(
+                "color",
+                StreamSpec {
+                    rate_hz: rate,
+                    units: "sRGB",
+                    lossless: overhead,
+                },
+            )
+            .await?;
+        let depth = if depth {
+            let spec = StreamSpec {
+                rate_hz: rate,
+                units: "mm",
+                lossless: true,
+            };
+            Some(agent.stream::<Image>("depth", spec).await?)
+        } else {
+            None
+        };
+        Ok(Self { color, depth })
+    }
+}
+
+/// The last capture answered, by trial, action and time: a conductor that
+/// asks again (its answer was lost) gets the same answer, not a second image.
+#[derive(Default)]
+struct LastCapture(Option<(String, Action, i64)>);
+
+impl LastCapture {
+    /// Whether this capture was the last one answered.
+    fn is_repeat(&self, trial: &str, action: Action, t_ns: i64) -> bool {
+        self.0
+            .as_ref()
+            .is_some_and(|(t, a, at)| t == trial && *a == action && *at == t_ns)
+    }
+
+    /// Remembers this capture as answered.
+    fn answered(&mut self, trial: &str, action: Action, t_ns: i64) {
+        self.0 = Some((trial.to_owned(), action, t_ns));
+    }
+}
+
+/// Runs a camera until SIGINT/SIGTERM.
+pub async fn run(args: CameraArgs) -> Result<()> {
+    if let Some(dir) = &args.folder {
+        // Read the folder before joining the rig: a bad one is one error line.
+        let images = folder::Images::open(dir, args.repeat)?;
+        let agent = Agent::start(&args.connect, &args.name, "camera", "folder").await?;
+        agent.calibrate("folder", dir.display());
+        let streams = Streams::declare(&agent, &args, images.has_depth()).await?;
+        folder::serve(&agent, &args, streams, images).await?;
+        return agent.close().await;
+    }
+    let agent = Agent::start(&args.connect, &args.name, "camera", "sim").await?;
+    let streams = Streams::declare(&agent, &args, args.role == CameraRole::Overhead).await?;
+    sim::serve(&agent, &args, streams).await?;
+    agent.close().await
+}

@@ -1,0 +1,290 @@
+//! Real capture through cpal. The test starts its own PulseAudio server
+//! (a null sink, a unix socket), generates a WAV (a 440 Hz tone, then a
+//! chirp), plays it into the sink with `paplay --latency-msec=10`, and the
+//! microphone agent captures the sink's monitor through cpal, publishing
+//! to a recorder behind zenohd. What was recorded must be what was played.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use common::*;
+use pwf_protocol::codec::AnySample;
+use pwf_protocol::messages::AudioChunk;
+
+const RATE: u32 = 48_000;
+const TONE_HZ: f64 = 440.0;
+const TONE_AMPLITUDE: f64 = 0.5;
+const TONE_S: f64 = 2.0;
+const CHIRP_S: f64 = 1.0;
+const SINK: &str = "pwf_null";
+
+/// A PulseAudio server of the test's own, killed when dropped.
+struct PulseServer {
+    child: Child,
+    dir: PathBuf,
+    /// `unix:<socket>`, for `PULSE_SERVER`.
+    address: String,
+}
+
+impl PulseServer {
+    fn start(dir: &Path) -> Self {
+        let socket = dir.join("pulse.sock");
+        let config = dir.join("pulse.pa");
+        std::fs::write(
+            &config,
+            format!(
+                "load-module module-native-protocol-unix socket={} auth-anonymous=1\n\
+                 load-module module-null-sink sink_name={SINK} format=float32le rate={RATE} channels=1\n",
+                socket.display()
+            ),
+        )
+        .unwrap();
+        let child = Command::new("pulseaudio")
+            .args(["-n", "-F"])
+            .arg(&config)
+            .args(["--daemonize=no", "--exit-idle-time=-1", "--disallow-exit"])
+            .env("HOME", dir)
+            .env("XDG_RUNTIME_DIR", dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("pulseaudio is not installed: .ci/run installs it");
+        let server = Self {
+            child,
+            dir: dir.to_owned(),
+            address: format!("unix:{}", socket.display()),
+        };
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while !server.pactl(&["info"]).status.success() {
+            assert!(
+                Instant::now() < deadline,
+                "PulseAudio did not come up within 20 s"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        server
+    }
+
+    /// A client command of this server.
+    fn client(&self, program: &str) -> Command {
+        let mut command = Command::new(program);
+        command
+            .env("PULSE_SERVER", &self.address)
+            .env("HOME", &self.dir)
+            .stdin(Stdio::null());
+        command
+    }
+
+    fn pactl(&self, args: &[&str]) -> Output {
+        self.client("pactl")
+            .args(args)
+            .output()
+            .expect("pactl is not installed: .ci/run installs pulseaudio-utils")
+    }
+
+    /// Plays a WAV file into the null sink, as the issue says: 10 ms latency.
+    fn play(&self, wav: &Path) {
+        let output = self
+            .client("paplay")
+            .args(["--latency-msec=10", "-d", SINK])
+            .arg(wav)
+            .output()
+            .expect("paplay is not installed: .ci/run installs pulseaudio-utils");
+        assert!(output.status.success(), "paplay: {output:?}");
+    }
+}
+
+impl Drop for PulseServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The tone's sample `n`: TONE_S of 440 Hz, then CHIRP_S sweeping 200 Hz → 2 kHz.
+fn source_sample(n: u32) -> f64 {
+    let t = f64::from(n) / f64::from(RATE);
+    let phase = if t < TONE_S {
+        TONE_HZ * t
+    } else {
+        let c = t - TONE_S;
+        200.0 * c + 0.5 * (1800.0 / CHIRP_S) * c * c
+    };
+    TONE_AMPLITUDE * (2.0 * std::f64::consts::PI * phase).sin()
+}
+
+fn write_source_wav(path: &Path) {
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: RATE,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut wav = hound::WavWriter::create(path, spec).unwrap();
+    for n in 0..(f64::from(RATE) * (TONE_S + CHIRP_S)) as u32 {
+        wav.write_sample((source_sample(n) * 32767.0).round() as i16)
+            .unwrap();
+    }
+    wav.finalize().unwrap();
+}
+
+/// The frequency of the strongest component of `x` near `guess_hz`,
+/// from a Hann-windowed DFT evaluated every 0.01 Hz.
+fn peak_frequency(x: &[f32], guess_hz: f64) -> f64 {
+    let n = x.len() as f64;
+    let windowed: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let w = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n).cos();
+            f64::from(v) * w
+        })
+        .collect();
+    let power = |f: f64| {
+        let step = 2.0 * std::f64::consts::PI * f / f64::from(RATE);
+        let (mut re, mut im) = (0.0, 0.0);
+        for (i, v) in windowed.iter().enumerate() {
+            let (s, c) = (step * i as f64).sin_cos();
+            re += v * c;
+            im -= v * s;
+        }
+        re * re + im * im
+    };
+    (0..=2000)
+        .map(|k| guess_hz - 10.0 + f64::from(k) * 0.01)
+        .max_by(|a, b| power(*a).total_cmp(&power(*b)))
+        .unwrap()
+}
+
+/// Mean frequency of `x` from its sign changes.
+fn zero_crossing_hz(x: &[f32]) -> f64 {
+    let crossings = x
+        .windows(2)
+        .filter(|w| (w[0] < 0.0) != (w[1] < 0.0))
+        .count();
+    crossings as f64 / 2.0 / (x.len() as f64 / f64::from(RATE))
+}
+
+fn rms(x: &[f32]) -> f64 {
+    (x.iter().map(|&v| f64::from(v) * f64::from(v)).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// The audio chunks of one topic, with their capture and receive times.
+fn chunks(recording: &pwf_recorder::read::Recording, topic: &str) -> Vec<(i64, u64, AudioChunk)> {
+    recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == topic)
+        .map(|m| match AnySample::decode(&m.schema, &m.data).unwrap() {
+            AnySample::AudioChunk(s) => (s.t_ns, m.log_time_ns, s.body),
+            other => panic!("{topic} holds {other:?}"),
+        })
+        .collect()
+}
+
+#[test]
+fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully() {
+    let dir = scratch("microphone");
+    let pulse = PulseServer::start(&dir);
+    let wav = dir.join("source.wav");
+    write_source_wav(&wav);
+    let zenohd = Zenohd::start();
+    let recording = dir.join("capture.mcap");
+    let mut recorder = start_recorder(&recording, &zenohd.endpoint, "recorder");
+
+    // The device is named by a part of its name, as a user would.
+    let mut mic = pwf()
+        .args(["mic", "--name", "mic-pa", "--device", "pwf_null.monitor"])
+        .args(on_router(&zenohd.endpoint))
+        .env("PULSE_SERVER", &pulse.address)
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the microphone publishing", || {
+        status(&session, "mic-pa")
+            .and_then(|c| c.get("pwf/lab1/mic-pa/audio").copied())
+            .is_some_and(|n| n > 50)
+    });
+    pulse.play(&wav);
+    std::thread::sleep(Duration::from_millis(500));
+    let published = status(&session, "mic-pa").unwrap()["pwf/lab1/mic-pa/audio"];
+    let manifest = run_ok(pwf().arg("ls").args(on_router(&zenohd.endpoint)));
+    assert_eq!(terminate(&mut mic).code(), Some(0));
+    wait_until("the recorder holding every chunk", || {
+        status(&session, "recorder")
+            .is_some_and(|c| c.get("pwf/lab1/mic-pa/audio").copied().unwrap_or(0) >= published)
+    });
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+
+    let listed = String::from_utf8_lossy(&manifest.stdout);
+    assert!(
+        listed.contains("mic-pa (microphone cpal)")
+            && listed.contains("device=pulseaudio:pwf_null.monitor")
+            && listed.contains("capture_lost_frames=0"),
+        "{listed}"
+    );
+    let recording = read(&recording);
+    let chunks = chunks(&recording, "pwf/lab1/mic-pa/audio");
+    assert!(
+        chunks.len() as u64 >= published,
+        "{} of {published}",
+        chunks.len()
+    );
+    let first = &chunks[0].2;
+    assert_eq!((first.sample_rate_hz, first.channels), (RATE, 1));
+    // Frame indices have no gaps, and capture times only go forward.
+    for pair in chunks.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        assert_eq!(b.2.first_frame, a.2.first_frame + a.2.frames() as u64);
+        assert!(b.0 > a.0, "capture times went back: {} then {}", a.0, b.0);
+    }
+    // Capture times keep pace with the wall clock: receive minus capture
+    // time (the latency) does not drift by 1 ms per second.
+    let (t0, log0) = (chunks[0].0, chunks[0].1 as i64);
+    let (t1, log1) = (
+        chunks[chunks.len() - 1].0,
+        chunks[chunks.len() - 1].1 as i64,
+    );
+    let span_s = (t1 - t0) as f64 * 1e-9;
+    let drift_ms_per_s = ((log1 - t1) - (log0 - t0)) as f64 * 1e-6 / span_s;
+    assert!(
+        drift_ms_per_s.abs() < 1.0,
+        "latency drifted {drift_ms_per_s:.3} ms/s over {span_s:.1} s"
+    );
+
+    // The tone: where the signal starts, then its frequency and level.
+    let samples: Vec<f32> = chunks.iter().flat_map(|c| c.2.samples_f32()).collect();
+    let onset = samples
+        .iter()
+        .position(|v| v.abs() > 0.05)
+        .expect("the capture holds only silence");
+    let at = |s: f64| onset + (s * f64::from(RATE)) as usize;
+    let tone = &samples[at(0.25)..at(TONE_S - 0.25)];
+    let frequency = peak_frequency(tone, TONE_HZ);
+    let level = rms(tone);
+    let expected_rms = TONE_AMPLITUDE / 2f64.sqrt();
+    assert!((frequency - TONE_HZ).abs() < 1.0, "tone at {frequency} Hz");
+    assert!(
+        (level / expected_rms - 1.0).abs() < 0.02,
+        "tone RMS {level}, played {expected_rms}"
+    );
+    // The chirp follows, rising: about 380 Hz, then 1730 Hz, on average
+    // over these windows.
+    let chirp_start = zero_crossing_hz(&samples[at(TONE_S + 0.05)..at(TONE_S + 0.15)]);
+    let chirp_end = zero_crossing_hz(&samples[at(TONE_S + 0.8)..at(TONE_S + 0.9)]);
+    assert!(
+        (330.0..430.0).contains(&chirp_start) && (1650.0..1810.0).contains(&chirp_end),
+        "chirp {chirp_start} Hz → {chirp_end} Hz"
+    );
+    eprintln!(
+        "captured {} chunks: tone {frequency:.2} Hz (played {TONE_HZ}), RMS {level:.4} \
+         (played {expected_rms:.4}), latency drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s",
+        chunks.len()
+    );
+}
