@@ -202,7 +202,7 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
         .args(on_router(&zenohd.endpoint))
         .env("PULSE_SERVER", &pulse.address)
         .stdin(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(Stdio::null())
         .spawn()
         .unwrap();
     let session = zenoh_client(&zenohd.endpoint);
@@ -212,7 +212,8 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
             .is_some_and(|n| n > 50)
     });
     pulse.play(&wav);
-    std::thread::sleep(Duration::from_millis(500));
+    // Silence after the sound: the capture spans about 6 s.
+    std::thread::sleep(Duration::from_secs(2));
     let published = status(&session, "mic-pa").unwrap()["pwf/lab1/mic-pa/audio"];
     let manifest = run_ok(pwf().arg("ls").args(on_router(&zenohd.endpoint)));
     assert_eq!(terminate(&mut mic).code(), Some(0));
@@ -244,18 +245,33 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
         assert_eq!(b.2.first_frame, a.2.first_frame + a.2.frames() as u64);
         assert!(b.0 > a.0, "capture times went back: {} then {}", a.0, b.0);
     }
-    // Capture times keep pace with the wall clock: receive minus capture
-    // time (the latency) does not drift by 1 ms per second.
-    let (t0, log0) = (chunks[0].0, chunks[0].1 as i64);
-    let (t1, log1) = (
-        chunks[chunks.len() - 1].0,
-        chunks[chunks.len() - 1].1 as i64,
-    );
-    let span_s = (t1 - t0) as f64 * 1e-9;
-    let drift_ms_per_s = ((log1 - t1) - (log0 - t0)) as f64 * 1e-6 / span_s;
+    // Capture times keep pace with the wall clock. The null sink runs on
+    // the system clock, so its frame count is wall time: stamps must not
+    // drift from it by 1 ms per second. And they stay anchored: each chunk
+    // reached the recorder soon after its stamp (past the first second's
+    // settling), whatever PulseAudio's block sizes did meanwhile.
+    let settled: Vec<&(i64, u64, AudioChunk)> = chunks
+        .iter()
+        .filter(|c| c.0 > chunks[0].0 + 1_000_000_000)
+        .collect();
+    let (first, last) = (settled[0], settled[settled.len() - 1]);
+    let span_s = (last.0 - first.0) as f64 * 1e-9;
+    let frames_s = (last.2.first_frame - first.2.first_frame) as f64 / f64::from(RATE);
+    let drift_ms_per_s = (span_s - frames_s) * 1e3 / span_s;
+    let latency_ms: Vec<f64> = settled
+        .iter()
+        .map(|c| (c.1 as i64 - c.0) as f64 * 1e-6)
+        .collect();
+    let (least, most) = latency_ms
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), &l| (lo.min(l), hi.max(l)));
     assert!(
         drift_ms_per_s.abs() < 1.0,
-        "latency drifted {drift_ms_per_s:.3} ms/s over {span_s:.1} s"
+        "stamps drifted {drift_ms_per_s:.3} ms/s from the frame count over {span_s:.1} s"
+    );
+    assert!(
+        least > -2.0 && most < 100.0,
+        "received {least:.1}..{most:.1} ms after the capture stamps"
     );
 
     // The tone: where the signal starts, then its frequency and level.
@@ -284,7 +300,8 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
     );
     eprintln!(
         "captured {} chunks: tone {frequency:.2} Hz (played {TONE_HZ}), RMS {level:.4} \
-         (played {expected_rms:.4}), latency drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s",
+         (played {expected_rms:.4}), stamps drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s, \
+         received {least:.1}..{most:.1} ms after capture",
         chunks.len()
     );
 }

@@ -434,6 +434,7 @@ impl Capture<'_> {
                 data,
             } => (device_frame, frames, captured_ns, data),
         };
+        tracing::trace!(device_frame, frames, captured_ns, "delivery");
         // Frames the queue had no room for, then frames dropped before the
         // callback, which make these arrive late for their position.
         let mut lost = device_frame.saturating_sub(self.stream_frames);

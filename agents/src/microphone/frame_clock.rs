@@ -1,85 +1,112 @@
 //! Capture times of an audio stream from its frame position.
 //!
 //! A sound card counts frames on its own crystal, and the callbacks that
-//! hand them over come late by a varying scheduling delay. Timestamping
-//! each chunk with the time its callback ran would carry that jitter into
-//! the data; counting frames at the nominal rate from one start time would
-//! drift away from the wall clock by the crystal's error (tens of ppm, and
-//! more on cheap interfaces). [`FrameClock`] does what audio servers do:
-//! it fits a line, wall time against frame position, over the last
-//! [`FIT_WINDOW_S`] of observations, and reads each chunk's time off it.
-//! The line follows the device's true rate, so timestamps track the wall
-//! clock, and the fit averages the jitter away. Times never go backwards.
+//! hand them over come late by a varying scheduling delay; the backend's
+//! estimate of when a block was captured also shifts by whole blocks when
+//! the server changes its block size (PulseAudio's null sink moves by 8 ms
+//! when a player starts). Stamping each chunk with its callback's time
+//! would carry all of that into the data; counting frames at the nominal
+//! rate from one start would drift from the wall clock by the crystal's
+//! error. [`FrameClock`] reads each frame's time off a line:
+//!
+//! - its **slope**, the device's rate against the wall clock, is the least-
+//!   squares fit over every observation so far, drawn toward nominal as if
+//!   by [`SLOPE_PRIOR_S`] of nominal observations, so a step in the
+//!   estimates cannot tilt it (a crystal's error is tens of ppm: 0.05 ms/s);
+//! - its **offset** follows the mean residual of the last
+//!   [`OFFSET_WINDOW_S`], freely for the first [`SETTLE_S`], then slewing
+//!   at most [`MAX_SLEW_NS_PER_S`].
+//!
+//! So timestamps are as smooth as the frame count, track the wall clock,
+//! drift from it by under 1 ms/s whatever the callbacks do, and never go
+//! backwards.
 
 use std::collections::VecDeque;
 
-/// Seconds of observations the line is fitted over.
-pub const FIT_WINDOW_S: f64 = 10.0;
+/// Seconds of nominal observations the slope is drawn toward.
+pub const SLOPE_PRIOR_S: f64 = 30.0;
+/// Seconds of recent observations the offset follows.
+pub const OFFSET_WINDOW_S: f64 = 2.0;
+/// Stream seconds during which the offset settles without a slew limit.
+pub const SETTLE_S: f64 = 1.0;
+/// Fastest the offset may move once settled, ns per second of stream.
+pub const MAX_SLEW_NS_PER_S: f64 = 500_000.0;
 
 /// Maps frame positions of one capture stream to wall-clock time.
 #[derive(Debug, Clone)]
 pub struct FrameClock {
+    rate_hz: f64,
     nominal_ns_per_frame: f64,
-    /// (frame, wall ns) observations, relative to the first one.
-    observations: VecDeque<(f64, f64)>,
+    /// The first observation: coordinates are relative to it.
     origin: Option<(u64, i64)>,
-    /// The fitted line: wall ns (relative) = intercept + slope · frame (relative).
-    intercept: f64,
+    /// Running sums over every observation: n, Σx, Σy, Σxx, Σxy.
+    sums: [f64; 5],
     slope: f64,
+    /// Recent (frame, wall ns) observations, relative.
+    recent: VecDeque<(f64, f64)>,
+    offset: f64,
+    last_x: f64,
     last_ns: Option<i64>,
 }
 
 impl FrameClock {
     /// A clock for a stream of `rate_hz` frames per second.
     pub fn new(rate_hz: u32) -> Self {
-        let nominal = 1e9 / f64::from(rate_hz.max(1));
+        let rate_hz = f64::from(rate_hz.max(1));
         Self {
-            nominal_ns_per_frame: nominal,
-            observations: VecDeque::new(),
+            rate_hz,
+            nominal_ns_per_frame: 1e9 / rate_hz,
             origin: None,
-            intercept: 0.0,
-            slope: nominal,
+            sums: [0.0; 5],
+            slope: 1e9 / rate_hz,
+            recent: VecDeque::new(),
+            offset: 0.0,
+            last_x: 0.0,
             last_ns: None,
         }
     }
 
     /// Records that frame `frame` was captured at wall time `wall_ns`, as
-    /// far as one callback can tell, and refits the line.
+    /// far as one callback can tell.
     pub fn observe(&mut self, frame: u64, wall_ns: i64) {
         let (frame0, wall0) = *self.origin.get_or_insert((frame, wall_ns));
         let x = frame as f64 - frame0 as f64;
         let y = (wall_ns - wall0) as f64;
-        self.observations.push_back((x, y));
-        let window_frames = FIT_WINDOW_S * 1e9 / self.nominal_ns_per_frame;
-        while self
-            .observations
-            .front()
-            .is_some_and(|&(first, _)| x - first > window_frames)
-        {
-            self.observations.pop_front();
+        for (sum, term) in self.sums.iter_mut().zip([1.0, x, y, x * x, x * y]) {
+            *sum += term;
         }
-        self.fit();
-    }
+        let [n, sx, sy, sxx, sxy] = self.sums;
+        let prior_span = SLOPE_PRIOR_S * self.rate_hz;
+        let prior = n * prior_span * prior_span / 12.0;
+        // A new slope pivots the line about the latest frame, so the times
+        // stamped there do not jump; only the slewing offset moves them.
+        let pivot = self.offset + self.slope * self.last_x;
+        self.slope =
+            (sxy - sx * sy / n + prior * self.nominal_ns_per_frame) / (sxx - sx * sx / n + prior);
+        self.offset = pivot - self.slope * self.last_x;
 
-    /// Least squares over the window; until it spans a second, the slope
-    /// stays nominal and only the offset is averaged.
-    fn fit(&mut self) {
-        let n = self.observations.len() as f64;
-        let mean_x = self.observations.iter().map(|o| o.0).sum::<f64>() / n;
-        let mean_y = self.observations.iter().map(|o| o.1).sum::<f64>() / n;
-        let span = self.observations.back().map_or(0.0, |o| o.0)
-            - self.observations.front().map_or(0.0, |o| o.0);
-        self.slope = if span * self.nominal_ns_per_frame < 1e9 {
-            self.nominal_ns_per_frame
+        self.recent.push_back((x, y));
+        let window = OFFSET_WINDOW_S * self.rate_hz;
+        while self
+            .recent
+            .front()
+            .is_some_and(|&(first, _)| x - first > window)
+        {
+            self.recent.pop_front();
+        }
+        let target = self
+            .recent
+            .iter()
+            .map(|&(x, y)| y - self.slope * x)
+            .sum::<f64>()
+            / self.recent.len() as f64;
+        if x < SETTLE_S * self.rate_hz {
+            self.offset = target;
         } else {
-            let (mut sxy, mut sxx) = (0.0, 0.0);
-            for &(x, y) in &self.observations {
-                sxy += (x - mean_x) * (y - mean_y);
-                sxx += (x - mean_x) * (x - mean_x);
-            }
-            sxy / sxx
-        };
-        self.intercept = mean_y - self.slope * mean_x;
+            let limit = MAX_SLEW_NS_PER_S * (x - self.last_x).max(0.0) / self.rate_hz;
+            self.offset += (target - self.offset).clamp(-limit, limit);
+        }
+        self.last_x = self.last_x.max(x);
     }
 
     /// Where the line puts frame `frame` on the wall clock, ns; `None`
@@ -87,7 +114,7 @@ impl FrameClock {
     pub fn predict(&self, frame: u64) -> Option<i64> {
         let (frame0, wall0) = self.origin?;
         let x = frame as f64 - frame0 as f64;
-        Some(wall0 + (self.intercept + self.slope * x).round() as i64)
+        Some(wall0 + (self.offset + self.slope * x).round() as i64)
     }
 
     /// The capture time of frame `frame`, ns: [`FrameClock::predict`], but
@@ -111,43 +138,73 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    const START_NS: i64 = 1_700_000_000_000_000_000;
+
     /// A device whose crystal runs `ppm` fast, delivering 480-frame
-    /// buffers to callbacks that run 0–4 ms late.
-    fn run_device(ppm: f64, seconds: u64) -> Vec<(i64, i64)> {
+    /// buffers to callbacks that run 0–4 ms late, whose capture estimates
+    /// jump by `step_ns` after `step_at_s`. Returns (stamped, true) times.
+    fn run_device(ppm: f64, seconds: u64, step_ns: i64, step_at_s: u64) -> Vec<(i64, i64)> {
         let rate = 48_000u32;
         let mut clock = FrameClock::new(rate);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let true_ns_per_frame = 1e9 / (f64::from(rate) * (1.0 + ppm * 1e-6));
-        let start_ns = 1_700_000_000_000_000_000i64;
         let mut out = Vec::new();
         for buffer in 0..seconds * 100 {
             let frame = buffer * 480;
-            let true_ns = start_ns + (frame as f64 * true_ns_per_frame) as i64;
+            let true_ns = START_NS + (frame as f64 * true_ns_per_frame) as i64;
             let late_ns = rng.random_range(0..4_000_000);
-            clock.observe(frame, true_ns + late_ns);
+            let step = if buffer >= step_at_s * 100 {
+                step_ns
+            } else {
+                0
+            };
+            clock.observe(frame, true_ns + late_ns + step);
             out.push((clock.time_of(frame).unwrap(), true_ns));
         }
         out
     }
 
+    /// The most the stamped times' error against the truth changes per
+    /// second, over one-second steps after the first `from_s`.
+    fn worst_drift_ns_per_s(times: &[(i64, i64)], from_s: usize) -> i64 {
+        times[from_s * 100..]
+            .iter()
+            .step_by(100)
+            .map(|(t, truth)| t - truth)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .max()
+            .unwrap()
+    }
+
     #[test]
-    fn times_follow_a_fast_crystal_without_jitter_or_drift() {
+    fn times_follow_a_fast_crystal_without_its_jitter() {
         // 200 ppm: counting at the nominal rate would be 12 ms off after a minute.
-        let times = run_device(200.0, 60);
-        let (last_t, last_true) = times[times.len() - 1];
-        // The fit's offset is the callbacks' mean lateness (2 ms); what
-        // matters is that it does not grow: under 1 ms/s of drift, and
-        // far less here.
-        let (first_t, first_true) = times[200];
-        let drift = ((last_t - last_true) - (first_t - first_true)) as f64 / 58.0;
-        assert!(drift.abs() < 50_000.0, "drift {drift} ns/s");
-        assert!((last_t - last_true - 2_000_000).abs() < 500_000);
-        // Jitter is averaged: successive chunks are 10 ms apart to within
-        // tens of microseconds, not the callbacks' 4 ms.
-        for w in times[200..].windows(2) {
-            let step = w[1].0 - w[0].0;
-            assert!((step - 9_998_000).abs() < 50_000, "step {step}");
+        let times = run_device(200.0, 60, 0, 0);
+        // The offset is the callbacks' mean lateness (2 ms); it holds.
+        for (t, truth) in &times[200..] {
+            assert!((t - truth - 2_000_000).abs() < 700_000, "{}", t - truth);
         }
+        assert!(worst_drift_ns_per_s(&times, 1) < 1_000_000);
+        // Jitter is averaged away: successive chunks are 10 ms apart to
+        // within microseconds, not the callbacks' 4 ms.
+        for w in times[100..].windows(2) {
+            let step = w[1].0 - w[0].0;
+            assert!((step - 9_998_000).abs() < 10_000, "step {step}");
+        }
+    }
+
+    #[test]
+    fn a_step_in_the_estimates_is_followed_at_a_bounded_slew() {
+        // PulseAudio's estimates jump 8 ms when a player starts.
+        let times = run_device(0.0, 60, 8_000_000, 5);
+        // The slew limit, plus the slope learning the step's tilt: under
+        // the 1 ms/s the fabric promises.
+        let worst = worst_drift_ns_per_s(&times, 1);
+        assert!(worst < 1_000_000, "{worst}");
+        let (t, truth) = times[times.len() - 1];
+        assert!((t - truth - 10_000_000).abs() < 700_000, "{}", t - truth);
     }
 
     #[test]
@@ -164,15 +221,16 @@ mod tests {
     #[test]
     fn the_measured_drift_is_the_crystals() {
         let mut clock = FrameClock::new(48_000);
-        for buffer in 0..1_000u64 {
+        for buffer in 0..30_000u64 {
             let frame = buffer * 480;
             clock.observe(
                 frame,
                 (frame as f64 * 1e9 / 48_000.0 * (1.0 - 100e-6)) as i64,
             );
         }
+        // After 300 s the prior of 30 s weighs 1 %.
         assert!(
-            (clock.drift_ppm() + 100.0).abs() < 1.0,
+            (clock.drift_ppm() + 100.0).abs() < 2.0,
             "{}",
             clock.drift_ppm()
         );
