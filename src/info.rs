@@ -48,6 +48,17 @@ pub fn run(args: &InfoArgs) -> Result<()> {
             c.gaps()
         );
     }
+    if !recording.views.is_empty() {
+        println!();
+        println!(
+            "Foxglove views (protobuf, for viewing): {} channels, {} messages",
+            recording.views.len(),
+            recording.views.values().sum::<u64>()
+        );
+        for (topic, count) in &recording.views {
+            println!("  {topic:<topic_width$} {count:>9}");
+        }
+    }
     let stats = recording.stats();
     if !stats.is_empty() {
         println!();

@@ -210,3 +210,51 @@ fn python_mcap_reader_decodes_every_message_with_cbor2() {
         .collect();
     assert_eq!(counts, expected);
 }
+
+#[test]
+fn foxglove_views_decode_in_python_as_the_samples_they_show() {
+    let (dir, recording) = recorded_run();
+    let output = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("read_foxglove.py"))
+            .arg(dir.join("lab1.mcap")),
+    );
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(report["problems"], serde_json::json!([]), "{report}");
+    // Every stream Foxglove can show has its view, a message per sample.
+    let channels = recording.channels();
+    let views = [
+        (
+            "pwf/lab1/cam-overhead/color",
+            "",
+            "foxglove.CompressedImage",
+        ),
+        ("pwf/lab1/cam-overhead/depth", "", "foxglove.RawImage"),
+        ("pwf/lab1/cam-side/color", "", "foxglove.CompressedImage"),
+        ("pwf/lab1/mic-board/audio", "", "foxglove.RawAudio"),
+        ("pwf/lab1/mic-hand/audio", "", "foxglove.RawAudio"),
+        ("pwf/lab1/arm/state", "/tf", "foxglove.FrameTransform"),
+        ("pwf/lab1/arm/state", "/joints", "foxglove.JointStates"),
+        ("pwf/lab1/events", "", "foxglove.Log"),
+    ];
+    for (key, suffix, schema) in views {
+        assert_eq!(
+            report["views"][format!("/foxglove/{key}{suffix}")],
+            serde_json::json!({"schema": schema, "count": channels[key].count}),
+            "{key}{suffix}"
+        );
+    }
+    assert_eq!(report["views"].as_object().unwrap().len(), views.len());
+    let examples = &report["examples"];
+    assert_eq!(examples["CompressedImage"]["format"], "jpeg");
+    assert!(examples["CompressedImage"]["magic"]
+        .as_str()
+        .unwrap()
+        .starts_with("ffd8ff"));
+    assert_eq!(examples["RawImage"]["encoding"], "16UC1");
+    assert_eq!(examples["RawImage"]["step"], 2 * 640);
+    assert_eq!(examples["RawAudio"]["format"], "pcm-s16");
+    assert_eq!(examples["RawAudio"]["sample_rate"], 48_000);
+    assert_eq!(examples["RawAudio"]["frames"], 480);
+    eprintln!("Foxglove views decoded in Python: {examples}");
+}

@@ -50,7 +50,8 @@ impl PulseServer {
             .env("XDG_RUNTIME_DIR", dir)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            // Kept with the scratch directory when the test fails.
+            .stderr(std::fs::File::create(dir.join("mic.log")).unwrap())
             .spawn()
             .expect("pulseaudio is not installed: .ci/run installs it");
         let server = Self {

@@ -259,12 +259,15 @@ fn listed_on_laptop(lab: &Lab, endpoint: &str) -> BTreeMap<String, BTreeMap<Stri
     agents
 }
 
-/// Every agent of the rig: those whose clocks are measured, and the
+/// Every agent of a full run: those whose clocks are measured, and the
 /// recorder that measures them.
 fn all_agents() -> impl Iterator<Item = &'static str> {
-    MEASURED_AGENTS
-        .into_iter()
-        .chain(["recorder", WRIST_CAMERA])
+    MEASURED_AGENTS.into_iter().chain(["recorder"])
+}
+
+/// The agents of a disturbed run: a full run's and the wrist camera.
+fn disturbed_agents() -> Vec<&'static str> {
+    all_agents().chain([WRIST_CAMERA]).collect()
 }
 
 /// The disturbed runs' extra camera: it streams an image folder at 10 fps
@@ -276,9 +279,12 @@ const WRIST_CAMERA: &str = "cam-wrist";
 /// camera host.
 const DISTURBED_PLACEMENT: [(&str, &[&str]); 3] = [
     ("arm-mics", &["arm", "mic-board", "mic-hand"]),
-    ("cameras", &["cam-overhead", "cam-side", WRIST_CAMERA]),
+    ("cameras", &CAMERAS),
     ("control", &["recorder", "analyzer", "conductor"]),
 ];
+
+/// The camera host's agents in a disturbed run.
+const CAMERAS: [&str; 3] = ["cam-overhead", "cam-side", WRIST_CAMERA];
 
 /// A folder of a few small PNGs, and the wrist camera's rig-file entry
 /// streaming it.
@@ -296,12 +302,12 @@ fn wrist_camera(dir: &std::path::Path) -> String {
     )
 }
 
-/// Waits until the laptop sees all of the rig's agents; returns how long it took.
-fn all_agents_listed(lab: &Lab, endpoint: &str, within: Duration) -> Duration {
+/// Waits until the laptop sees all of `agents`; returns how long it took.
+fn agents_listed(lab: &Lab, endpoint: &str, agents: &[&str], within: Duration) -> Duration {
     let started = Instant::now();
     loop {
         let listed = listed_on_laptop(lab, endpoint);
-        if all_agents().all(|a| listed.contains_key(a)) {
+        if agents.iter().all(|a| listed.contains_key(*a)) {
             return started.elapsed();
         }
         assert!(
@@ -353,7 +359,12 @@ fn disturbed_run(
     std::fs::write(&rig_file, text).unwrap();
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir);
-    all_agents_listed(&lab, &zenohd.endpoint, Duration::from_secs(30));
+    agents_listed(
+        &lab,
+        &zenohd.endpoint,
+        &disturbed_agents(),
+        Duration::from_secs(30),
+    );
     std::thread::sleep(Duration::from_secs(4));
     disturb(&lab, &mut zenohd);
     let control = control.join().unwrap();
@@ -372,7 +383,10 @@ fn disturbed_run(
 
 /// Nothing is lost without being counted: for every stream an agent
 /// published, the recording holds exactly what the recorder counted as
-/// received, and received + missed is what the agent published.
+/// received, and received + missed is what the agent published. (The
+/// wrist camera goes on publishing after the recording has ended: what it
+/// published once the recorder stopped is no loss, but no more than the
+/// second between the recorder's stop and the listing.)
 /// Returns the samples missed and recovered over the sensors' streams.
 fn assert_accounted(
     recording: &Recording,
@@ -398,9 +412,10 @@ fn assert_accounted(
             let s = &stats[key];
             let in_file = channels.get(key).map_or(0, |c| c.count);
             assert_eq!(s.received, in_file, "{key}: {s:?}");
-            assert_eq!(
-                s.received + s.missed,
-                sent,
+            let after_the_end = if agent == WRIST_CAMERA { 0..=20 } else { 0..=0 };
+            assert!(
+                s.received + s.missed <= sent
+                    && after_the_end.contains(&(sent - s.received - s.missed)),
                 "{key}: {s:?}, published {sent}"
             );
             missed += s.missed;
@@ -426,7 +441,8 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
         std::thread::sleep(Duration::from_millis(500));
         restored_ns = pwf_protocol::time::now_ns() as u64;
         lab.set_link("cameras", true).unwrap();
-        back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(15));
+        // The cut cameras, not the whole rig: the protocol may end meanwhile.
+        back_after = agents_listed(lab, &zenohd.endpoint, &CAMERAS, Duration::from_secs(15));
     });
     // The cut closed the cameras' sessions: the router dropped their
     // liveliness while the rest of the rig stayed.
@@ -489,7 +505,12 @@ fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     let (recording, report, published) = disturbed_run("restart", None, |lab, zenohd| {
         // A crash: SIGKILL, then the same router started again.
         zenohd.restart_in(lab);
-        back_after = all_agents_listed(lab, &zenohd.endpoint, Duration::from_secs(5));
+        back_after = agents_listed(
+            lab,
+            &zenohd.endpoint,
+            &disturbed_agents(),
+            Duration::from_secs(5),
+        );
     });
     assert!(back_after < Duration::from_secs(5), "{back_after:?}");
     let (missed, recovered) = assert_accounted(&recording, &published);

@@ -19,6 +19,7 @@
 //! of `pwf-agents` for connection options and its own liveliness/`@cmd`.
 
 mod error;
+pub mod foxglove;
 pub mod offsets;
 pub mod read;
 pub mod record;

@@ -50,6 +50,8 @@ pub struct Summary {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// The agents' measured clock offsets.
     pub clock_offsets: ClockOffsets,
+    /// Messages of each Foxglove view, by topic (not in `messages`).
+    pub views: BTreeMap<String, u64>,
 }
 
 /// The file, mapped rather than read: recordings of a full dataset run to
@@ -64,14 +66,23 @@ fn map(path: &Path) -> Result<memmap2::Mmap, Error> {
 /// Calls `each` with every message of a recording, in file order, without
 /// holding the file in memory.
 pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
-    stream(path, |message, _| each(message))
+    stream(path, |message, _| each(message), |_| {})
 }
 
-/// Every message with its schema's JSON text, in file order.
-fn stream(path: &Path, mut each: impl FnMut(Message, Option<&[u8]>)) -> Result<(), Error> {
+/// Every pwf message with its schema's JSON text, in file order; the
+/// Foxglove views (derived, not pwf samples) are only counted, by topic.
+fn stream(
+    path: &Path,
+    mut each: impl FnMut(Message, Option<&[u8]>),
+    mut view: impl FnMut(&str),
+) -> Result<(), Error> {
     let bytes = map(path)?;
     for message in mcap::MessageStream::new(&bytes).map_err(Error::mcap(path))? {
         let message = message.map_err(Error::mcap(path))?;
+        if message.channel.message_encoding != sink::MESSAGE_ENCODING {
+            view(&message.channel.topic);
+            continue;
+        }
         let schema = message.channel.schema.as_ref();
         each(
             Message {
@@ -103,15 +114,19 @@ pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>
 /// Reads a complete MCAP file into memory.
 pub fn read(path: &Path) -> Result<Recording, Error> {
     let mut recording = Recording::default();
-    stream(path, |message, schema_json| {
-        if let Some(json) = schema_json {
-            recording
-                .schemas
-                .entry(message.schema.clone())
-                .or_insert_with(|| String::from_utf8_lossy(json).into_owned());
-        }
-        recording.messages.push(message);
-    })?;
+    stream(
+        path,
+        |message, schema_json| {
+            if let Some(json) = schema_json {
+                recording
+                    .schemas
+                    .entry(message.schema.clone())
+                    .or_insert_with(|| String::from_utf8_lossy(json).into_owned());
+            }
+            recording.messages.push(message);
+        },
+        |_| {},
+    )?;
     recording.metadata = metadata(path)?;
     Ok(recording)
 }
@@ -119,11 +134,17 @@ pub fn read(path: &Path) -> Result<Recording, Error> {
 /// Summarises a recording, streaming through it.
 pub fn summarize(path: &Path) -> Result<Summary, Error> {
     let mut summary = Summary::default();
-    for_each_message(path, |m| {
-        summary.messages += 1;
-        add_to_channels(&mut summary.channels, &m);
-        summary.clock_offsets.add_message(&m.schema, &m.data);
-    })?;
+    let mut views: BTreeMap<String, u64> = BTreeMap::new();
+    stream(
+        path,
+        |m, _| {
+            summary.messages += 1;
+            add_to_channels(&mut summary.channels, &m);
+            summary.clock_offsets.add_message(&m.schema, &m.data);
+        },
+        |topic| *views.entry(topic.to_owned()).or_default() += 1,
+    )?;
+    summary.views = views;
     finish_channels(&mut summary.channels);
     summary.metadata = metadata(path)?;
     Ok(summary)

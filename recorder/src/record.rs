@@ -29,6 +29,7 @@ use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
 use pwf_protocol::{schema, time};
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
+use crate::foxglove;
 use crate::sink::{ChunkCompression, McapSink, SinkOptions};
 use crate::stats::{self, Stats, Verdict};
 
@@ -54,6 +55,11 @@ pub struct RecordArgs {
     /// Agent name of the recorder.
     #[arg(long, default_value = "recorder")]
     pub name: String,
+    /// Leave out the Foxglove views (images, audio, arm and events again
+    /// in Foxglove's protobuf schemas, beside the CBOR channels): a
+    /// smaller file that Foxglove cannot show.
+    #[arg(long)]
+    pub no_foxglove: bool,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -107,6 +113,7 @@ fn writer_thread(
     mut sink: McapSink,
     rx: mpsc::Receiver<Incoming>,
     stats: Arc<Mutex<Stats>>,
+    foxglove_views: bool,
 ) -> Result<Vec<PathBuf>> {
     let mut schema_json: BTreeMap<String, String> = BTreeMap::new();
     loop {
@@ -136,6 +143,11 @@ fn writer_thread(
                         sample.t_ns(),
                         &payload,
                     )?;
+                    if foxglove_views {
+                        for view in foxglove::views(&key, &sample) {
+                            sink.write_view(&view, log_time_ns, sample.t_ns())?;
+                        }
+                    }
                 }
                 Ok(None) => {}
                 Err(reason) => {
@@ -192,11 +204,12 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     let rig = agent.rig().clone();
     let stats: Arc<Mutex<Stats>> = Arc::default();
     let (tx, rx) = mpsc::channel::<Incoming>();
+    let foxglove_views = !args.no_foxglove;
     let writer = {
         let stats = stats.clone();
         std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || writer_thread(sink, rx, stats))?
+            .spawn(move || writer_thread(sink, rx, stats, foxglove_views))?
     };
     let run_metadata: BTreeMap<String, String> = [
         ("rig".to_owned(), rig.to_string()),

@@ -14,7 +14,8 @@ use mcap::read::{ChunkReader, LinearReader, Options};
 use mcap::records::Record;
 use pwf_protocol::codec::AnySample;
 
-use crate::sink::{ChunkCompression, McapSink, SinkOptions, STATS_METADATA};
+use crate::foxglove::View;
+use crate::sink::{ChunkCompression, McapSink, SinkOptions, MESSAGE_ENCODING, STATS_METADATA};
 use crate::stats::Stats;
 use crate::Error;
 
@@ -29,8 +30,10 @@ pub struct Recovered {
 
 struct Rebuild {
     sink: McapSink,
-    schemas: HashMap<u16, (String, String)>,
-    channels: HashMap<u16, (String, u16)>,
+    /// Schema id → name and data.
+    schemas: HashMap<u16, (String, Vec<u8>)>,
+    /// Channel id → topic, schema id, and whether it is a Foxglove view.
+    channels: HashMap<u16, (String, u16, bool)>,
     stats: Stats,
     messages: u64,
 }
@@ -39,22 +42,33 @@ impl Rebuild {
     fn record(&mut self, record: Record<'_>) -> Result<(), Error> {
         match record {
             Record::Schema { header, data } => {
-                self.schemas.insert(
-                    header.id,
-                    (header.name, String::from_utf8_lossy(&data).into_owned()),
-                );
+                self.schemas
+                    .insert(header.id, (header.name, data.into_owned()));
             }
             Record::Channel(channel) => {
+                let view = channel.message_encoding != MESSAGE_ENCODING;
                 self.channels
-                    .insert(channel.id, (channel.topic, channel.schema_id));
+                    .insert(channel.id, (channel.topic, channel.schema_id, view));
             }
             Record::Message { header, data } => {
-                let Some((topic, schema_id)) = self.channels.get(&header.channel_id).cloned()
+                let Some((topic, schema_id, view)) = self.channels.get(&header.channel_id).cloned()
                 else {
                     return Ok(());
                 };
-                let (schema_name, schema_json) =
+                let (schema_name, schema) =
                     self.schemas.get(&schema_id).cloned().unwrap_or_default();
+                self.messages += 1;
+                if view {
+                    let view = View {
+                        topic,
+                        schema_name,
+                        schema: schema.into(),
+                        data: data.into_owned(),
+                    };
+                    let times = (header.log_time as i64, header.publish_time as i64);
+                    return self.sink.write_view(&view, times.0, times.1);
+                }
+                let schema_json = String::from_utf8_lossy(&schema);
                 let seq = AnySample::decode(&schema_name, &data)
                     .map(|s| s.seq())
                     .unwrap_or(u64::from(header.sequence));
@@ -68,7 +82,6 @@ impl Rebuild {
                     header.publish_time as i64,
                     &data,
                 )?;
-                self.messages += 1;
             }
             Record::Metadata(m) if m.name != STATS_METADATA => {
                 self.sink.add_metadata(&m.name, m.metadata)?;

@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use mcap::{records::MessageHeader, Compression, WriteOptions, Writer};
 
+use crate::foxglove::View;
 use crate::stats::Stats;
 use crate::Error;
 
@@ -20,6 +21,8 @@ use crate::Error;
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// Message encoding of every pwf channel.
 pub const MESSAGE_ENCODING: &str = "cbor";
+/// Schema and message encoding of Foxglove views.
+pub const VIEW_ENCODING: &str = "protobuf";
 /// MCAP profile: none of the registered ones fits CBOR samples.
 pub const PROFILE: &str = "pwf";
 /// Name of the metadata record that holds the loss counters.
@@ -129,20 +132,23 @@ impl McapSink {
             .map_err(Error::mcap(&self.path))
     }
 
-    fn channel(&mut self, key: &str, schema_name: &str, schema_json: &str) -> Result<u16, Error> {
-        if let Some(&id) = self.channels.get(key) {
+    /// The channel of `topic`, added with its schema on first use.
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema: (&str, &str, &[u8]),
+        message_encoding: &str,
+    ) -> Result<u16, Error> {
+        if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
+        let (schema_name, schema_encoding, schema_data) = schema;
         let schema_id = match self.schemas.get(schema_name) {
             Some(&id) => id,
             None => {
                 let id = self
                     .writer
-                    .add_schema(
-                        schema_name,
-                        pwf_protocol::schema::ENCODING,
-                        schema_json.as_bytes(),
-                    )
+                    .add_schema(schema_name, schema_encoding, schema_data)
                     .map_err(Error::mcap(&self.path))?;
                 self.schemas.insert(schema_name.to_owned(), id);
                 id
@@ -150,10 +156,43 @@ impl McapSink {
         };
         let id = self
             .writer
-            .add_channel(schema_id, key, MESSAGE_ENCODING, &BTreeMap::new())
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
             .map_err(Error::mcap(&self.path))?;
-        self.channels.insert(key.to_owned(), id);
+        self.channels.insert(topic.to_owned(), id);
         Ok(id)
+    }
+
+    fn write_message(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        times: (i64, i64),
+        data: &[u8],
+    ) -> Result<(), Error> {
+        let header = MessageHeader {
+            channel_id,
+            sequence,
+            log_time: times.0.max(0) as u64,
+            publish_time: times.1.max(0) as u64,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(Error::mcap(&self.path))?;
+        self.bytes_in_file += data.len() as u64;
+        Ok(())
+    }
+
+    /// Writes a message of a Foxglove view (see [`crate::foxglove`]),
+    /// with the times of the sample it shows.
+    pub fn write_view(
+        &mut self,
+        view: &View,
+        log_time_ns: i64,
+        publish_time_ns: i64,
+    ) -> Result<(), Error> {
+        let schema = (view.schema_name.as_str(), VIEW_ENCODING, &view.schema[..]);
+        let channel_id = self.channel(&view.topic, schema, VIEW_ENCODING)?;
+        self.write_message(channel_id, 0, (log_time_ns, publish_time_ns), &view.data)
     }
 
     /// Writes one sample on channel `key`. `log_time_ns` is the receive
@@ -169,19 +208,14 @@ impl McapSink {
         publish_time_ns: i64,
         data: &[u8],
     ) -> Result<(), Error> {
-        let channel_id = self.channel(key, schema_name, schema_json)?;
-        let header = MessageHeader {
-            channel_id,
-            // MCAP sequences are 32-bit; the full seq is in the payload.
-            sequence: seq as u32,
-            log_time: log_time_ns.max(0) as u64,
-            publish_time: publish_time_ns.max(0) as u64,
-        };
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(Error::mcap(&self.path))?;
-        self.bytes_in_file += data.len() as u64;
-        Ok(())
+        let schema = (
+            schema_name,
+            pwf_protocol::schema::ENCODING,
+            schema_json.as_bytes(),
+        );
+        let channel_id = self.channel(key, schema, MESSAGE_ENCODING)?;
+        // MCAP sequences are 32-bit; the full seq is in the payload.
+        self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
     }
 
     /// Flushes if the flush interval has passed, and splits if the file is

@@ -1,5 +1,6 @@
 """Reads a pwf recording with the Python mcap library and decodes every
-message with cbor2; prints the message count per topic as JSON."""
+pwf message with cbor2 (the Foxglove views, protobuf, are
+read_foxglove.py's); prints the message count per topic as JSON."""
 import json
 import sys
 
@@ -9,6 +10,9 @@ from mcap.reader import make_reader
 counts = {}
 with open(sys.argv[1], "rb") as f:
     for schema, channel, message in make_reader(f).iter_messages():
+        if channel.topic.startswith("/foxglove/"):
+            assert channel.message_encoding == "protobuf", channel.topic
+            continue
         assert channel.message_encoding == "cbor", channel.message_encoding
         assert schema.encoding == "jsonschema", schema.encoding
         json.loads(schema.data)

@@ -1,7 +1,7 @@
 //! A folder of images as a camera: its PNG and JPEG files, in name order,
-//! published as they are (no re-encoding), stamped with the wall clock when
-//! each is taken. A side camera streams them at `--fps`; an overhead camera
-//! takes the next one on each `Capture`, with its depth image if the folder
+//! published as they are (no re-encoding). A side camera streams them at
+//! `--fps`, stamped with the wall clock; an overhead camera takes the next
+//! one on each `Capture`, stamped with the conductor's capture time, with its depth image if the folder
 //! has a `depth/` subfolder holding a 16-bit PNG of the same name.
 
 use std::io::Cursor;
@@ -45,13 +45,23 @@ impl Images {
         }
         files.sort();
         let depth_dir = Some(dir.join("depth")).filter(|d| d.is_dir());
-        Ok(Self {
+        let images = Self {
             dir: dir.to_owned(),
             files,
             depth_dir,
             next: 0,
             repeat,
-        })
+        };
+        // Every image and its depth pair must be there and readable now,
+        // not found wanting in the middle of a run.
+        for file in &images.files {
+            load(file, String::new())?;
+            if let Some(depth) = images.depth_of(file) {
+                load(&depth, String::new())
+                    .with_context(|| format!("{} has no depth image", file.display()))?;
+            }
+        }
+        Ok(images)
     }
 
     /// Whether the folder has depth images.
@@ -71,10 +81,11 @@ impl Images {
         Some(self.files[self.next - 1].clone())
     }
 
-    /// The depth image paired with colour image `color`.
+    /// The depth image paired with colour image `color`: the same name,
+    /// as a PNG, in `depth/`.
     fn depth_of(&self, color: &Path) -> Option<PathBuf> {
-        let name = color.file_stem()?;
-        Some(self.depth_dir.as_ref()?.join(name).with_extension("png"))
+        let stem = color.file_stem()?.to_string_lossy();
+        Some(self.depth_dir.as_ref()?.join(format!("{stem}.png")))
     }
 }
 
@@ -122,9 +133,7 @@ pub(super) async fn serve(
             serve_free_running(agent, std::future::pending(), &mut camera).await
         }
         CameraRole::Side => {
-            let fps = args.fps;
-            anyhow::ensure!(fps > 0, "--fps must be positive for a streaming camera");
-            serve_free_running(agent, camera.stream(fps), &mut StatusOnly).await
+            serve_free_running(agent, camera.stream(args.fps), &mut StatusOnly).await
         }
     }
 }
@@ -138,23 +147,21 @@ struct FolderCamera {
 }
 
 impl FolderCamera {
-    /// Publishes the next image (and its depth), stamped now; `false` once
-    /// the folder is used up.
-    async fn publish_next(&mut self) -> Result<bool> {
+    /// Publishes the next image (and its depth) as captured at `t_ns`;
+    /// `false` once the folder is used up. Both are read before either is
+    /// published, so a failure publishes nothing.
+    async fn publish_next(&mut self, t_ns: i64) -> Result<bool> {
         let Some(path) = self.images.take() else {
             return Ok(false);
         };
-        let t_ns = time::now_ns();
         let color = load(&path, self.color_id.clone())?;
+        let depth = match (&self.streams.depth, self.images.depth_of(&path)) {
+            (Some(_), Some(depth_path)) => Some(load(&depth_path, self.depth_id.clone())?),
+            _ => None,
+        };
         self.streams.color.publish(t_ns, &color).await?;
-        if let Some(depth_stream) = &self.streams.depth {
-            let depth_path = self
-                .images
-                .depth_of(&path)
-                .context("a depth folder without a name to pair")?;
-            depth_stream
-                .publish(t_ns, &load(&depth_path, self.depth_id.clone())?)
-                .await?;
+        if let (Some(stream), Some(depth)) = (&self.streams.depth, depth) {
+            stream.publish(t_ns, &depth).await?;
         }
         Ok(true)
     }
@@ -166,7 +173,7 @@ impl FolderCamera {
         for frame in 0u64.. {
             let due = Duration::from_nanos(frame * 1_000_000_000 / u64::from(fps));
             tokio::time::sleep_until(started + due).await;
-            if !self.publish_next().await? {
+            if !self.publish_next(time::now_ns()).await? {
                 break;
             }
         }
@@ -185,8 +192,10 @@ impl OnCommand for FolderCamera {
         else {
             return Ok(CommandReply::refused("cameras take only Capture"));
         };
+        // Stamped with the conductor's capture time, as a simulated camera
+        // does: the analyzer finds a trial's images in its capture window.
         if !self.last_capture.is_repeat(&trial.id, action, t_ns) {
-            if !self.publish_next().await? {
+            if !self.publish_next(t_ns).await? {
                 return Ok(CommandReply::refused(format!(
                     "all {} images of {} are taken",
                     self.images.files.len(),

@@ -60,7 +60,7 @@ pub struct CameraArgs {
     #[arg(long, default_value_t = 480)]
     pub height: u32,
     /// Frames per second (side camera).
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u32).range(1..))]
     pub fps: u32,
     /// Colour encoding of rendered frames.
     #[arg(long, value_enum, default_value = "jpeg")]
@@ -146,7 +146,7 @@ impl Streams {
             let spec = StreamSpec {
                 rate_hz: rate,
                 units: "mm",
-                lossless: true,
+                lossless: overhead,
             };
             Some(agent.stream::<Image>("depth", spec).await?)
         } else {

@@ -38,7 +38,7 @@ pub const REOPEN_EVERY: Duration = Duration::from_millis(500);
 /// Frames arriving this much later than their position says were preceded
 /// by frames the device or server dropped. Well above scheduling jitter.
 pub const OVERFLOW_NS: i64 = 100_000_000;
-/// Callbacks' worth of frames the queue holds (seconds, at 10 ms each).
+/// Deliveries the queue holds (4 s of 10 ms callbacks).
 const QUEUE_DEPTH: usize = 400;
 
 /// Sample formats taken from a device, best first.
@@ -50,7 +50,9 @@ const FORMATS: [cpal::SampleFormat; 3] = [
 
 /// An input device and the format negotiated with it.
 pub(super) struct Source {
-    /// What the user asked for, to find the device again.
+    /// The backend it was found on, and what the user asked for: to find
+    /// the device again.
+    host: cpal::HostId,
     query: String,
     device: cpal::Device,
     label: String,
@@ -62,8 +64,11 @@ impl Source {
     /// Finds the input device `query` names (its id, its name, a unique
     /// part of either, or `default`) and negotiates `rate_hz` × `channels`.
     pub(super) fn open(query: &str, rate_hz: u32, channels: u16) -> Result<Self> {
-        let host = cpal::default_host();
-        let device = find(&host, query)?;
+        Self::open_on(&cpal::default_host(), query, rate_hz, channels)
+    }
+
+    fn open_on(host: &cpal::Host, query: &str, rate_hz: u32, channels: u16) -> Result<Self> {
+        let device = find(host, query)?;
         let label = label(&device);
         let (config, format) = negotiate(&device, rate_hz, channels)
             .with_context(|| format!("negotiating a format with {label}"))?;
@@ -75,6 +80,7 @@ impl Source {
             );
         }
         Ok(Self {
+            host: host.id(),
             query: query.to_owned(),
             device,
             label,
@@ -88,9 +94,33 @@ impl Source {
         self.config.sample_rate
     }
 
-    /// The same device found again, with the same format, once it is back.
-    fn reopen(&self) -> Result<Self> {
-        Self::open(&self.query, self.config.sample_rate, self.config.channels)
+    /// The same device on the same backend, found again and capturing in
+    /// the same format, once it is back. Blocking (backends wait for their
+    /// servers): call it off the async threads.
+    fn reopen(&self) -> Result<(Self, Started)> {
+        let host = cpal::host_from_id(self.host)?;
+        let again = Self::open_on(
+            &host,
+            &self.query,
+            self.config.sample_rate,
+            self.config.channels,
+        )?;
+        if (
+            again.config.sample_rate,
+            again.config.channels,
+            again.wire_format(),
+        ) != (
+            self.config.sample_rate,
+            self.config.channels,
+            self.wire_format(),
+        ) {
+            bail!(
+                "{} is back, but not in the format the stream has",
+                again.label
+            );
+        }
+        let started = again.start()?;
+        Ok((again, started))
     }
 
     /// The wire format the device's samples are published in.
@@ -102,7 +132,7 @@ impl Source {
     }
 
     /// Starts capturing into a fresh queue.
-    fn start(&self) -> Result<(cpal::Stream, mpsc::Receiver<Delivery>)> {
+    pub(super) fn start(&self) -> Result<Started> {
         let (tx, rx) = mpsc::channel(QUEUE_DEPTH);
         let errors = tx.clone();
         let channels = usize::from(self.config.channels);
@@ -140,8 +170,11 @@ impl Source {
     }
 }
 
+/// A capture stream running, and the queue its callbacks fill.
+pub(super) type Started = (cpal::Stream, mpsc::Receiver<Delivery>);
+
 /// What the cpal callbacks hand the capture loop.
-enum Delivery {
+pub(super) enum Delivery {
     /// `frames` frames, the device's frames `device_frame..`, whose first
     /// was captured at `captured_ns` on the wall clock.
     Frames {
@@ -400,6 +433,9 @@ struct Capture<'a> {
     counts: Counts,
     /// Device frames of the current stream delivered or lost so far.
     stream_frames: u64,
+    /// The backend reported an xrun since the last delivery: frames are
+    /// missing, however few.
+    xrun_pending: bool,
 }
 
 impl Capture<'_> {
@@ -416,6 +452,7 @@ impl Capture<'_> {
                 return Ok(match e.kind() {
                     cpal::ErrorKind::Xrun => {
                         self.counts.xruns += 1;
+                        self.xrun_pending = true;
                         None
                     }
                     cpal::ErrorKind::DeviceNotAvailable | cpal::ErrorKind::StreamInvalidated => {
@@ -439,9 +476,15 @@ impl Capture<'_> {
         // callback, which make these arrive late for their position.
         let mut lost = device_frame.saturating_sub(self.stream_frames);
         let position = self.chunker.position() + lost;
+        // After an xrun even a short lateness is frames lost: half a chunk.
+        let threshold_ns = if std::mem::take(&mut self.xrun_pending) {
+            5_000_000
+        } else {
+            OVERFLOW_NS
+        };
         if let Some(expected_ns) = self.clock.predict(position) {
             let late_ns = captured_ns - expected_ns;
-            if late_ns > OVERFLOW_NS {
+            if late_ns > threshold_ns {
                 lost += (late_ns as f64 * f64::from(self.chunker.rate_hz) * 1e-9).round() as u64;
             }
         }
@@ -470,6 +513,7 @@ pub(super) async fn capture(
     agent: &Agent,
     audio: &Stream<AudioChunk>,
     mut source: Source,
+    started: Started,
 ) -> Result<()> {
     let rate_hz = source.sample_rate_hz();
     agent.calibrate("device", &source.label);
@@ -488,9 +532,10 @@ pub(super) async fn capture(
         clock: FrameClock::new(rate_hz),
         counts: Counts::default(),
         stream_frames: 0,
+        xrun_pending: false,
     };
     capture.counts.report(agent);
-    let (mut stream, mut queue) = source.start()?;
+    let (mut stream, mut queue) = started;
     let mut drift_reported = tokio::time::Instant::now();
     loop {
         let before = capture.counts;
@@ -509,19 +554,15 @@ pub(super) async fn capture(
         let Some(why) = ended else { continue };
         tracing::warn!("{}: {why}; reopening it when it is back", source.label);
         drop(stream);
-        loop {
+        let source_ref = Arc::new(source);
+        (source, (stream, queue)) = loop {
             tokio::time::sleep(REOPEN_EVERY).await;
-            match source.reopen() {
-                Ok(reopened) => match reopened.start() {
-                    Ok(started) => {
-                        (source, (stream, queue)) = (reopened, started);
-                        break;
-                    }
-                    Err(e) => tracing::debug!("{} is not back: {e:#}", source.label),
-                },
-                Err(e) => tracing::debug!("{} is not back: {e:#}", source.label),
+            let looking = source_ref.clone();
+            match tokio::task::spawn_blocking(move || looking.reopen()).await? {
+                Ok(reopened) => break reopened,
+                Err(e) => tracing::debug!("{} is not back: {e:#}", source_ref.label),
             }
-        }
+        };
         capture.stream_frames = 0;
         capture.counts.reopens += 1;
         capture.counts.report(agent);

@@ -3,11 +3,11 @@
 //!
 //! - simulated contact sound, in lock-step with the rig clock ([`sim`]);
 //! - a WAV file played as a live stream at its own rate (`--wav`, [`wav`]);
-//! - a real input device through cpal (`--device`, [`device`]), with
+//! - a real input device through cpal (`--device`, `device`), with
 //!   format negotiation, xrun and overflow counts, reopening, and capture
 //!   times from the stream position anchored to the wall clock.
 
-pub mod device;
+mod device;
 mod frame_clock;
 mod sim;
 mod wav;
@@ -95,14 +95,11 @@ pub async fn run(args: MicArgs) -> Result<()> {
     }
     if let Some(name) = &args.device {
         let source = device::Source::open(name, args.sample_rate_hz, args.channels)?;
+        let started = source.start()?;
         let agent = start(&args, "cpal", source.sample_rate_hz()).await?;
         let audio = audio_stream(&agent).await?;
-        serve_free_running(
-            &agent,
-            device::capture(&agent, &audio, source),
-            &mut StatusOnly,
-        )
-        .await?;
+        let capture = device::capture(&agent, &audio, source, started);
+        serve_free_running(&agent, capture, &mut StatusOnly).await?;
         return agent.close().await;
     }
     anyhow::ensure!(

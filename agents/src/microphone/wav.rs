@@ -29,6 +29,12 @@ impl Clip {
         let context = || format!("reading WAV file {}", path.display());
         let mut reader = hound::WavReader::open(path).with_context(context)?;
         let spec = reader.spec();
+        if spec.sample_rate == 0 || spec.channels == 0 {
+            bail!(
+                "{}: the header gives no sample rate or channels",
+                path.display()
+            );
+        }
         let (format, data) = match (spec.sample_format, spec.bits_per_sample) {
             (hound::SampleFormat::Int, 16) => (
                 SampleFormat::S16le,

@@ -1,0 +1,197 @@
+//! Foxglove views: pwf samples again, in Foxglove's well-known protobuf
+//! schemas, so a recording opened in Foxglove shows its images, audio, arm
+//! and trial events at once (Foxglove does not decode CBOR).
+//!
+//! A view is derived, never the record: the pwf channel beside it holds the
+//! sample as published, and every reader of pwf data (`pwf info`, replay,
+//! features, export) skips views. Each view's topic is the pwf key under
+//! [`TOPIC_PREFIX`]:
+//!
+//! | pwf sample | view | topic |
+//! |---|---|---|
+//! | `Image`, JPEG/PNG colour | `CompressedImage` | `/foxglove/<key>` |
+//! | `Image`, 16-bit depth | `RawImage` (`16UC1`, mm) | `/foxglove/<key>` |
+//! | `AudioChunk` | `RawAudio` (`pcm-s16`) | `/foxglove/<key>` |
+//! | `ArmState` | `FrameTransform` board → end effector | `/foxglove/<key>/tf` |
+//! | `ArmState` | `JointStates` | `/foxglove/<key>/joints` |
+//! | `Event` | `Log` | `/foxglove/<key>` |
+
+use std::borrow::Cow;
+
+use foxglove::messages::{
+    CompressedImage, FrameTransform, JointState, JointStates, Log, Quaternion, RawAudio, RawImage,
+    Timestamp, Vector3,
+};
+use foxglove::Encode;
+use pwf_protocol::codec::AnySample;
+use pwf_protocol::messages::{ArmState, AudioChunk, Event, Image, ImageEncoding};
+
+/// What every view's topic starts with.
+pub const TOPIC_PREFIX: &str = "/foxglove/";
+/// The frame the arm's poses are given in.
+pub const BOARD_FRAME: &str = "board";
+
+/// One message of a Foxglove view.
+pub struct View {
+    /// The view's topic.
+    pub topic: String,
+    /// Its schema name (`foxglove.CompressedImage`, …).
+    pub schema_name: String,
+    /// Its schema: a protobuf `FileDescriptorSet`.
+    pub schema: Cow<'static, [u8]>,
+    /// The encoded protobuf message.
+    pub data: Vec<u8>,
+}
+
+fn view<M: Encode>(topic: String, message: &M) -> Option<View> {
+    let schema = M::get_schema()?;
+    let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+    message.encode(&mut data).ok()?;
+    Some(View {
+        topic,
+        schema_name: schema.name,
+        schema: schema.data,
+        data,
+    })
+}
+
+fn timestamp(t_ns: i64) -> Option<Timestamp> {
+    let t_ns = u64::try_from(t_ns).ok()?;
+    let sec = u32::try_from(t_ns / 1_000_000_000).ok()?;
+    Some(Timestamp::new(sec, (t_ns % 1_000_000_000) as u32))
+}
+
+/// The Foxglove views of the sample published on `key`; none for types
+/// Foxglove has no schema for (features, embeddings, manifests, clocks).
+pub fn views(key: &str, sample: &AnySample) -> Vec<View> {
+    let topic = format!("{TOPIC_PREFIX}{key}");
+    let stamp = timestamp(sample.t_ns());
+    match sample {
+        AnySample::Image(s) => image_view(topic, stamp, &s.body).into_iter().collect(),
+        AnySample::AudioChunk(s) => view(topic, &audio(stamp, &s.body)).into_iter().collect(),
+        AnySample::ArmState(s) => arm_views(&topic, key, stamp, &s.body),
+        AnySample::Event(s) => view(topic, &log(stamp, key, &s.body)).into_iter().collect(),
+        _ => Vec::new(),
+    }
+}
+
+fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Option<View> {
+    let raw = |encoding: &str, step: u32, data: Vec<u8>| RawImage {
+        timestamp,
+        frame_id: image.frame_id.clone(),
+        width: image.width,
+        height: image.height,
+        encoding: encoding.to_owned(),
+        step,
+        data: data.into(),
+    };
+    match image.encoding {
+        ImageEncoding::Jpeg | ImageEncoding::Png => {
+            // A 16-bit PNG is depth: Foxglove shows it as a raw image.
+            if let Ok(::image::DynamicImage::ImageLuma16(depth)) =
+                ::image::load_from_memory_with_format(&image.data, ::image::ImageFormat::Png)
+            {
+                let data = depth
+                    .as_raw()
+                    .iter()
+                    .flat_map(|d| d.to_le_bytes())
+                    .collect();
+                return view(topic, &raw("16UC1", image.width * 2, data));
+            }
+            let format = if image.encoding == ImageEncoding::Jpeg {
+                "jpeg"
+            } else {
+                "png"
+            };
+            view(
+                topic,
+                &CompressedImage {
+                    timestamp,
+                    frame_id: image.frame_id.clone(),
+                    data: image.data.clone().into(),
+                    format: format.to_owned(),
+                },
+            )
+        }
+        ImageEncoding::Rgb8 => view(topic, &raw("rgb8", image.width * 3, image.data.clone())),
+        ImageEncoding::Mono16 => view(topic, &raw("16UC1", image.width * 2, image.data.clone())),
+    }
+}
+
+/// Foxglove plays 16-bit PCM: f32 samples are scaled and clipped.
+fn audio(timestamp: Option<Timestamp>, chunk: &AudioChunk) -> RawAudio {
+    let data: Vec<u8> = match chunk.format {
+        pwf_protocol::messages::SampleFormat::S16le => chunk.data.clone(),
+        pwf_protocol::messages::SampleFormat::F32le => chunk
+            .samples_f32()
+            .into_iter()
+            .flat_map(|x| ((x.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes())
+            .collect(),
+    };
+    RawAudio {
+        timestamp,
+        data: data.into(),
+        format: "pcm-s16".to_owned(),
+        sample_rate: chunk.sample_rate_hz,
+        number_of_channels: u32::from(chunk.channels),
+    }
+}
+
+fn arm_views(topic: &str, key: &str, timestamp: Option<Timestamp>, state: &ArmState) -> Vec<View> {
+    let agent = key.split('/').nth(2).unwrap_or("arm");
+    let [x, y, z] = state.ee_position_m;
+    let [qx, qy, qz, qw] = state.ee_orientation_xyzw;
+    let transform = FrameTransform {
+        timestamp,
+        parent_frame_id: BOARD_FRAME.to_owned(),
+        child_frame_id: format!("{agent}_ee"),
+        translation: Some(Vector3 { x, y, z }),
+        rotation: Some(Quaternion {
+            x: qx,
+            y: qy,
+            z: qz,
+            w: qw,
+        }),
+    };
+    let joints = JointStates {
+        timestamp,
+        joints: (0..state.joint_position_rad.len())
+            .map(|j| JointState {
+                name: format!("{agent}_joint{}", j + 1),
+                position: Some(state.joint_position_rad[j]),
+                velocity: Some(state.joint_velocity_rad_s[j]),
+                acceleration: None,
+                effort: Some(state.joint_torque_nm[j]),
+            })
+            .collect(),
+    };
+    [
+        view(format!("{topic}/tf"), &transform),
+        view(format!("{topic}/joints"), &joints),
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// A trial event as one log line: what happened, to which slice.
+fn log(timestamp: Option<Timestamp>, key: &str, event: &Event) -> Log {
+    let mut message = format!("{:?}", event.kind);
+    if let Some(action) = event.action {
+        message += &format!(" {action:?}");
+    }
+    if let Some(trial) = &event.trial {
+        message += &format!(" trial {}", trial.id);
+    }
+    if let Some(detail) = &event.detail {
+        message += &format!(": {detail}");
+    }
+    Log {
+        timestamp,
+        level: foxglove::messages::log::Level::Info as i32,
+        message,
+        name: key.to_owned(),
+        file: String::new(),
+        line: 0,
+    }
+}
