@@ -8,6 +8,7 @@
 mod bench;
 mod eval;
 mod features;
+mod foxglove_bridge;
 mod info;
 mod live;
 mod mfcc;
@@ -66,6 +67,8 @@ enum Commands {
     Tap(live::TapArgs),
     /// Measure every live agent's clock offset and round-trip time.
     Clock(live::ClockArgs),
+    /// Serve the live rig to Foxglove over its WebSocket protocol.
+    Foxglove(foxglove_bridge::FoxgloveArgs),
     /// A microphone agent, as `pwf agent mic`; `pwf mic --list` shows the
     /// input devices to capture from.
     Mic(pwf_agents::microphone::MicArgs),
@@ -157,6 +160,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Tap(args) => live::tap(args).await,
         Commands::Clock(args) => live::clock(args).await,
         Commands::Mic(args) => pwf_agents::microphone::run(args).await,
+        Commands::Foxglove(args) => foxglove_bridge::run(args).await,
         Commands::Bench(args) => bench::run(args).await,
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),
