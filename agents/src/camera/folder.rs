@@ -12,7 +12,7 @@ use anyhow::{bail, Context, Result};
 use pwf_protocol::messages::{Command, CommandReply, Image, ImageEncoding};
 use pwf_protocol::time;
 
-use super::{CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
+use super::{asked_capture, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
 use crate::runtime::{serve_free_running, Agent, OnCommand, StatusOnly};
 
 /// The folder's images, in order, and where the next one is.
@@ -184,13 +184,9 @@ impl FolderCamera {
 
 impl OnCommand for FolderCamera {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
-        let Command::Capture {
-            trial,
-            action,
-            t_ns,
-        } = command
-        else {
-            return Ok(CommandReply::refused("cameras take only Capture"));
+        let (trial, action, t_ns) = match asked_capture(command) {
+            Ok(capture) => capture,
+            Err(refusal) => return Ok(refusal),
         };
         // Stamped with the conductor's capture time, as a simulated camera
         // does: the analyzer finds a trial's images in its capture window.

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use image::ImageFormat;
-use pwf_protocol::messages::{Action, Image, ImageEncoding};
+use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding, Trial};
 
 use crate::connect::ConnectArgs;
 use crate::runtime::{Agent, Stream, StreamSpec};
@@ -153,6 +153,19 @@ impl Streams {
             None
         };
         Ok(Self { color, depth })
+    }
+}
+
+/// The capture a command asks for (trial, before or after, time); any
+/// other command gets the refusal to send back.
+fn asked_capture(command: Command) -> Result<(Trial, Action, i64), CommandReply> {
+    match command {
+        Command::Capture {
+            trial,
+            action,
+            t_ns,
+        } => Ok((trial, action, t_ns)),
+        _ => Err(CommandReply::refused("cameras take only Capture")),
     }
 }
 

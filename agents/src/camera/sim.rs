@@ -5,7 +5,10 @@
 use anyhow::{Context, Result};
 use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding};
 
-use super::{color_image, encode_png, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
+use super::{
+    asked_capture, color_image, encode_png, CameraArgs, CameraRole, LastCapture, Streams,
+    CAPTURE_NS,
+};
 use crate::runtime::{Agent, OnCommand};
 use crate::sim::{self, Grid, SimAgent, SimState};
 use crate::world::render;
@@ -65,13 +68,9 @@ impl SimAgent for SimCamera {
 
 impl OnCommand for SimCamera {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
-        let Command::Capture {
-            trial,
-            action,
-            t_ns,
-        } = command
-        else {
-            return Ok(CommandReply::refused("cameras take only Capture"));
+        let (trial, action, t_ns) = match asked_capture(command) {
+            Ok(capture) => capture,
+            Err(refusal) => return Ok(refusal),
         };
         let Some(depth_stream) = &self.streams.depth else {
             return Ok(CommandReply::refused(
