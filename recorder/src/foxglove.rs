@@ -87,10 +87,14 @@ fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Opt
     };
     match image.encoding {
         ImageEncoding::Jpeg | ImageEncoding::Png => {
-            // A 16-bit PNG is depth: Foxglove shows it as a raw image.
-            if let Ok(::image::DynamicImage::ImageLuma16(depth)) =
-                ::image::load_from_memory_with_format(&image.data, ::image::ImageFormat::Png)
-            {
+            // A 16-bit grey PNG is depth: Foxglove shows it as a raw image.
+            // Only that one is decoded; colour goes out as it came.
+            if is_grey16_png(&image.data) {
+                let Ok(::image::DynamicImage::ImageLuma16(depth)) =
+                    ::image::load_from_memory_with_format(&image.data, ::image::ImageFormat::Png)
+                else {
+                    return None;
+                };
                 let data = depth
                     .as_raw()
                     .iter()
@@ -116,6 +120,13 @@ fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Opt
         ImageEncoding::Rgb8 => view(topic, &raw("rgb8", image.width * 3, image.data.clone())),
         ImageEncoding::Mono16 => view(topic, &raw("16UC1", image.width * 2, image.data.clone())),
     }
+}
+
+/// Whether `data` is a PNG of 16-bit grey pixels, from its header alone
+/// (IHDR's bit depth and colour type follow the signature and width/height).
+fn is_grey16_png(data: &[u8]) -> bool {
+    const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    data.starts_with(SIGNATURE) && data.get(24) == Some(&16) && data.get(25) == Some(&0)
 }
 
 /// Foxglove plays 16-bit PCM: f32 samples are scaled and clipped.
@@ -193,5 +204,28 @@ fn log(timestamp: Option<Timestamp>, key: &str, event: &Event) -> Log {
         name: key.to_owned(),
         file: String::new(),
         line: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn png(image: ::image::DynamicImage) -> Vec<u8> {
+        let mut out = std::io::Cursor::new(Vec::new());
+        image.write_to(&mut out, ::image::ImageFormat::Png).unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn only_16_bit_grey_pngs_are_taken_for_depth() {
+        let depth =
+            ::image::ImageBuffer::<::image::Luma<u16>, _>::from_pixel(4, 3, ::image::Luma([600]));
+        let colour = ::image::RgbImage::from_pixel(4, 3, ::image::Rgb([1, 2, 3]));
+        let grey8 = ::image::GrayImage::from_pixel(4, 3, ::image::Luma([9]));
+        assert!(is_grey16_png(&png(depth.into())));
+        assert!(!is_grey16_png(&png(colour.into())));
+        assert!(!is_grey16_png(&png(grey8.into())));
+        assert!(!is_grey16_png(&[0xff, 0xd8, 0xff, 0xe0]));
     }
 }
