@@ -293,9 +293,16 @@ impl RigClock<'_> {
             .await
             .map_err(|e| anyhow!("sending tick: {e}"))?;
         while let Ok(reply) = replies.recv_async().await {
-            let sample = reply
-                .result()
-                .map_err(|e| anyhow!("an agent failed a tick: {e:?}"))?;
+            // Agents answer failures in the reply's body; an error reply is
+            // zenoh's (this attempt timed out), and whoever did not answer
+            // stays missing and is asked again.
+            let sample = match reply.result() {
+                Ok(sample) => sample,
+                Err(e) => {
+                    tracing::info!("a tick attempt ended without every answer: {e:?}");
+                    continue;
+                }
+            };
             let body: CommandReply = codec::decode_message(&sample.payload().to_bytes())?;
             let agent = sample
                 .key_expr()

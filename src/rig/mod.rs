@@ -528,14 +528,27 @@ fn exited<'a>(
 ) -> Result<Option<String>> {
     for process in agents {
         if let Some(status) = process.child.try_wait()? {
-            return Ok(Some(format!(
-                "{} exited early ({status}); see {}",
-                process.name,
-                logs.join(format!("{}.log", process.name)).display()
-            )));
+            return Ok(Some(failure(&process.name, "exited early", status, logs)));
         }
     }
     Ok(None)
+}
+
+/// One line saying that agent `name` stopped, how, and the last line it
+/// logged (its error, usually), with where its whole log is.
+fn failure(name: &str, what: &str, status: std::process::ExitStatus, logs: &Path) -> String {
+    let path = logs.join(format!("{name}.log"));
+    let last_line = std::fs::read_to_string(&path).ok().and_then(|log| {
+        log.lines()
+            .rev()
+            .find(|line| !line.trim().is_empty())
+            .map(|line| format!(": {}", line.trim()))
+    });
+    format!(
+        "{name} {what} ({status}){}; see {}",
+        last_line.unwrap_or_default(),
+        path.display()
+    )
 }
 
 /// Stops agents, logging those that do not stop cleanly.
@@ -587,7 +600,7 @@ async fn run_protocol(
             status = conductor.child.wait() => {
                 let status = status?;
                 break if status.success() { Ok(()) } else {
-                    Err(anyhow!("the conductor failed ({status}); see {}", logs.join(format!("{}.log", conductor.name)).display()))
+                    Err(anyhow!(failure(&conductor.name, "failed", status, logs)))
                 };
             }
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
