@@ -116,7 +116,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
             offline.message(&m.topic, &m.schema, &m.data);
         })?;
     }
-    if let (n @ 1.., Some(first)) = &offline.refused {
+    if let (n @ 1.., Some(first)) = offline.refused() {
         eprintln!("warning: {n} source messages could not be used; the first: {first}");
     }
     let mut features = offline.finish();

@@ -6,6 +6,7 @@
 //! whole simulated rig, runs the protocol and writes the recording.
 
 mod bench;
+mod dataset;
 mod eval;
 mod features;
 mod foxglove_bridge;
@@ -76,6 +77,11 @@ enum Commands {
     Mfcc(mfcc::MfccArgs),
     /// The paper's per-trial features (P, A_play, labels) from recordings.
     Features(features::FeaturesArgs),
+    /// Write recordings out as a dataset in the paper's layout (folders by
+    /// food, slice and trial: WAV, PNG, CSV, labels.json).
+    Export(dataset::export::ExportArgs),
+    /// Read a dataset in the paper's layout back into a recording.
+    Import(dataset::import::ImportArgs),
     /// The paper's evaluation end to end: embeddings, Table 1, Table 2, Figure 7.
     Eval(Box<eval::EvalArgs>),
     /// Measure pwf against its baselines (`pwf bench fabric`).
@@ -165,6 +171,16 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),
         Commands::Eval(args) => eval::run(&args),
+        Commands::Export(args) => {
+            let trials = dataset::export::run(&args)?;
+            println!("exported {trials} trials into {}", args.out.display());
+            Ok(())
+        }
+        Commands::Import(args) => {
+            let trials = dataset::import::run(&args)?;
+            println!("imported {trials} trials into {}", args.out.display());
+            Ok(())
+        }
         Commands::Certs(args) => secure::run(&args),
     }
 }

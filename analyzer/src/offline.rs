@@ -6,51 +6,68 @@
 //! continue the previous one (a split recording) continues its trials; one
 //! that starts earlier (another run) starts afresh, after the previous
 //! file's unfinished trials are handed out with what they have.
+//!
+//! Two layers: [`Trials`] cuts the recorded sources into each trial's data
+//! (what `pwf export` writes out), and [`Offline`] computes the features of
+//! each.
 
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::TrialFeatures;
 
 use crate::features::{Extractor, FeatureConfig};
 use crate::sources::Sources;
-use crate::trial::Collector;
+use crate::trial::{Collector, TrialData};
 
-/// Features of every trial in a set of recordings.
-pub struct Offline {
+/// Each trial's data from a set of recordings, as the live analyzer would
+/// have gathered it.
+pub struct Trials {
     sources: Sources,
+    /// Makes a fresh collector (each run of the recordings gets one).
+    new_collector: fn(Vec<String>) -> Collector,
     collector: Collector,
-    extractor: Extractor,
     latest_capture_ns: i64,
-    features: Vec<TrialFeatures>,
-    /// Messages of the sources that could not be decoded or were of the
-    /// wrong type, with the reason of the first.
-    pub refused: (u64, Option<String>),
+    refused: (u64, Option<String>),
 }
 
-impl Offline {
-    /// Computes features from `sources` as `config` says.
-    pub fn new(sources: Sources, config: FeatureConfig) -> Self {
+impl Trials {
+    /// Gathers the trials of `sources`, each as soon as its features can
+    /// be computed.
+    pub fn new(sources: Sources) -> Self {
+        Self::with(sources, Collector::new)
+    }
+
+    /// Gathers the trials of `sources`, each once all of its data is in
+    /// (see [`Collector::whole_trials`]).
+    pub fn whole(sources: Sources) -> Self {
+        Self::with(sources, Collector::whole_trials)
+    }
+
+    fn with(sources: Sources, new_collector: fn(Vec<String>) -> Collector) -> Self {
         Self {
-            collector: Collector::new(sources.mics.clone()),
+            collector: new_collector(sources.mics.clone()),
+            new_collector,
             sources,
-            extractor: Extractor::new(config),
             latest_capture_ns: i64::MIN,
-            features: Vec::new(),
             refused: (0, None),
         }
     }
 
-    /// Starts a file whose first message was captured at `first_capture_ns`.
-    pub fn begin_file(&mut self, first_capture_ns: i64) {
-        if first_capture_ns < self.latest_capture_ns {
-            self.flush();
-            self.collector = Collector::new(self.sources.mics.clone());
+    /// Starts a file whose first message was captured at `first_capture_ns`;
+    /// returns the previous run's trials if this file starts another.
+    pub fn begin_file(&mut self, first_capture_ns: i64) -> Vec<TrialData> {
+        if first_capture_ns >= self.latest_capture_ns {
+            return Vec::new();
         }
+        let unfinished = self.flush();
+        self.collector = (self.new_collector)(self.sources.mics.clone());
+        unfinished
     }
 
-    /// Takes one recorded message; channels that are not sources are skipped.
-    pub fn message(&mut self, topic: &str, schema: &str, data: &[u8]) {
+    /// Takes one recorded message (channels that are not sources are
+    /// skipped) and returns the trials it completed.
+    pub fn message(&mut self, topic: &str, schema: &str, data: &[u8]) -> Vec<TrialData> {
         let Some(source) = self.sources.route(topic) else {
-            return;
+            return Vec::new();
         };
         let fed = AnySample::decode(schema, data)
             .map_err(|e| e.to_string())
@@ -58,34 +75,82 @@ impl Offline {
                 self.latest_capture_ns = self.latest_capture_ns.max(sample.t_ns());
                 self.collector.feed(&source, sample)
             });
-        match fed {
-            Ok(()) => {
-                for data in self.collector.take_complete() {
-                    self.features.push(self.extractor.compute(&data));
-                }
-            }
-            Err(reason) => {
-                self.refused.0 += 1;
-                self.refused.1.get_or_insert(format!("{topic}: {reason}"));
-            }
+        if let Err(reason) = fed {
+            self.refused.0 += 1;
+            self.refused.1.get_or_insert(format!("{topic}: {reason}"));
+        }
+        self.collector.take_complete()
+    }
+
+    /// The trials that ended but whose data never completed.
+    fn flush(&mut self) -> Vec<TrialData> {
+        let mut out = self.collector.take_complete();
+        for id in self.collector.waiting() {
+            out.extend(self.collector.take_now(&id));
+        }
+        out
+    }
+
+    /// How many source messages could not be used (undecodable, or of the
+    /// wrong type), with the reason of the first.
+    pub fn refused(&self) -> &(u64, Option<String>) {
+        &self.refused
+    }
+
+    /// The trials still open when the recordings end, with what they have.
+    pub fn finish(mut self) -> Vec<TrialData> {
+        self.flush()
+    }
+}
+
+/// Features of every trial in a set of recordings.
+pub struct Offline {
+    trials: Trials,
+    extractor: Extractor,
+    features: Vec<TrialFeatures>,
+}
+
+impl Offline {
+    /// Computes features from `sources` as `config` says.
+    pub fn new(sources: Sources, config: FeatureConfig) -> Self {
+        Self {
+            trials: Trials::new(sources),
+            extractor: Extractor::new(config),
+            features: Vec::new(),
         }
     }
 
-    /// Hands out the trials that ended but whose data never completed.
-    fn flush(&mut self) {
-        for data in self.collector.take_complete() {
+    fn compute(&mut self, trials: Vec<TrialData>) {
+        for data in trials {
             self.features.push(self.extractor.compute(&data));
         }
-        for id in self.collector.waiting() {
-            if let Some(data) = self.collector.take_now(&id) {
-                self.features.push(self.extractor.compute(&data));
-            }
-        }
+    }
+
+    /// Starts a file whose first message was captured at `first_capture_ns`.
+    pub fn begin_file(&mut self, first_capture_ns: i64) {
+        let unfinished = self.trials.begin_file(first_capture_ns);
+        self.compute(unfinished);
+    }
+
+    /// Takes one recorded message; channels that are not sources are skipped.
+    pub fn message(&mut self, topic: &str, schema: &str, data: &[u8]) {
+        let complete = self.trials.message(topic, schema, data);
+        self.compute(complete);
+    }
+
+    /// See [`Trials::refused`].
+    pub fn refused(&self) -> &(u64, Option<String>) {
+        self.trials.refused()
     }
 
     /// Every trial's features, in the order the trials ended.
-    pub fn finish(mut self) -> Vec<TrialFeatures> {
-        self.flush();
-        self.features
+    pub fn finish(self) -> Vec<TrialFeatures> {
+        let Offline {
+            trials,
+            mut extractor,
+            mut features,
+        } = self;
+        features.extend(trials.finish().iter().map(|data| extractor.compute(data)));
+        features
     }
 }

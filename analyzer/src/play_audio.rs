@@ -28,36 +28,70 @@ pub struct WindowAudio {
     pub sample_rate_hz: u32,
 }
 
-/// The frames of `chunks` whose capture time is in `[start_ns, end_ns)`.
+/// Where a window of capture time lies in a microphone's frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameSpan {
+    /// Index, in the chunks, of the chunk the frame times are anchored at:
+    /// the last one stamped at or before the window's start.
+    pub anchor: usize,
+    /// The window's first frame, an absolute frame index.
+    pub first: i64,
+    /// The frame after the window's last.
+    pub last: i64,
+}
+
+impl FrameSpan {
+    /// Whether `chunk` holds any of the window's frames.
+    pub fn overlaps(&self, chunk: &AudioChunk) -> bool {
+        let chunk_first = chunk.first_frame as i64;
+        chunk_first < self.last && chunk_first + chunk.frames() as i64 > self.first
+    }
+}
+
+/// The frames of `chunks` (in capture order) whose capture time is in
+/// `[start_ns, end_ns)`.
 ///
 /// Frame times come from frame indices, anchored at the chunk in which the
-/// window starts, so they do not depend on per-chunk timestamp jitter; a
-/// window with any frame missing is an error saying how many.
-pub fn window_audio(
+/// window starts, so they do not depend on per-chunk timestamp jitter.
+pub fn frame_span(
     chunks: &[Sample<AudioChunk>],
     start_ns: i64,
     end_ns: i64,
-) -> Result<WindowAudio, String> {
+) -> Result<FrameSpan, String> {
     if chunks.is_empty() {
         return Err("no audio arrived".into());
     }
-    let anchor = chunks
-        .iter()
-        .rev()
-        .find(|c| c.t_ns <= start_ns)
-        .unwrap_or(&chunks[0]);
-    let rate = anchor.body.sample_rate_hz;
+    let anchor = chunks.iter().rposition(|c| c.t_ns <= start_ns).unwrap_or(0);
+    let (t_anchor, anchor_chunk) = (chunks[anchor].t_ns, &chunks[anchor].body);
+    let rate = anchor_chunk.sample_rate_hz;
     if rate == 0 {
         return Err("the audio claims a sample rate of 0 Hz".into());
     }
     // The first frame at or after `t_ns`, as an absolute frame index.
     let frame_at = |t_ns: i64| -> i64 {
-        let offset = i128::from(t_ns - anchor.t_ns) * i128::from(rate);
-        anchor.body.first_frame as i64
+        let offset = i128::from(t_ns - t_anchor) * i128::from(rate);
+        anchor_chunk.first_frame as i64
             + offset.div_euclid(1_000_000_000) as i64
             + i64::from(offset.rem_euclid(1_000_000_000) != 0)
     };
-    let (first, last) = (frame_at(start_ns), frame_at(end_ns));
+    Ok(FrameSpan {
+        anchor,
+        first: frame_at(start_ns),
+        last: frame_at(end_ns),
+    })
+}
+
+/// The frames of `chunks` (in capture order) whose capture time is in
+/// `[start_ns, end_ns)`, mixed to mono; see [`frame_span`]. A window with
+/// any frame missing is an error saying how many.
+pub fn window_audio(
+    chunks: &[Sample<AudioChunk>],
+    start_ns: i64,
+    end_ns: i64,
+) -> Result<WindowAudio, String> {
+    let span = frame_span(chunks, start_ns, end_ns)?;
+    let (first, last) = (span.first, span.last);
+    let rate = chunks[span.anchor].body.sample_rate_hz;
     let total = (last - first).max(0) as usize;
     if total == 0 {
         return Err("the window is shorter than one audio frame".into());
@@ -66,8 +100,7 @@ pub fn window_audio(
     let mut filled = vec![false; total];
     for chunk in chunks {
         let body = &chunk.body;
-        let chunk_first = body.first_frame as i64;
-        if chunk_first >= last || chunk_first + body.frames() as i64 <= first {
+        if !span.overlaps(body) {
             continue;
         }
         if body.sample_rate_hz != rate {

@@ -192,6 +192,9 @@ pub struct Collector {
     audio: BTreeMap<String, Buffer<AudioChunk>>,
     /// Samples before this capture time belong to trials already handed out.
     done_until_ns: i64,
+    /// Wait for every window's data before handing a trial out, not only
+    /// the feature windows'.
+    whole_trials: bool,
 }
 
 impl Collector {
@@ -204,6 +207,17 @@ impl Collector {
             arm: Buffer::new(),
             audio,
             done_until_ns: i64::MIN,
+            whole_trials: false,
+        }
+    }
+
+    /// A collector that hands a trial out only once every source has
+    /// delivered past its last window (the capture after the play too):
+    /// for copying whole trials out, where the features need not wait.
+    pub fn whole_trials(mics: Vec<String>) -> Self {
+        Self {
+            whole_trials: true,
+            ..Self::new(mics)
         }
     }
 
@@ -316,7 +330,10 @@ impl Collector {
 
     /// Whether every source has delivered past the trial's data.
     fn complete(&self, pending: &PendingTrial) -> bool {
-        let until = pending.data_end_ns();
+        let until = match (self.whole_trials, pending.span()) {
+            (true, Some((_, end))) => end,
+            _ => pending.data_end_ns(),
+        };
         self.arm.covered_ns >= until && self.audio.values().all(|b| b.covered_ns >= until)
     }
 

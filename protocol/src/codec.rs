@@ -121,6 +121,31 @@ pub enum AnySample {
     ClockOffset(Sample<ClockOffset>),
 }
 
+/// A typed sample is an [`AnySample`] of its type: what a writer that
+/// builds samples hands to code that takes any.
+macro_rules! any_sample_from {
+    ($($ty:ident),*) => {
+        $(impl From<Sample<$ty>> for AnySample {
+            fn from(sample: Sample<$ty>) -> Self {
+                AnySample::$ty(sample)
+            }
+        })*
+    };
+}
+
+any_sample_from!(
+    ArmState,
+    Image,
+    AudioChunk,
+    Event,
+    AgentInfo,
+    SimTick,
+    TrialFeatures,
+    Embedding,
+    TrialPredictions,
+    ClockOffset
+);
+
 impl AnySample {
     /// Decodes `bytes` as the sample type that `schema` names, rejecting an
     /// unknown type or major version.

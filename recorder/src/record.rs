@@ -26,10 +26,9 @@ use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{ControlKey, StreamKey};
 use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
-use pwf_protocol::{schema, time};
+use pwf_protocol::time;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
-use crate::foxglove;
 use crate::sink::{ChunkCompression, McapSink, SinkOptions};
 use crate::stats::{self, Stats, Verdict};
 
@@ -115,7 +114,6 @@ fn writer_thread(
     stats: Arc<Mutex<Stats>>,
     foxglove_views: bool,
 ) -> Result<Vec<PathBuf>> {
-    let mut schema_json: BTreeMap<String, String> = BTreeMap::new();
     loop {
         let incoming = match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(incoming) => Some(incoming),
@@ -130,25 +128,14 @@ fn writer_thread(
                 payload,
                 log_time_ns,
             }) => match admit(&mut stats, &key, &encoding, &payload) {
-                Ok(Some((schema_name, sample))) => {
-                    let json = schema_json.entry(schema_name.clone()).or_insert_with(|| {
-                        schema::json_schema_by_name(&schema_name).unwrap_or_default()
-                    });
-                    sink.write(
-                        &key,
-                        &schema_name,
-                        json,
-                        sample.seq(),
-                        log_time_ns,
-                        sample.t_ns(),
-                        &payload,
-                    )?;
-                    if foxglove_views {
-                        for view in foxglove::views(&key, &sample) {
-                            sink.write_view(&view, log_time_ns, sample.t_ns())?;
-                        }
-                    }
-                }
+                Ok(Some((schema_name, sample))) => sink.write_sample(
+                    &key,
+                    &schema_name,
+                    &sample,
+                    &payload,
+                    log_time_ns,
+                    foxglove_views,
+                )?,
                 Ok(None) => {}
                 Err(reason) => {
                     let count = stats[&key].malformed;

@@ -13,7 +13,9 @@ use std::time::{Duration, Instant};
 
 use mcap::{records::MessageHeader, Compression, WriteOptions, Writer};
 
-use crate::foxglove::View;
+use pwf_protocol::codec::AnySample;
+
+use crate::foxglove::{self, View};
 use crate::stats::Stats;
 use crate::Error;
 
@@ -59,6 +61,8 @@ pub struct McapSink {
     files: Vec<PathBuf>,
     schemas: HashMap<String, u16>,
     channels: HashMap<String, u16>,
+    /// JSON Schema text by schema name, generated once per type.
+    schema_json: HashMap<String, String>,
     /// Metadata repeated at the start of every split file.
     metadata: Vec<(String, BTreeMap<String, String>)>,
     bytes_in_file: u64,
@@ -108,6 +112,7 @@ impl McapSink {
             files: vec![base.to_owned()],
             schemas: HashMap::new(),
             channels: HashMap::new(),
+            schema_json: HashMap::new(),
             metadata: Vec::new(),
             bytes_in_file: 0,
             file_opened: Instant::now(),
@@ -216,6 +221,44 @@ impl McapSink {
         let channel_id = self.channel(key, schema, MESSAGE_ENCODING)?;
         // MCAP sequences are 32-bit; the full seq is in the payload.
         self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
+    }
+
+    /// Writes a pwf sample on channel `key` (`payload` is its CBOR, decoded
+    /// as `sample`, of schema `schema_name`) with its type's JSON Schema,
+    /// and with its Foxglove views when `views`: what becomes of every
+    /// sample a recording holds. The capture time is the publish time.
+    pub fn write_sample(
+        &mut self,
+        key: &str,
+        schema_name: &str,
+        sample: &AnySample,
+        payload: &[u8],
+        log_time_ns: i64,
+        views: bool,
+    ) -> Result<(), Error> {
+        let json = self
+            .schema_json
+            .entry(schema_name.to_owned())
+            .or_insert_with(|| {
+                pwf_protocol::schema::json_schema_by_name(schema_name).unwrap_or_default()
+            })
+            .clone();
+        let times = (log_time_ns, sample.t_ns());
+        self.write(
+            key,
+            schema_name,
+            &json,
+            sample.seq(),
+            times.0,
+            times.1,
+            payload,
+        )?;
+        if views {
+            for view in foxglove::views(key, sample) {
+                self.write_view(&view, times.0, times.1)?;
+            }
+        }
+        Ok(())
     }
 
     /// Flushes if the flush interval has passed, and splits if the file is

@@ -16,7 +16,7 @@ mod image;
 mod info;
 mod tick;
 
-pub use arm::ArmState;
+pub use arm::{ArmState, JOINTS};
 pub use audio::{AudioChunk, SampleFormat};
 pub use clock::{ClockOffset, ClockReading};
 pub use command::{Command, CommandReply};

@@ -1,0 +1,312 @@
+//! The dataset's folders and files, shared by export and import so the two
+//! cannot disagree: where a trial lives, what `labels.json` holds, and the
+//! columns of the CSV files. `README.md` beside this file is the user's
+//! description of the same layout, copied into every exported dataset.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use pwf_protocol::messages::{
+    Action, ActionWindow, ArmState, MissingFeature, SampleFormat, Trial, JOINTS,
+};
+use serde::{Deserialize, Serialize};
+
+/// The README written at the top of every exported dataset.
+pub const README: &str = include_str!("README.md");
+
+/// `format` of the labels this version writes and reads.
+pub const FORMAT: &str = "pwf-dataset/1";
+
+/// Each trial's index file.
+pub const LABELS_FILE: &str = "labels.json";
+/// The arm's state over the trial.
+pub const ARM_FILE: &str = "arm_state.csv";
+/// Which recorded audio chunks each WAV file is made of.
+pub const CHUNKS_FILE: &str = "audio_chunks.csv";
+
+/// Header of [`CHUNKS_FILE`].
+pub const CHUNKS_HEADER: &str = "file,first_frame,frames,t_ns";
+
+/// The folder of one trial: `<food>[_boiled]/slice_<NN>/trial_<k>`, with
+/// spaces in food names as underscores.
+pub fn trial_dir(root: &Path, trial: &Trial) -> PathBuf {
+    let mut food = trial.food.replace(' ', "_");
+    if trial.cooked {
+        food.push_str("_boiled");
+    }
+    root.join(food)
+        .join(format!("slice_{:02}", trial.slice_type))
+        .join(format!("trial_{}", trial.trial))
+}
+
+/// The name of an overhead frame's file: `overhead_before.png`,
+/// `depth_after.png`, and `_2`, `_3`, … after the first of a capture.
+pub fn image_file(stream: &str, action: Action, index: usize) -> String {
+    let kind = if stream == "depth" {
+        "depth"
+    } else {
+        "overhead"
+    };
+    let when = if action == Action::CaptureAfter {
+        "after"
+    } else {
+        "before"
+    };
+    match index {
+        0 => format!("{kind}_{when}.png"),
+        n => format!("{kind}_{when}_{}.png", n + 1),
+    }
+}
+
+/// The WAV of microphone `mic` over `action`, relative to the trial folder.
+pub fn wav_file(mic: &str, action: &str) -> String {
+    format!("audio/{mic}_{action}.wav")
+}
+
+/// What `labels.json` holds: the trial's labels, its action windows, and
+/// an index of its files with what is needed to turn them back into
+/// samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Labels {
+    /// [`FORMAT`].
+    pub format: String,
+    /// The trial and its human labels.
+    pub trial: Trial,
+    /// The rig the trial was recorded on.
+    pub rig: String,
+    /// The recordings it was exported from.
+    pub source: Vec<String>,
+    /// The conductor's action windows, capture time, in protocol order.
+    pub actions: Vec<ActionWindow>,
+    /// Capture time of the trial's end event, ns.
+    pub end_ns: i64,
+    /// What the recording lacked for this trial, with reasons.
+    pub problems: Vec<MissingFeature>,
+    /// The arm's state file.
+    pub arm: ArmFile,
+    /// Each microphone's WAV files.
+    pub microphones: Vec<MicFiles>,
+    /// The overhead camera's frames.
+    pub images: Vec<ImageFile>,
+}
+
+/// The arm's state over the trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmFile {
+    /// The arm agent.
+    pub agent: String,
+    /// [`ARM_FILE`].
+    pub file: String,
+    /// Rows in the file.
+    pub samples: usize,
+}
+
+/// One microphone's audio, a WAV file per action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MicFiles {
+    /// The microphone agent.
+    pub agent: String,
+    /// Frames per second.
+    pub sample_rate_hz: u32,
+    /// Interleaved channels per frame.
+    pub channels: u16,
+    /// The recorded sample format, which the WAV files keep.
+    pub format: SampleFormat,
+    /// One per action the microphone heard.
+    pub wavs: Vec<WavFile>,
+}
+
+/// One action's audio of one microphone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WavFile {
+    /// The action.
+    pub action: Action,
+    /// The file, relative to the trial folder.
+    pub file: String,
+    /// The stream's index of the file's first frame.
+    pub first_frame: u64,
+    /// Frames in the file.
+    pub frames: u64,
+    /// Frames of the action the recording lacked (silence in the file, or
+    /// past its ends).
+    pub missing_frames: u64,
+}
+
+/// One overhead frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageFile {
+    /// The capture it belongs to.
+    pub action: Action,
+    /// The camera agent.
+    pub agent: String,
+    /// `color` or `depth` (16-bit grey, millimetres).
+    pub stream: String,
+    /// The PNG file, relative to the trial folder.
+    pub file: String,
+    /// Capture time, ns.
+    pub t_ns: i64,
+    /// The optical frame it was taken in.
+    pub frame_id: String,
+    /// How the camera encoded it (`jpeg` frames are decoded into the PNG).
+    pub recorded_as: String,
+}
+
+impl Labels {
+    /// Reads and checks a trial's `labels.json`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let labels: Labels = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a pwf labels file", path.display()))?;
+        if labels.format != FORMAT {
+            bail!(
+                "{} is in format {:?}; this pwf reads {FORMAT:?}",
+                path.display(),
+                labels.format
+            );
+        }
+        Ok(labels)
+    }
+}
+
+/// Header of [`ARM_FILE`]: capture time, then every field of the arm state
+/// with its unit.
+pub fn arm_header() -> String {
+    let mut columns = vec!["t_ns".to_owned()];
+    for (name, count) in [
+        ("joint_position_rad", JOINTS),
+        ("joint_velocity_rad_s", JOINTS),
+        ("joint_torque_nm", JOINTS),
+    ] {
+        columns.extend((0..count).map(|i| format!("{name}_{i}")));
+    }
+    columns.extend(["ee_x_m", "ee_y_m", "ee_z_m"].map(String::from));
+    columns.extend(["ee_qx", "ee_qy", "ee_qz", "ee_qw"].map(String::from));
+    columns.extend(
+        [
+            "force_x_n",
+            "force_y_n",
+            "force_z_n",
+            "torque_x_nm",
+            "torque_y_nm",
+            "torque_z_nm",
+        ]
+        .map(String::from),
+    );
+    columns.extend(["gripper_width_m", "gripper_force_n"].map(String::from));
+    columns.join(",")
+}
+
+/// Values of one arm state in [`arm_header`]'s order, after the time.
+fn arm_values(state: &ArmState) -> Vec<f64> {
+    let mut values = Vec::with_capacity(3 * JOINTS + 15);
+    values.extend(state.joint_position_rad);
+    values.extend(state.joint_velocity_rad_s);
+    values.extend(state.joint_torque_nm);
+    values.extend(state.ee_position_m);
+    values.extend(state.ee_orientation_xyzw);
+    values.extend(state.wrench);
+    values.extend([state.gripper_width_m, state.gripper_force_n]);
+    values
+}
+
+/// One row of [`ARM_FILE`]. Values are written in their shortest exact
+/// form, so reading them back gives the same bits.
+pub fn arm_row(t_ns: i64, state: &ArmState) -> String {
+    let mut row = t_ns.to_string();
+    for value in arm_values(state) {
+        row.push(',');
+        row.push_str(&value.to_string());
+    }
+    row
+}
+
+/// Parses one row of [`ARM_FILE`].
+pub fn parse_arm_row(row: &str) -> Result<(i64, ArmState)> {
+    let mut fields = row.split(',');
+    let t_ns: i64 = fields
+        .next()
+        .unwrap_or_default()
+        .trim()
+        .parse()
+        .context("t_ns is not an integer")?;
+    let values = fields
+        .map(|f| f.trim().parse::<f64>())
+        .collect::<Result<Vec<_>, _>>()
+        .context("a value is not a number")?;
+    let expected = 3 * JOINTS + 15;
+    if values.len() != expected {
+        bail!("{} values where {expected} belong", values.len());
+    }
+    let take = |range: std::ops::Range<usize>| values[range].to_vec();
+    let array = |range: std::ops::Range<usize>| -> [f64; JOINTS] {
+        take(range).try_into().expect("the range has JOINTS values")
+    };
+    let j = JOINTS;
+    Ok((
+        t_ns,
+        ArmState {
+            joint_position_rad: array(0..j),
+            joint_velocity_rad_s: array(j..2 * j),
+            joint_torque_nm: array(2 * j..3 * j),
+            ee_position_m: take(3 * j..3 * j + 3).try_into().expect("3 values"),
+            ee_orientation_xyzw: take(3 * j + 3..3 * j + 7).try_into().expect("4 values"),
+            wrench: take(3 * j + 7..3 * j + 13).try_into().expect("6 values"),
+            gripper_width_m: values[3 * j + 13],
+            gripper_force_n: values[3 * j + 14],
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_arm_row_reads_back_bit_for_bit_and_matches_the_header() {
+        let state = ArmState {
+            joint_position_rad: [0.1, -0.2, 1.0 / 3.0, 0.0, 1e-300, -7.5, 2.0],
+            joint_velocity_rad_s: [0.0; JOINTS],
+            joint_torque_nm: [f64::MIN_POSITIVE, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5],
+            ee_position_m: [0.45, 0.0, 0.012_345_678_901_234_5],
+            ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+            wrench: [0.0, 0.0, 10.000_000_000_000_002, 0.0, 0.0, 0.0],
+            gripper_width_m: 0.0123,
+            gripper_force_n: 60.0,
+        };
+        let row = arm_row(1_700_000_000_123_456_789, &state);
+        assert_eq!(
+            row.split(',').count(),
+            arm_header().split(',').count(),
+            "{row}"
+        );
+        assert_eq!(
+            parse_arm_row(&row).unwrap(),
+            (1_700_000_000_123_456_789, state)
+        );
+        assert!(parse_arm_row("12,1,2").is_err());
+        assert!(parse_arm_row("soon,1").is_err());
+    }
+
+    #[test]
+    fn trials_live_under_food_slice_and_trial() {
+        let trial: Trial = serde_json::from_value(serde_json::json!({
+            "id": "bell pepper-boiled/s03/t1", "food": "bell pepper", "cooked": true,
+            "slice_type": 3, "trial": 1, "hardness": "soft", "juiciness": "juicy",
+            "thickness_mm": 10.0, "angle_deg": 0.0, "in_hand": false
+        }))
+        .unwrap();
+        assert_eq!(
+            trial_dir(Path::new("d"), &trial),
+            Path::new("d/bell_pepper_boiled/slice_03/trial_1")
+        );
+        assert_eq!(
+            image_file("depth", Action::CaptureAfter, 0),
+            "depth_after.png"
+        );
+        assert_eq!(
+            image_file("color", Action::CaptureBefore, 1),
+            "overhead_before_2.png"
+        );
+    }
+}
