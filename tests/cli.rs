@@ -112,6 +112,26 @@ fn bad_input_gets_one_clear_error_line() {
             ],
             "invalid endpoint \"nonsense\"",
         ),
+        // The V4L2 backend (built by the test command's --all-features):
+        // no device, and a file that is not one.
+        (
+            vec![
+                "agent".into(),
+                "camera".into(),
+                "--device".into(),
+                "/dev/video-none".into(),
+            ],
+            "no V4L2 camera at /dev/video-none",
+        ),
+        (
+            vec![
+                "agent".into(),
+                "camera".into(),
+                "--device".into(),
+                "/dev/null".into(),
+            ],
+            "/dev/null is not a V4L2 device",
+        ),
     ];
     std::fs::write(dir.join("garbage.mcap"), b"not an mcap file").unwrap();
     let garbage = vec![

@@ -3,10 +3,14 @@
 //! role) or streamed at `--fps` (the side role), whatever the source:
 //!
 //! - the simulated render of the scene, on the rig clock ([`sim`]);
-//! - a folder of PNG or JPEG images, on the wall clock (`--folder`, [`folder`]).
+//! - a folder of PNG or JPEG images, on the wall clock (`--folder`, [`folder`]);
+//! - a V4L2 device, on the driver's capture clock (`--device`, `v4l2`; in
+//!   builds with the `v4l2` feature).
 
 mod folder;
 mod sim;
+#[cfg(feature = "v4l2")]
+mod v4l2;
 
 use std::io::Cursor;
 use std::path::PathBuf;
@@ -21,7 +25,7 @@ use crate::sim::SimArgs;
 
 /// The options that make a camera follow a real source instead of the
 /// simulated world (and so not the rig clock's ticks).
-pub const SOURCE_OPTIONS: [&str; 1] = ["folder"];
+pub const SOURCE_OPTIONS: [&str; 2] = ["folder", "device"];
 
 /// How long an overhead capture takes (exposure and readout), ns.
 pub const CAPTURE_NS: i64 = 33_000_000;
@@ -73,6 +77,11 @@ pub struct CameraArgs {
     /// Start the folder over when its images run out.
     #[arg(long, requires = "folder")]
     pub repeat: bool,
+    /// Capture colour from this V4L2 device (`/dev/video0`) at
+    /// `--width`×`--height` and `--fps`, MJPEG or YUYV; needs a build with
+    /// the `v4l2` feature.
+    #[arg(long, conflicts_with = "folder")]
+    pub device: Option<PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
     #[command(flatten)]
@@ -190,6 +199,9 @@ impl LastCapture {
 
 /// Runs a camera until SIGINT/SIGTERM.
 pub async fn run(args: CameraArgs) -> Result<()> {
+    if let Some(path) = &args.device {
+        return run_device(path, &args).await;
+    }
     if let Some(dir) = &args.folder {
         // Read the folder before joining the rig: a bad one is one error line.
         let images = folder::Images::open(dir, args.repeat)?;
@@ -203,4 +215,23 @@ pub async fn run(args: CameraArgs) -> Result<()> {
     let streams = Streams::declare(&agent, &args, args.role == CameraRole::Overhead).await?;
     sim::serve(&agent, &args, streams).await?;
     agent.close().await
+}
+
+/// Runs a V4L2 camera; the device is set up before the agent joins.
+#[cfg(feature = "v4l2")]
+async fn run_device(path: &std::path::Path, args: &CameraArgs) -> Result<()> {
+    let device = v4l2::open(path, args)?;
+    let agent = Agent::start(&args.connect, &args.name, "camera", "v4l2").await?;
+    let streams = Streams::declare(&agent, args, false).await?;
+    v4l2::serve(&agent, args, streams, device).await?;
+    agent.close().await
+}
+
+/// Without the `v4l2` feature a device is one clear error.
+#[cfg(not(feature = "v4l2"))]
+async fn run_device(path: &std::path::Path, _args: &CameraArgs) -> Result<()> {
+    anyhow::bail!(
+        "cannot open {}: this pwf was built without V4L2 cameras (build it with `--features v4l2`)",
+        path.display()
+    )
 }
