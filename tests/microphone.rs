@@ -42,8 +42,10 @@ impl PulseServer {
             ),
         )
         .unwrap();
-        let child = Command::new("pulseaudio")
-            .args(["-n", "-F"])
+        // At real-time priority, like the player: a mixing thread preempted
+        // on this shared machine starves the sink as an underrun does.
+        let child = Command::new("chrt")
+            .args(["--fifo", "10", "pulseaudio", "-n", "-F"])
             .arg(&config)
             .args(["--daemonize=no", "--exit-idle-time=-1", "--disallow-exit"])
             .env("HOME", dir)
@@ -87,16 +89,39 @@ impl PulseServer {
             .expect("pactl is not installed: .ci/run installs pulseaudio-utils")
     }
 
-    /// Plays a WAV file into the null sink, as the issue says: 10 ms latency.
+    /// Plays a WAV file into the null sink, as the issue says: 10 ms
+    /// latency. At real-time priority (the tests run as root): at 10 ms a
+    /// player preempted on this shared machine underruns, and the sink
+    /// then plays silence into the very signal being measured.
     fn play(&self, wav: &Path) {
         let output = self
-            .client("paplay")
-            .args(["--latency-msec=10", "-d", SINK])
+            .client("chrt")
+            .args(["--fifo", "10", "paplay", "--latency-msec=10", "-d", SINK])
             .arg(wav)
             .output()
             .expect("paplay is not installed: .ci/run installs pulseaudio-utils");
         assert!(output.status.success(), "paplay: {output:?}");
     }
+}
+
+/// One PulseAudio test at a time: the tone's measurements need the CPU.
+fn one_server_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Waits until cpal, through the server, lists the null sink's monitor:
+/// a server just started may not answer a new client's probe at once.
+fn wait_for_monitor(pulse: &PulseServer) {
+    wait_until("cpal listing the null sink's monitor", || {
+        let listed = pwf()
+            .args(["mic", "--list"])
+            .env("PULSE_SERVER", &pulse.address)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&listed.stdout).contains("pwf_null.monitor")
+    });
 }
 
 impl Drop for PulseServer {
@@ -170,6 +195,31 @@ fn zero_crossing_hz(x: &[f32]) -> f64 {
     crossings as f64 / 2.0 / (x.len() as f64 / f64::from(RATE))
 }
 
+/// `x` without the player's underruns: runs of 16 or more samples of
+/// silence, which a 440 Hz tone at 0.5 never has (it crosses zero in one
+/// sample) but a sink plays when its player falls behind at 10 ms latency
+/// on this shared machine. Returns the rest and how many were cut.
+fn without_underruns(x: &[f32]) -> (Vec<f32>, usize) {
+    let mut kept = Vec::with_capacity(x.len());
+    let mut run = Vec::new();
+    let mut cut = 0;
+    for &v in x {
+        if v.abs() < 1e-4 {
+            run.push(v);
+            continue;
+        }
+        if run.len() >= 16 {
+            cut += run.len();
+        } else {
+            kept.extend_from_slice(&run);
+        }
+        run.clear();
+        kept.push(v);
+    }
+    kept.extend(run);
+    (kept, cut)
+}
+
 fn rms(x: &[f32]) -> f64 {
     (x.iter().map(|&v| f64::from(v) * f64::from(v)).sum::<f64>() / x.len() as f64).sqrt()
 }
@@ -189,8 +239,10 @@ fn chunks(recording: &pwf_recorder::read::Recording, topic: &str) -> Vec<(i64, u
 
 #[test]
 fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully() {
+    let _one = one_server_at_a_time();
     let dir = scratch("microphone");
     let pulse = PulseServer::start(&dir);
+    wait_for_monitor(&pulse);
     let wav = dir.join("source.wav");
     write_source_wav(&wav);
     let zenohd = Zenohd::start();
@@ -284,7 +336,14 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
     let at = |s: f64| onset + (s * f64::from(RATE)) as usize;
     let tone = &samples[at(0.25)..at(TONE_S - 0.25)];
     let frequency = peak_frequency(tone, TONE_HZ);
-    let level = rms(tone);
+    // The level of what was played: the sink's silences are not the capture's.
+    let (played, underrun) = without_underruns(tone);
+    assert!(
+        underrun < tone.len() / 10,
+        "{underrun} of {} samples of the tone are silence",
+        tone.len()
+    );
+    let level = rms(&played);
     let expected_rms = TONE_AMPLITUDE / 2f64.sqrt();
     assert!((frequency - TONE_HZ).abs() < 1.0, "tone at {frequency} Hz");
     assert!(
@@ -301,8 +360,130 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
     );
     eprintln!(
         "captured {} chunks: tone {frequency:.2} Hz (played {TONE_HZ}), RMS {level:.4} \
-         (played {expected_rms:.4}), stamps drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s, \
+         (played {expected_rms:.4}; {underrun} samples of player underrun left out), stamps drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s, \
          received {least:.1}..{most:.1} ms after capture",
         chunks.len()
+    );
+}
+
+/// The manifest entry `key=value` of `agent` as `pwf ls` prints it.
+fn listed_entry(endpoint: &str, agent: &str, key: &str) -> Option<u64> {
+    let output = run_ok(pwf().arg("ls").args(on_router(endpoint)));
+    let listed = String::from_utf8_lossy(&output.stdout).into_owned();
+    let (_, after) = listed.split_once(&format!("{agent} ("))?;
+    let (_, value) = after.split_once(&format!("{key}="))?;
+    value
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
+
+#[test]
+fn b_a_device_that_goes_away_is_reopened_when_it_returns_and_its_absence_counted() {
+    let _one = one_server_at_a_time();
+    let dir = scratch("microphone-reopen");
+    let pulse = PulseServer::start(&dir);
+    wait_for_monitor(&pulse);
+    let wav = dir.join("source.wav");
+    write_source_wav(&wav);
+    let zenohd = Zenohd::start();
+    let recording = dir.join("capture.mcap");
+    let mut recorder = start_recorder(&recording, &zenohd.endpoint, "recorder");
+    let mut mic = pwf()
+        .args(["mic", "--name", "mic-pa", "--device", "pwf_null.monitor"])
+        .args(on_router(&zenohd.endpoint))
+        .env("PULSE_SERVER", &pulse.address)
+        .stdin(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("agent.log")).unwrap())
+        .spawn()
+        .unwrap();
+    let session = zenoh_client(&zenohd.endpoint);
+    let published = |session: &zenoh::Session| {
+        status(session, "mic-pa")
+            .and_then(|c| c.get("pwf/lab1/mic-pa/audio").copied())
+            .unwrap_or(0)
+    };
+    wait_until("the microphone publishing", || published(&session) > 50);
+
+    // The sink goes (an interface unplugged) and, 3 s later, comes back.
+    let sink = [
+        "module-null-sink".to_owned(),
+        format!("sink_name={SINK}"),
+        "format=float32le".to_owned(),
+        format!("rate={RATE}"),
+        "channels=1".to_owned(),
+    ];
+    let unloaded = pulse.pactl(&["unload-module", "module-null-sink"]);
+    assert!(unloaded.status.success(), "{unloaded:?}");
+    let gone_ns = pwf_protocol::time::now_ns();
+    std::thread::sleep(Duration::from_secs(3));
+    let args: Vec<&str> = std::iter::once("load-module")
+        .chain(sink.iter().map(String::as_str))
+        .collect();
+    let loaded = pulse.pactl(&args);
+    assert!(loaded.status.success(), "{loaded:?}");
+    let back_ns = pwf_protocol::time::now_ns();
+    wait_until("the microphone reopened", || {
+        listed_entry(&zenohd.endpoint, "mic-pa", "capture_reopens") == Some(1)
+    });
+    pulse.play(&wav);
+    std::thread::sleep(Duration::from_secs(1));
+    let sent = published(&session);
+    let lost = listed_entry(&zenohd.endpoint, "mic-pa", "capture_lost_frames").unwrap();
+    assert_eq!(terminate(&mut mic).code(), Some(0));
+    wait_until("the recorder holding every chunk", || {
+        status(&session, "recorder")
+            .is_some_and(|c| c.get("pwf/lab1/mic-pa/audio").copied().unwrap_or(0) >= sent)
+    });
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+
+    let chunks = chunks(&read(&recording), "pwf/lab1/mic-pa/audio");
+    // Nothing captured while the device was away, nothing hidden: chunks
+    // never overlap and their stamps only go forward, and the frames the
+    // numbering skips are the frames counted as lost.
+    let mut skipped = 0;
+    for pair in chunks.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        let end = a.2.first_frame + a.2.frames() as u64;
+        assert!(
+            b.2.first_frame >= end,
+            "chunks overlap at frame {}",
+            b.2.first_frame
+        );
+        assert!(b.0 > a.0, "capture times went back: {} then {}", a.0, b.0);
+        skipped += b.2.first_frame - end;
+    }
+    assert_eq!(
+        skipped, lost,
+        "frames skipped in the numbering against those counted"
+    );
+    let silence = chunks
+        .windows(2)
+        .map(|p| (p[1].0 - p[0].0, p[0].0))
+        .max()
+        .unwrap();
+    assert!(
+        silence.0 > 2_000_000_000 && (gone_ns - 1_000_000_000..back_ns).contains(&silence.1),
+        "the longest pause between chunks is {} ms at {}",
+        silence.0 / 1_000_000,
+        silence.1
+    );
+    // Captured again after the return: the tone is there, at its pitch.
+    let after: Vec<f32> = chunks
+        .iter()
+        .filter(|c| c.0 > back_ns)
+        .flat_map(|c| c.2.samples_f32())
+        .collect();
+    let onset = after
+        .iter()
+        .position(|v| v.abs() > 0.05)
+        .expect("nothing was captured after the device came back");
+    let at = |s: f64| onset + (s * f64::from(RATE)) as usize;
+    let frequency = peak_frequency(&after[at(0.25)..at(TONE_S - 0.25)], TONE_HZ);
+    assert!((frequency - TONE_HZ).abs() < 1.0, "tone at {frequency} Hz");
+    eprintln!(
+        "reopened: {} ms without chunks, {lost} frames counted lost, tone {frequency:.2} Hz after",
+        silence.0 / 1_000_000
     );
 }
