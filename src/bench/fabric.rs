@@ -6,7 +6,8 @@
 //!   against raw Zenoh puts of the same payload bytes, with the ratio;
 //! - one-way 64 B latency (p50, p99) for both, paced so queues stay empty;
 //! - recorder write rate (`McapSink`) against the plain `mcap` crate writing
-//!   the same bytes with the same chunking and compression.
+//!   the same bytes with the same chunking and compression;
+//! - what the Foxglove views cost the recorder ([`super::views`]).
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
@@ -481,6 +482,10 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
             ours.msgs_s / plain.msgs_s
         );
     }
+    println!();
+    // What the Foxglove views cost: a short rig's recording written again.
+    simulated_rig(&dir, 2, "max").await?;
+    super::views::run(&dir, &dir.join("rig-max/lab1.mcap"), REPEATS)?;
     if args.rig_seconds > 0 {
         real_time_rig(&dir, args.rig_seconds).await?;
     }

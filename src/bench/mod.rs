@@ -17,6 +17,7 @@ mod embed;
 mod fabric;
 mod mfcc;
 mod multihost;
+mod views;
 
 use std::path::Path;
 
