@@ -220,6 +220,26 @@ fn without_underruns(x: &[f32]) -> (Vec<f32>, usize) {
     (kept, cut)
 }
 
+/// What the player played, from the first sound to the last, without the
+/// sink's underrun silences (a sink pauses the stream, then plays on from
+/// where it was, so cutting them restores the played timeline); and how
+/// many samples were cut, at most a tenth of the rest or the test fails.
+fn played_signal(captured: &[f32]) -> (Vec<f32>, usize) {
+    let sound = |v: &f32| v.abs() > 0.05;
+    let onset = captured
+        .iter()
+        .position(sound)
+        .expect("the capture holds only silence");
+    let end = captured.iter().rposition(sound).expect("a sound");
+    let (played, cut) = without_underruns(&captured[onset..=end]);
+    assert!(
+        cut < played.len() / 10,
+        "{cut} samples of silence within {} played",
+        played.len()
+    );
+    (played, cut)
+}
+
 fn rms(x: &[f32]) -> f64 {
     (x.iter().map(|&v| f64::from(v) * f64::from(v)).sum::<f64>() / x.len() as f64).sqrt()
 }
@@ -237,44 +257,87 @@ fn chunks(recording: &pwf_recorder::read::Recording, topic: &str) -> Vec<(i64, u
         .collect()
 }
 
+/// A test's capture rig: its own PulseAudio server, the source WAV, a
+/// zenohd with a recorder behind it, and the microphone agent capturing
+/// the null sink's monitor (named by a part of its name, as a user would),
+/// logging into the scratch directory.
+struct CaptureRig {
+    recorder: Child,
+    mic: Child,
+    session: zenoh::Session,
+    recording: PathBuf,
+    wav: PathBuf,
+    zenohd: Zenohd,
+    pulse: PulseServer,
+    _dir: Scratch,
+}
+
+impl CaptureRig {
+    /// Starts it and waits until the microphone publishes.
+    fn start(name: &str) -> Self {
+        let dir = scratch(name);
+        let pulse = PulseServer::start(&dir);
+        wait_for_monitor(&pulse);
+        let wav = dir.join("source.wav");
+        write_source_wav(&wav);
+        let zenohd = Zenohd::start();
+        let recording = dir.join("capture.mcap");
+        let recorder = start_recorder(&recording, &zenohd.endpoint, "recorder");
+        let mic = pwf()
+            .args(["mic", "--name", "mic-pa", "--device", "pwf_null.monitor"])
+            .args(on_router(&zenohd.endpoint))
+            .env("PULSE_SERVER", &pulse.address)
+            .stdin(Stdio::null())
+            .stderr(std::fs::File::create(dir.join("agent.log")).unwrap())
+            .spawn()
+            .unwrap();
+        let session = zenoh_client(&zenohd.endpoint);
+        let rig = Self {
+            recorder,
+            mic,
+            session,
+            recording,
+            wav,
+            zenohd,
+            pulse,
+            _dir: dir,
+        };
+        wait_until("the microphone publishing", || rig.published() > 50);
+        rig
+    }
+
+    /// Chunks the microphone says it has published.
+    fn published(&self) -> u64 {
+        status(&self.session, "mic-pa")
+            .and_then(|c| c.get("pwf/lab1/mic-pa/audio").copied())
+            .unwrap_or(0)
+    }
+
+    /// Stops the microphone, then the recorder once it holds every chunk
+    /// the microphone published; returns the recorded chunks.
+    fn stop(&mut self) -> Vec<(i64, u64, AudioChunk)> {
+        let sent = self.published();
+        assert_eq!(terminate(&mut self.mic).code(), Some(0));
+        wait_until("the recorder holding every chunk", || {
+            status(&self.session, "recorder")
+                .is_some_and(|c| c.get("pwf/lab1/mic-pa/audio").copied().unwrap_or(0) >= sent)
+        });
+        assert_eq!(terminate(&mut self.recorder).code(), Some(0));
+        let chunks = chunks(&read(&self.recording), "pwf/lab1/mic-pa/audio");
+        assert!(chunks.len() as u64 >= sent, "{} of {sent}", chunks.len());
+        chunks
+    }
+}
+
 #[test]
 fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully() {
     let _one = one_server_at_a_time();
-    let dir = scratch("microphone");
-    let pulse = PulseServer::start(&dir);
-    wait_for_monitor(&pulse);
-    let wav = dir.join("source.wav");
-    write_source_wav(&wav);
-    let zenohd = Zenohd::start();
-    let recording = dir.join("capture.mcap");
-    let mut recorder = start_recorder(&recording, &zenohd.endpoint, "recorder");
-
-    // The device is named by a part of its name, as a user would.
-    let mut mic = pwf()
-        .args(["mic", "--name", "mic-pa", "--device", "pwf_null.monitor"])
-        .args(on_router(&zenohd.endpoint))
-        .env("PULSE_SERVER", &pulse.address)
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let session = zenoh_client(&zenohd.endpoint);
-    wait_until("the microphone publishing", || {
-        status(&session, "mic-pa")
-            .and_then(|c| c.get("pwf/lab1/mic-pa/audio").copied())
-            .is_some_and(|n| n > 50)
-    });
-    pulse.play(&wav);
+    let mut rig = CaptureRig::start("microphone");
+    rig.pulse.play(&rig.wav);
     // Silence after the sound: the capture spans about 6 s.
     std::thread::sleep(Duration::from_secs(2));
-    let published = status(&session, "mic-pa").unwrap()["pwf/lab1/mic-pa/audio"];
-    let manifest = run_ok(pwf().arg("ls").args(on_router(&zenohd.endpoint)));
-    assert_eq!(terminate(&mut mic).code(), Some(0));
-    wait_until("the recorder holding every chunk", || {
-        status(&session, "recorder")
-            .is_some_and(|c| c.get("pwf/lab1/mic-pa/audio").copied().unwrap_or(0) >= published)
-    });
-    assert_eq!(terminate(&mut recorder).code(), Some(0));
+    let manifest = run_ok(pwf().arg("ls").args(on_router(&rig.zenohd.endpoint)));
+    let chunks = rig.stop();
 
     let listed = String::from_utf8_lossy(&manifest.stdout);
     assert!(
@@ -282,13 +345,6 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
             && listed.contains("device=pulseaudio:pwf_null.monitor")
             && listed.contains("capture_lost_frames=0"),
         "{listed}"
-    );
-    let recording = read(&recording);
-    let chunks = chunks(&recording, "pwf/lab1/mic-pa/audio");
-    assert!(
-        chunks.len() as u64 >= published,
-        "{} of {published}",
-        chunks.len()
     );
     let first = &chunks[0].2;
     assert_eq!((first.sample_rate_hz, first.channels), (RATE, 1));
@@ -329,21 +385,11 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
 
     // The tone: where the signal starts, then its frequency and level.
     let samples: Vec<f32> = chunks.iter().flat_map(|c| c.2.samples_f32()).collect();
-    let onset = samples
-        .iter()
-        .position(|v| v.abs() > 0.05)
-        .expect("the capture holds only silence");
-    let at = |s: f64| onset + (s * f64::from(RATE)) as usize;
+    let (samples, underrun) = played_signal(&samples);
+    let at = |s: f64| (s * f64::from(RATE)) as usize;
     let tone = &samples[at(0.25)..at(TONE_S - 0.25)];
     let frequency = peak_frequency(tone, TONE_HZ);
-    // The level of what was played: the sink's silences are not the capture's.
-    let (played, underrun) = without_underruns(tone);
-    assert!(
-        underrun < tone.len() / 10,
-        "{underrun} of {} samples of the tone are silence",
-        tone.len()
-    );
-    let level = rms(&played);
+    let level = rms(tone);
     let expected_rms = TONE_AMPLITUDE / 2f64.sqrt();
     assert!((frequency - TONE_HZ).abs() < 1.0, "tone at {frequency} Hz");
     assert!(
@@ -360,7 +406,7 @@ fn a_tone_played_into_pulseaudio_is_captured_published_and_recorded_faithfully()
     );
     eprintln!(
         "captured {} chunks: tone {frequency:.2} Hz (played {TONE_HZ}), RMS {level:.4} \
-         (played {expected_rms:.4}; {underrun} samples of player underrun left out), stamps drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s, \
+         (played {expected_rms:.4}; {underrun} samples of sink underrun cut), stamps drift {drift_ms_per_s:.4} ms/s over {span_s:.1} s, \
          received {least:.1}..{most:.1} ms after capture",
         chunks.len()
     );
@@ -382,29 +428,8 @@ fn listed_entry(endpoint: &str, agent: &str, key: &str) -> Option<u64> {
 #[test]
 fn b_a_device_that_goes_away_is_reopened_when_it_returns_and_its_absence_counted() {
     let _one = one_server_at_a_time();
-    let dir = scratch("microphone-reopen");
-    let pulse = PulseServer::start(&dir);
-    wait_for_monitor(&pulse);
-    let wav = dir.join("source.wav");
-    write_source_wav(&wav);
-    let zenohd = Zenohd::start();
-    let recording = dir.join("capture.mcap");
-    let mut recorder = start_recorder(&recording, &zenohd.endpoint, "recorder");
-    let mut mic = pwf()
-        .args(["mic", "--name", "mic-pa", "--device", "pwf_null.monitor"])
-        .args(on_router(&zenohd.endpoint))
-        .env("PULSE_SERVER", &pulse.address)
-        .stdin(Stdio::null())
-        .stderr(std::fs::File::create(dir.join("agent.log")).unwrap())
-        .spawn()
-        .unwrap();
-    let session = zenoh_client(&zenohd.endpoint);
-    let published = |session: &zenoh::Session| {
-        status(session, "mic-pa")
-            .and_then(|c| c.get("pwf/lab1/mic-pa/audio").copied())
-            .unwrap_or(0)
-    };
-    wait_until("the microphone publishing", || published(&session) > 50);
+    let mut rig = CaptureRig::start("microphone-reopen");
+    let (pulse, endpoint) = (&rig.pulse, rig.zenohd.endpoint.clone());
 
     // The sink goes (an interface unplugged) and, 3 s later, comes back.
     let sink = [
@@ -425,20 +450,12 @@ fn b_a_device_that_goes_away_is_reopened_when_it_returns_and_its_absence_counted
     assert!(loaded.status.success(), "{loaded:?}");
     let back_ns = pwf_protocol::time::now_ns();
     wait_until("the microphone reopened", || {
-        listed_entry(&zenohd.endpoint, "mic-pa", "capture_reopens") == Some(1)
+        listed_entry(&endpoint, "mic-pa", "capture_reopens") == Some(1)
     });
-    pulse.play(&wav);
+    pulse.play(&rig.wav);
     std::thread::sleep(Duration::from_secs(1));
-    let sent = published(&session);
-    let lost = listed_entry(&zenohd.endpoint, "mic-pa", "capture_lost_frames").unwrap();
-    assert_eq!(terminate(&mut mic).code(), Some(0));
-    wait_until("the recorder holding every chunk", || {
-        status(&session, "recorder")
-            .is_some_and(|c| c.get("pwf/lab1/mic-pa/audio").copied().unwrap_or(0) >= sent)
-    });
-    assert_eq!(terminate(&mut recorder).code(), Some(0));
-
-    let chunks = chunks(&read(&recording), "pwf/lab1/mic-pa/audio");
+    let lost = listed_entry(&endpoint, "mic-pa", "capture_lost_frames").unwrap();
+    let chunks = rig.stop();
     // Nothing captured while the device was away, nothing hidden: chunks
     // never overlap and their stamps only go forward, and the frames the
     // numbering skips are the frames counted as lost.
@@ -475,11 +492,8 @@ fn b_a_device_that_goes_away_is_reopened_when_it_returns_and_its_absence_counted
         .filter(|c| c.0 > back_ns)
         .flat_map(|c| c.2.samples_f32())
         .collect();
-    let onset = after
-        .iter()
-        .position(|v| v.abs() > 0.05)
-        .expect("nothing was captured after the device came back");
-    let at = |s: f64| onset + (s * f64::from(RATE)) as usize;
+    let (after, _) = played_signal(&after);
+    let at = |s: f64| (s * f64::from(RATE)) as usize;
     let frequency = peak_frequency(&after[at(0.25)..at(TONE_S - 0.25)], TONE_HZ);
     assert!((frequency - TONE_HZ).abs() < 1.0, "tone at {frequency} Hz");
     eprintln!(
