@@ -18,6 +18,7 @@ pub mod camera;
 pub mod clock;
 pub mod conductor;
 pub mod connect;
+pub mod dmp;
 pub mod microphone;
 pub mod runtime;
 pub mod sim;

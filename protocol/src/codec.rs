@@ -95,64 +95,32 @@ fn check_major(schema: &str, found: u32, supported: u32) -> Result<(), Error> {
     }
 }
 
-/// A sample of any data type, decoded by its schema name: what a recorder,
-/// `pwf tap` or replay sees when it does not know the stream in advance.
-#[derive(Debug, Clone, PartialEq)]
-pub enum AnySample {
-    /// Arm proprioception.
-    ArmState(Sample<ArmState>),
-    /// A camera frame.
-    Image(Sample<Image>),
-    /// Microphone audio.
-    AudioChunk(Sample<AudioChunk>),
-    /// A conductor event.
-    Event(Sample<Event>),
-    /// A manifest.
-    AgentInfo(Sample<AgentInfo>),
-    /// The simulated rig clock.
-    SimTick(Sample<SimTick>),
-    /// One trial's features, from the analyzer.
-    TrialFeatures(Sample<TrialFeatures>),
-    /// One image's embedding, from the analyzer.
-    Embedding(Sample<Embedding>),
-    /// One trial's predictions, from the analyzer.
-    TrialPredictions(Sample<TrialPredictions>),
-    /// An agent's clock offset, measured by the recorder.
-    ClockOffset(Sample<ClockOffset>),
-}
+/// Declares [`AnySample`] over the sample types, so that the enum, its
+/// `From` impls, the decoding by schema name and the header accessors all
+/// come from one list: a new type is added in one place.
+macro_rules! any_sample {
+    ($($(#[doc = $doc:literal])* $ty:ident),* $(,)?) => {
+        /// A sample of any data type, decoded by its schema name: what a
+        /// recorder, `pwf tap` or replay sees when it does not know the
+        /// stream in advance.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum AnySample {
+            $($(#[doc = $doc])* $ty(Sample<$ty>),)*
+        }
 
-/// A typed sample is an [`AnySample`] of its type: what a writer that
-/// builds samples hands to code that takes any.
-macro_rules! any_sample_from {
-    ($($ty:ident),*) => {
+        // A typed sample is an `AnySample` of its type: what a writer that
+        // builds samples hands to code that takes any.
         $(impl From<Sample<$ty>> for AnySample {
             fn from(sample: Sample<$ty>) -> Self {
                 AnySample::$ty(sample)
             }
         })*
-    };
-}
 
-any_sample_from!(
-    ArmState,
-    Image,
-    AudioChunk,
-    Event,
-    AgentInfo,
-    SimTick,
-    TrialFeatures,
-    Embedding,
-    TrialPredictions,
-    ClockOffset
-);
-
-impl AnySample {
-    /// Decodes `bytes` as the sample type that `schema` names, rejecting an
-    /// unknown type or major version.
-    pub fn decode(schema: &str, bytes: &[u8]) -> Result<Self, Error> {
-        let (type_name, major) = parse_schema_name(schema)?;
-        macro_rules! dispatch {
-            ($($ty:ident),*) => {
+        impl AnySample {
+            /// Decodes `bytes` as the sample type that `schema` names,
+            /// rejecting an unknown type or major version.
+            pub fn decode(schema: &str, bytes: &[u8]) -> Result<Self, Error> {
+                let (type_name, major) = parse_schema_name(schema)?;
                 match type_name {
                     $(<$ty as Message>::TYPE_NAME => {
                         check_major(schema, major, $ty::MAJOR)?;
@@ -160,38 +128,48 @@ impl AnySample {
                     })*
                     _ => Err(Error::UnknownType { schema: schema.to_owned() }),
                 }
-            };
-        }
-        dispatch!(
-            ArmState,
-            Image,
-            AudioChunk,
-            Event,
-            AgentInfo,
-            SimTick,
-            TrialFeatures,
-            Embedding,
-            TrialPredictions,
-            ClockOffset
-        )
-    }
+            }
 
-    /// The body's type name, e.g. `ArmState`.
-    pub fn type_name(&self) -> &'static str {
-        match self {
-            AnySample::ArmState(_) => ArmState::TYPE_NAME,
-            AnySample::Image(_) => Image::TYPE_NAME,
-            AnySample::AudioChunk(_) => AudioChunk::TYPE_NAME,
-            AnySample::Event(_) => Event::TYPE_NAME,
-            AnySample::AgentInfo(_) => AgentInfo::TYPE_NAME,
-            AnySample::SimTick(_) => SimTick::TYPE_NAME,
-            AnySample::TrialFeatures(_) => TrialFeatures::TYPE_NAME,
-            AnySample::Embedding(_) => Embedding::TYPE_NAME,
-            AnySample::TrialPredictions(_) => TrialPredictions::TYPE_NAME,
-            AnySample::ClockOffset(_) => ClockOffset::TYPE_NAME,
-        }
-    }
+            /// The body's type name, e.g. `ArmState`.
+            pub fn type_name(&self) -> &'static str {
+                match self {
+                    $(AnySample::$ty(_) => $ty::TYPE_NAME,)*
+                }
+            }
 
+            fn header(&self) -> (u64, i64) {
+                match self {
+                    $(AnySample::$ty(s) => (s.seq, s.t_ns),)*
+                }
+            }
+        }
+    };
+}
+
+any_sample!(
+    /// Arm proprioception.
+    ArmState,
+    /// A camera frame.
+    Image,
+    /// Microphone audio.
+    AudioChunk,
+    /// A conductor event.
+    Event,
+    /// A manifest.
+    AgentInfo,
+    /// The simulated rig clock.
+    SimTick,
+    /// One trial's features, from the analyzer.
+    TrialFeatures,
+    /// One image's embedding, from the analyzer.
+    Embedding,
+    /// One trial's predictions, from the analyzer.
+    TrialPredictions,
+    /// An agent's clock offset, measured by the recorder.
+    ClockOffset,
+);
+
+impl AnySample {
     /// The envelope's sequence number.
     pub fn seq(&self) -> u64 {
         self.header().0
@@ -200,21 +178,6 @@ impl AnySample {
     /// The envelope's capture time, ns since the UNIX epoch.
     pub fn t_ns(&self) -> i64 {
         self.header().1
-    }
-
-    fn header(&self) -> (u64, i64) {
-        match self {
-            AnySample::ArmState(s) => (s.seq, s.t_ns),
-            AnySample::Image(s) => (s.seq, s.t_ns),
-            AnySample::AudioChunk(s) => (s.seq, s.t_ns),
-            AnySample::Event(s) => (s.seq, s.t_ns),
-            AnySample::AgentInfo(s) => (s.seq, s.t_ns),
-            AnySample::SimTick(s) => (s.seq, s.t_ns),
-            AnySample::TrialFeatures(s) => (s.seq, s.t_ns),
-            AnySample::Embedding(s) => (s.seq, s.t_ns),
-            AnySample::TrialPredictions(s) => (s.seq, s.t_ns),
-            AnySample::ClockOffset(s) => (s.seq, s.t_ns),
-        }
     }
 
     /// A one-line human summary of the body, for `pwf tap`.

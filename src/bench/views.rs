@@ -99,8 +99,16 @@ pub fn run(dir: &Path, source: &Path, repeats: usize) -> Result<()> {
         let time = median(r.iter().map(|(t, _)| t.as_secs_f64()).collect());
         (time, r[0].1 as f64)
     });
+    // The rig's span, from the sensors' capture times (on the rig clock;
+    // manifests and clock offsets carry wall-clock times).
     let duration_s = {
-        let times: Vec<u64> = messages.iter().map(|m| m.publish_time_ns).collect();
+        let sensed = decoded.iter().filter(|(_, s)| {
+            matches!(
+                s,
+                AnySample::ArmState(_) | AnySample::Image(_) | AnySample::AudioChunk(_)
+            )
+        });
+        let times: Vec<i64> = sensed.map(|(_, s)| s.t_ns()).collect();
         let (first, last) = (times.iter().min(), times.iter().max());
         first.zip(last).map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9)
     };

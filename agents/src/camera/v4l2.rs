@@ -224,11 +224,17 @@ pub(super) async fn serve(
     match args.role {
         CameraRole::Side => {
             let publish = async {
+                let mut reported_lost = 0;
+                agent.calibrate("capture_lost_frames", reported_lost);
                 while frames.changed().await.is_ok() {
                     let frame = frames.borrow_and_update().clone();
                     if let Some(frame) = frame {
                         streams.color.publish(frame.t_ns, &frame.image).await?;
-                        agent.calibrate("capture_lost_frames", lost.load(Ordering::Relaxed));
+                        let now_lost = lost.load(Ordering::Relaxed);
+                        if now_lost != reported_lost {
+                            agent.calibrate("capture_lost_frames", now_lost);
+                            reported_lost = now_lost;
+                        }
                     }
                 }
                 Ok(())
