@@ -18,7 +18,10 @@ fn the_shipped_demonstrations_are_what_the_script_writes() {
         let name = format!("stroke_{n}.csv");
         let written = std::fs::read(out.join(&name)).expect("the script writes every stroke");
         let expected = std::fs::read(shipped.join(&name)).expect("every stroke is shipped");
-        assert!(written == expected, "{name} differs from the script's output");
+        assert!(
+            written == expected,
+            "{name} differs from the script's output"
+        );
     }
     std::fs::remove_dir_all(&out).unwrap();
 }

@@ -16,6 +16,7 @@
 
 pub mod catalog;
 pub mod contact;
+pub mod cut;
 pub mod noise;
 pub mod plan;
 pub mod render;
