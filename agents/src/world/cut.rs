@@ -56,7 +56,7 @@ const DWELL_S: f64 = 0.2;
 const BOARD_N_M: f64 = 2.0e4;
 const KNOCK_S: f64 = 0.015;
 /// Spacing of crunchy food's cracks along the cut, m.
-const CRACK_SPACING_M: f64 = 0.0012;
+const CRACK_SPACING_M: f64 = 0.0006;
 
 /// What a food's flesh does to a knife.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -9,15 +9,21 @@
 //!   that rises with stiffness, denser for hard, dry food;
 //! - **drop impact** when the released slice hits the board (and bounces):
 //!   three damped modes whose pitch rises and whose decay lengthens with
-//!   stiffness, and whose amplitude follows the impact energy.
+//!   stiffness, and whose amplitude follows the impact energy;
+//! - **cutting**, from a [`CutPlan`]: the blade's sawing hiss while it draws
+//!   through the food (louder for a faster draw, a longer chord and a
+//!   stickier or wetter flesh, brighter for crunchy food), a click at each
+//!   crack of crunchy food, and the board's knock at cut-through.
 //!
 //! Every sample is a function of its absolute frame index (noise is
 //! counter-addressed), so the signal does not depend on chunking or on how
 //! fast the rig clock runs.
 
 use std::f64::consts::TAU;
+use std::sync::Arc;
 
 use super::catalog::Food;
+use super::cut::CutPlan;
 use super::noise;
 use super::plan::{ActionPlan, Cue};
 
@@ -28,6 +34,22 @@ pub enum Mount {
     Board,
     /// On the gripper: pushes and grasps are loud, drops faint.
     Hand,
+    /// On the knife: the blade's hiss and the cracks are loudest.
+    Knife,
+    /// On the tongs holding the food: the food's cracks carry, the hiss less.
+    Tongs,
+}
+
+impl Mount {
+    /// How loud (hiss, cracks, knock) a cut is on this mount.
+    fn cut_gains(self) -> (f64, f64, f64) {
+        match self {
+            Mount::Knife => (1.0, 1.0, 0.8),
+            Mount::Tongs => (0.35, 0.7, 0.3),
+            Mount::Board => (0.25, 0.5, 1.0),
+            Mount::Hand => (0.05, 0.1, 0.2),
+        }
+    }
 }
 
 /// Background noise floor, RMS full scale.
@@ -37,10 +59,19 @@ const CLICK_S: f64 = 0.004;
 /// Crunch clicks are placed on a grid of this many seconds.
 const CLICK_GRID_S: f64 = 0.001;
 
+/// What makes a sound.
+#[derive(Debug, Clone)]
+enum Heard {
+    /// A moment of a playing skill.
+    Contact(Cue),
+    /// A whole cut, with its cracks' times (s since the cut began).
+    Cut(Arc<CutPlan>, Vec<f64>),
+}
+
 /// A cue placed on the rig clock, with the food it sounds like.
 #[derive(Debug, Clone)]
 pub struct PlacedCue {
-    cue: Cue,
+    heard: Heard,
     /// When the plan started, s on the stream's own time axis.
     origin_s: f64,
     food: Food,
@@ -53,7 +84,7 @@ impl PlacedCue {
         plan.cues()
             .into_iter()
             .map(|cue| PlacedCue {
-                cue,
+                heard: Heard::Contact(cue),
                 origin_s,
                 food: plan.food().clone(),
                 mass_kg: plan.slice_mass_kg(),
@@ -61,16 +92,31 @@ impl PlacedCue {
             .collect()
     }
 
+    /// The sound of the cut `plan`, which began `origin_s` into the stream.
+    pub fn from_cut(plan: Arc<CutPlan>, origin_s: f64) -> PlacedCue {
+        let cracks = plan.cracks_s();
+        PlacedCue {
+            food: plan.food().clone(),
+            mass_kg: 0.0,
+            heard: Heard::Cut(plan, cracks),
+            origin_s,
+        }
+    }
+
     /// The span of stream time this cue can be heard in, s.
     pub fn span_s(&self) -> (f64, f64) {
-        match self.cue {
-            Cue::Deform { start_s, end_s, .. } => {
+        match &self.heard {
+            Heard::Contact(Cue::Deform { start_s, end_s, .. }) => {
                 (self.origin_s + start_s, self.origin_s + end_s + CLICK_S)
             }
-            Cue::Impact { t_s, .. } => {
+            Heard::Contact(Cue::Impact { t_s, .. }) => {
                 let (_, decay) = modes(&self.food);
                 (self.origin_s + t_s, self.origin_s + t_s + decay * 8.0)
             }
+            Heard::Cut(plan, _) => (
+                self.origin_s,
+                self.origin_s + plan.through_s() + KNOCK_DECAY_S * 8.0,
+            ),
         }
     }
 }
@@ -101,6 +147,8 @@ pub fn render(
     let mic_stream = match mount {
         Mount::Board => 0xb0a2d,
         Mount::Hand => 0x4a2d,
+        Mount::Knife => 0x4a1fe,
+        Mount::Tongs => 0x7095,
     };
     let dt = 1.0 / f64::from(rate_hz);
     let start_s = first_frame as f64 * dt;
@@ -126,7 +174,11 @@ pub fn render(
 fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f64 {
     let food = &placed.food;
     let local = t - placed.origin_s;
-    match placed.cue {
+    let cue = match &placed.heard {
+        Heard::Contact(cue) => *cue,
+        Heard::Cut(plan, cracks) => return cut_sample(plan, cracks, local, n, seed, mount),
+    };
+    match cue {
         Cue::Deform {
             start_s,
             end_s,
@@ -140,6 +192,8 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                 (Mount::Hand, _) => 1.0,
                 (Mount::Board, false) => 0.5,
                 (Mount::Board, true) => 0.25,
+                // The cutting arms' microphones, on arms away from the play.
+                (Mount::Knife | Mount::Tongs, _) => 0.05,
             };
             let loudness = gain * (strain_rate / 0.5).sqrt().min(2.0);
             let wet = food.water_pct / 100.0;
@@ -162,6 +216,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
             let gain = match mount {
                 Mount::Board => 1.0,
                 Mount::Hand => 0.12,
+                Mount::Knife | Mount::Tongs => 0.05,
             };
             let (f0, decay) = modes(food);
             let energy = (placed.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
@@ -179,6 +234,64 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
             gain * energy * (0.25 * ring + 0.05 * thud)
         }
     }
+}
+
+/// How long the board's knock at cut-through rings, s.
+const KNOCK_DECAY_S: f64 = 0.02;
+/// The cutting board's ringing pitch, Hz.
+const BOARD_HZ: f64 = 820.0;
+
+/// One frame of a cut `local` seconds after it began.
+fn cut_sample(plan: &CutPlan, cracks: &[f64], local: f64, n: u64, seed: u64, mount: Mount) -> f64 {
+    let (hiss_gain, crack_gain, knock_gain) = mount.cut_gains();
+    let food = plan.food();
+    let properties = plan.properties();
+    let mut value = 0.0;
+    if local < plan.through_s() {
+        let knife = plan.at(local);
+        if knife.depth_in_food_m > 0.0 {
+            // The hiss: white noise, its high band (first difference) mixed
+            // in by crunch, scaled by the draw's speed and the blade's
+            // length in the food.
+            let white = noise::gaussian(seed, 0x5a3, n);
+            let high = white - noise::gaussian(seed, 0x5a3, n.wrapping_sub(1));
+            let low: f64 = (0..6)
+                .map(|k| noise::gaussian(seed, 0x5a3, n.wrapping_sub(k)))
+                .sum::<f64>()
+                / 6.0;
+            let timbre = properties.crunch * 0.5 * high + (1.0 - properties.crunch) * low;
+            let wet = food.water_pct / 100.0;
+            let draw = (knife.velocity_m_s[0].abs() / 0.1).min(2.0);
+            let contact = (knife.depth_in_food_m / 0.01).min(1.0);
+            let loudness = 0.03 * draw * contact * (0.3 + properties.stickiness + 0.5 * wet * wet);
+            value += hiss_gain * loudness * timbre;
+        }
+    }
+    let pitch = 1500.0 + 3500.0 * stiffness(food);
+    let first = cracks.partition_point(|&c| c < local - CLICK_S);
+    for (i, &crack) in cracks[first..].iter().enumerate() {
+        let since = local - crack;
+        if since < 0.0 {
+            break;
+        }
+        let amp = 0.15
+            * properties.crunch
+            * (0.6 + 0.8 * noise::uniform(seed, 0xc2c7, (first + i) as u64));
+        value += crack_gain * amp * (-since / (CLICK_S / 4.0)).exp() * (TAU * pitch * since).sin();
+    }
+    let since_knock = local - plan.through_s();
+    if since_knock >= 0.0 {
+        let speed = plan.at(plan.through_s()).velocity_m_s[2].abs();
+        // The arm presses the blade onto the board: a knock even when the
+        // stroke was slowing, louder when it came down fast.
+        let energy = 0.6 + (speed / 0.02).min(1.4);
+        value += knock_gain
+            * 0.25
+            * energy
+            * (-since_knock / KNOCK_DECAY_S).exp()
+            * (TAU * BOARD_HZ * since_knock).sin();
+    }
+    value
 }
 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
@@ -228,6 +341,70 @@ mod tests {
     fn a_drop_is_heard_loudest_on_the_board() {
         assert!(drop_rms("apple", Mount::Board) > 3.0 * drop_rms("apple", Mount::Hand));
         assert!(drop_rms("apple", Mount::Board) > 5.0 * NOISE_FLOOR);
+    }
+
+    fn cut_audio(name: &str, mount: Mount) -> (Arc<CutPlan>, Vec<f32>) {
+        let plan = Arc::new(CutPlan::new(2, &trial(&food(name, false).unwrap(), 1, 0)));
+        let cues = [PlacedCue::from_cut(plan.clone(), 0.0)];
+        let mut out = vec![0.0f32; (plan.duration_s() * 48_000.0) as usize];
+        render(&mut out, 0, 48_000, 2, mount, &cues);
+        (plan, out)
+    }
+
+    fn rms(samples: &[f32]) -> f64 {
+        (samples.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>() / samples.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn a_cut_hisses_while_the_blade_draws_and_knocks_on_the_board() {
+        let (plan, knife) = cut_audio("tomato", Mount::Knife);
+        let frame = |t_s: f64| (t_s * 48_000.0) as usize;
+        // Before the blade touches the food there is only the noise floor.
+        let approach = rms(&knife[..frame(0.7)]);
+        assert!(
+            (approach - NOISE_FLOOR).abs() < 0.2 * NOISE_FLOOR,
+            "{approach}"
+        );
+        let cutting = rms(&knife[frame(1.0)..frame(plan.through_s())]);
+        assert!(cutting > 3.0 * NOISE_FLOOR, "hiss {cutting}");
+        let knock = |audio: &[f32]| {
+            let at = frame(plan.through_s());
+            rms(&audio[at..at + 2400])
+        };
+        let (_, board) = cut_audio("tomato", Mount::Board);
+        println!(
+            "hiss {cutting}, knock on the board {}, on the knife {}",
+            knock(&board),
+            knock(&knife)
+        );
+        assert!(knock(&board) > knock(&knife) && knock(&board) > 10.0 * NOISE_FLOOR);
+    }
+
+    #[test]
+    fn a_crunchy_cut_clicks_and_a_soft_one_does_not() {
+        // Clicks are short and sharp: frames that stand far out of the
+        // hiss of the 20 ms around them (Gaussian hiss alone: 6e-7).
+        let peaks = |name: &str| {
+            let (plan, audio) = cut_audio(name, Mount::Knife);
+            let cut = &audio[48_000..(plan.through_s() * 48_000.0) as usize];
+            let standing_out: usize = cut
+                .chunks(960)
+                .map(|block| {
+                    let level = rms(block);
+                    block
+                        .iter()
+                        .filter(|x| f64::from(x.abs()) > 5.0 * level)
+                        .count()
+                })
+                .sum();
+            standing_out as f64 / cut.len() as f64
+        };
+        let (carrot, tomato) = (peaks("carrot"), peaks("tomato"));
+        println!("frames far above the hiss: carrot {carrot}, tomato {tomato}");
+        assert!(
+            carrot > 1e-4 && tomato < 1e-5,
+            "carrot {carrot}, tomato {tomato}"
+        );
     }
 
     #[test]
