@@ -1,18 +1,22 @@
-//! The simulated arm agent: 1 kHz `state` and the playing skills on `@cmd`.
+//! The simulated arm agent: 1 kHz `state` and its skills on `@cmd`.
 //!
-//! Skills (push until 10 N, grasp until 60 N, lift 15 cm and release) are
-//! planned by [`ActionPlan`]; the reply says when the skill ends on the rig
-//! clock. The state stream samples the plan of the tick's scene, with
+//! What it does depends on its [`Tool`]. With the gripper it plays: push
+//! until 10 N, grasp until 60 N, lift 15 cm and release, planned by
+//! [`ActionPlan`]. With the knife it cuts ([`CutPlan`]: slicing strokes
+//! until the blade reaches the board). With the tongs it takes no command:
+//! it holds the food whenever a cut is under way. A skill's reply says when
+//! it ends on the rig clock. The state stream samples the plan of the tick's scene, with
 //! sensor noise on the force/torque readings. Joint values come from a
 //! smooth map of the end-effector pose (a stand-in for the arm's inverse
 //! kinematics, adequate for the features pwf computes, which use the pose).
 
 use anyhow::Result;
-use pwf_protocol::messages::{ArmState, Command, CommandReply};
+use pwf_protocol::messages::{Action, ArmState, Command, CommandReply};
 
 use crate::connect::ConnectArgs;
 use crate::runtime::{Agent, OnCommand, Stream, StreamSpec};
 use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
+use crate::world::cut::{self, CutPlan};
 use crate::world::noise;
 use crate::world::plan::{ActionPlan, Kinematics};
 
@@ -20,12 +24,26 @@ use crate::world::plan::{ActionPlan, Kinematics};
 pub const STATE_RATE_HZ: u32 = 1000;
 const FORCE_NOISE_N: f64 = 0.03;
 
+/// What the arm holds: which skills it takes and what it feels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Tool {
+    /// The playing arm's parallel gripper.
+    Gripper,
+    /// The cutting rig's knife.
+    Knife,
+    /// The cutting rig's tongs, holding the food for the knife.
+    Tongs,
+}
+
 /// Options of `pwf agent arm`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ArmArgs {
     /// Agent name.
     #[arg(long, default_value = "arm")]
     pub name: String,
+    /// What the arm holds.
+    #[arg(long, value_enum, default_value = "gripper")]
+    pub tool: Tool,
     #[command(flatten)]
     pub connect: ConnectArgs,
     #[command(flatten)]
@@ -34,8 +52,22 @@ pub struct ArmArgs {
 
 struct SimArm {
     seed: u64,
+    tool: Tool,
     state: Stream<ArmState>,
     grid: Grid,
+}
+
+impl SimArm {
+    /// Where the tool is at capture time `t_ns`, and what it feels.
+    fn kinematics(&self, state: &SimState, t_ns: i64) -> Kinematics {
+        match (self.tool, state.cut_at(t_ns)) {
+            (Tool::Gripper, _) => state.kinematics_at(t_ns),
+            (Tool::Knife, Some((plan, t_s))) => plan.at(t_s).as_arm(),
+            (Tool::Knife, None) => cut::knife_home(),
+            (Tool::Tongs, Some((plan, t_s))) => plan.tongs_at(t_s),
+            (Tool::Tongs, None) => cut::tongs_home(),
+        }
+    }
 }
 
 /// The arm's full state for kinematics `k`, sample `n` of the stream.
@@ -60,7 +92,7 @@ pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
         0.0,
     ];
     let fz = k.force_z_n + FORCE_NOISE_N * noise::gaussian(seed, 0xa2f, n);
-    let fx = FORCE_NOISE_N * noise::gaussian(seed, 0xa2f0, n);
+    let fx = k.force_x_n + FORCE_NOISE_N * noise::gaussian(seed, 0xa2f0, n);
     let fy = FORCE_NOISE_N * noise::gaussian(seed, 0xa2f1, n);
     let lever = [0.0, 0.45, 0.0, 0.3, 0.0, 0.1, 0.0];
     let gravity = [0.0, -12.0, 0.5, 8.0, 0.2, 1.5, 0.0];
@@ -80,7 +112,7 @@ pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
 impl SimAgent for SimArm {
     async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
         for (n, t_ns) in self.grid.take_until(to_ns) {
-            let body = arm_state(state.seed(), n, &state.kinematics_at(t_ns));
+            let body = arm_state(state.seed(), n, &self.kinematics(state, t_ns));
             self.state.publish(t_ns, &body).await?;
         }
         Ok(())
@@ -97,8 +129,18 @@ impl OnCommand for SimArm {
             } => {
                 // The plan is a pure function of the skill and slice: the
                 // same one the ticks will replay, so its end is known now.
-                let plan = ActionPlan::new(self.seed, &trial, action);
-                Ok(CommandReply::done(start_ns + plan.duration_ns()))
+                let duration_ns = match (self.tool, action) {
+                    (Tool::Knife, Action::Cut) => CutPlan::new(self.seed, &trial).duration_ns(),
+                    (Tool::Gripper, action) if action != Action::Cut => {
+                        ActionPlan::new(self.seed, &trial, action).duration_ns()
+                    }
+                    (tool, action) => {
+                        return Ok(CommandReply::refused(format!(
+                            "an arm with the {tool:?} does not {action:?}"
+                        )))
+                    }
+                };
+                Ok(CommandReply::done(start_ns + duration_ns))
             }
             other => Ok(CommandReply::refused(format!(
                 "the arm does not take {other:?}"
@@ -110,6 +152,7 @@ impl OnCommand for SimArm {
 /// Runs the simulated arm until SIGINT/SIGTERM.
 pub async fn run(args: ArmArgs) -> Result<()> {
     let agent = Agent::start(&args.connect, &args.name, "arm", "sim").await?;
+    agent.calibrate("tool", format!("{:?}", args.tool).to_lowercase());
     agent.calibrate("joints", 7);
     agent.calibrate("frame", "base: x forward, y left, z up, z = 0 on the board");
     let state = agent
@@ -124,6 +167,7 @@ pub async fn run(args: ArmArgs) -> Result<()> {
         .await?;
     let arm = SimArm {
         seed: args.sim.seed,
+        tool: args.tool,
         state,
         grid: Grid::new(args.sim.epoch_ns, STATE_RATE_HZ),
     };

@@ -1,9 +1,12 @@
-//! The conductor: runs the playing protocol and drives the simulated clock.
+//! The conductor: runs the playing protocol (and, with `--cutting`, the
+//! cutting protocol) and drives the simulated clock.
 //!
 //! For each food, slice and trial it announces the trial, has the overhead
 //! camera capture, commands push, reset, grasp and release on the arm,
 //! captures again, and publishes trial and action start/end events that
-//! bracket each action on the rig clock. Between commands it advances the
+//! bracket each action on the rig clock. With `--cutting`, each slice is
+//! first cut off in a cutting trial of its own (capture, the knife's cut,
+//! capture), which the slice's playing trials name as their `cut_trial`. Between commands it advances the
 //! rig clock in lock-step ticks (see [`crate::sim`]), paced at `--speed`
 //! times real time or as fast as the agents go (`--speed max`).
 
@@ -14,7 +17,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{AgentName, ControlKey};
 use pwf_protocol::messages::{
-    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial,
+    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial, TrialKind,
 };
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
@@ -101,6 +104,10 @@ pub struct ProtocolArgs {
     /// Rig clock speed: a factor of real time (`1`, `10`) or `max`.
     #[arg(long, default_value = "1")]
     pub speed: Speed,
+    /// Cut each slice off first (knife and tongs), then play it; with
+    /// `--trials 0`, only cut.
+    #[arg(long)]
+    pub cutting: bool,
 }
 
 impl ProtocolArgs {
@@ -119,10 +126,20 @@ impl ProtocolArgs {
         if self.cooked {
             args.push("--cooked".into());
         }
+        if self.cutting {
+            args.push("--cutting".into());
+        }
         args
     }
 
-    /// The trials of the run, in protocol order: food, then slice, then trial.
+    /// How many of the run's trials are played (and so get features).
+    pub fn played(&self) -> Result<usize> {
+        let trials = self.trials()?;
+        Ok(trials.iter().filter(|t| t.kind == TrialKind::Play).count())
+    }
+
+    /// The trials of the run, in protocol order: food, then slice, then
+    /// trial (a cutting run's cut of each slice before its trials).
     pub fn trials(&self) -> Result<Vec<Trial>> {
         let mut foods: Vec<Food> = if self.foods == "all" {
             catalog::raw_foods()
@@ -159,14 +176,22 @@ impl ProtocolArgs {
                 })
                 .collect::<Result<_>>()?
         };
-        if self.trials == 0 {
-            bail!("--trials must be at least 1");
+        if self.trials == 0 && !self.cutting {
+            bail!("--trials must be at least 1 (0 only with --cutting, to cut without playing)");
         }
         let mut trials = Vec::new();
         for food in &foods {
             for &slice in &slices {
+                let cut = self.cutting.then(|| catalog::cut_trial(food, slice));
                 for trial in 0..self.trials {
-                    trials.push(catalog::trial(food, slice, trial));
+                    trials.push(Trial {
+                        cut_trial: cut.as_ref().map(|c| c.id.clone()),
+                        ..catalog::trial(food, slice, trial)
+                    });
+                }
+                if let Some(cut) = cut {
+                    let first_play = trials.len() - self.trials as usize;
+                    trials.insert(first_play, cut);
                 }
             }
         }
@@ -182,6 +207,9 @@ pub struct ConductorArgs {
     /// The arm agent to command.
     #[arg(long, default_value = "arm")]
     pub arm: String,
+    /// The knife arm agent to command (with `--cutting`).
+    #[arg(long, default_value = "knife")]
+    pub knife: String,
     /// The overhead camera agent to command.
     #[arg(long, default_value = "cam-overhead")]
     pub overhead: String,
@@ -381,10 +409,14 @@ fn event(kind: EventKind, trial: Option<&Trial>, action: Option<Action>) -> Even
 pub async fn run(args: ConductorArgs) -> Result<()> {
     let trials = args.protocol.trials()?;
     let arm = AgentName::new(&args.arm)?;
+    let knife = AgentName::new(&args.knife)?;
     let overhead = AgentName::new(&args.overhead)?;
     let clocked = names(&args.clocked)?;
     let mut required = clocked.clone();
     required.extend([arm.clone(), overhead.clone()]);
+    if args.protocol.cutting {
+        required.push(knife.clone());
+    }
     required.extend(names(&args.wait_for)?);
 
     let agent = Agent::start(&args.connect, "conductor", "conductor", "sim").await?;
@@ -431,7 +463,7 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
                 &event(EventKind::TrialStart, Some(trial), None),
             )
             .await?;
-        for action in Action::PROTOCOL {
+        for &action in trial.kind.actions() {
             let start_ns = clock.now_ns;
             events
                 .publish(
@@ -454,7 +486,8 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
                         trial: trial.clone(),
                         start_ns,
                     };
-                    command(&agent, &arm, &skill).await?
+                    let by = if action == Action::Cut { &knife } else { &arm };
+                    command(&agent, by, &skill).await?
                 }
             };
             let scene = Scene {
@@ -499,7 +532,39 @@ mod tests {
             trials,
             cooked,
             speed: Speed::Max,
+            cutting: false,
         }
+    }
+
+    #[test]
+    fn a_cutting_run_cuts_each_slice_before_playing_it() {
+        let run = ProtocolArgs {
+            cutting: true,
+            ..protocol("apple,carrot", "1,2", 2, false)
+        };
+        let trials = run.trials().unwrap();
+        let ids: Vec<&str> = trials.iter().map(|t| t.id.as_str()).collect();
+        assert_eq!(
+            &ids[..6],
+            [
+                "apple/s01/cut",
+                "apple/s01/t0",
+                "apple/s01/t1",
+                "apple/s02/cut",
+                "apple/s02/t0",
+                "apple/s02/t1"
+            ]
+        );
+        assert_eq!(trials.len(), 2 * 2 * 3);
+        assert_eq!(trials[0].kind, TrialKind::Cut);
+        assert_eq!(trials[2].cut_trial.as_deref(), Some("apple/s01/cut"));
+        assert_eq!(trials[2].slice_type, trials[0].slice_type);
+        let cut_only = ProtocolArgs {
+            trials: 0,
+            ..run.clone()
+        };
+        assert_eq!(cut_only.trials().unwrap().len(), 4);
+        assert!(protocol("apple", "1", 0, false).trials().is_err());
     }
 
     #[test]

@@ -6,13 +6,16 @@
 //! [`world`](crate::world) for the tick's scene, then replies. Because data
 //! depends only on (seed, scene, time), a run is identical at any speed.
 
+use std::sync::Arc;
+
 use anyhow::Result;
 use pwf_protocol::keys::ControlKey;
-use pwf_protocol::messages::{ActionPhase, CommandReply, Scene, SimTick, Trial};
+use pwf_protocol::messages::{Action, ActionPhase, CommandReply, Scene, SimTick, Trial};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable};
 
 use crate::runtime::{self, query_body, Agent, OnCommand};
+use crate::world::cut::CutPlan;
 use crate::world::plan::{slice_position_m, ActionPlan, Kinematics};
 
 /// Options of every simulated agent.
@@ -38,13 +41,33 @@ impl SimArgs {
     }
 }
 
+/// What the current action plans: a playing skill of the arm, or the
+/// knife's cut (shared, as the microphones keep it to render its sound).
+#[derive(Debug, Clone)]
+pub enum Plan {
+    /// Push, reset, grasp, release or a capture.
+    Play(ActionPlan),
+    /// The cut of the slice.
+    Cut(Arc<CutPlan>),
+}
+
+impl Plan {
+    /// The plan of `action` on `trial`'s slice.
+    pub fn new(seed: u64, trial: &Trial, action: Action) -> Self {
+        match action {
+            Action::Cut => Plan::Cut(Arc::new(CutPlan::new(seed, trial))),
+            _ => Plan::Play(ActionPlan::new(seed, trial, action)),
+        }
+    }
+}
+
 /// The scene and clock as the ticks received so far describe them.
 pub struct SimState {
     seed: u64,
     /// End of the last window published, ns.
     until_ns: i64,
     scene: Option<Scene>,
-    plan: Option<(ActionPhase, ActionPlan)>,
+    plan: Option<(ActionPhase, Plan)>,
 }
 
 impl SimState {
@@ -68,7 +91,7 @@ impl SimState {
             (Some(phase), Some(scene)) => {
                 let current = self.plan.as_ref().map(|(p, _)| p);
                 if current != Some(phase) {
-                    let plan = ActionPlan::new(self.seed, &scene.trial, phase.action);
+                    let plan = Plan::new(self.seed, &scene.trial, phase.action);
                     self.plan = Some((phase.clone(), plan));
                 }
             }
@@ -89,15 +112,25 @@ impl SimState {
     }
 
     /// The current action's plan and its start, if an action is under way.
-    pub fn plan(&self) -> Option<(&ActionPhase, &ActionPlan)> {
+    pub fn plan(&self) -> Option<(&ActionPhase, &Plan)> {
         self.plan.as_ref().map(|(phase, plan)| (phase, plan))
     }
 
-    /// The arm's kinematics at capture time `t_ns` within the current window.
+    /// The playing arm's kinematics at capture time `t_ns` within the
+    /// current window (at home while the knife cuts).
     pub fn kinematics_at(&self, t_ns: i64) -> Kinematics {
         match &self.plan {
-            Some((phase, plan)) => plan.at((t_ns - phase.start_ns) as f64 * 1e-9),
-            None => home_kinematics(self.seed, self.scene.as_ref().map(|s| &s.trial)),
+            Some((phase, Plan::Play(plan))) => plan.at((t_ns - phase.start_ns) as f64 * 1e-9),
+            _ => home_kinematics(self.seed, self.scene.as_ref().map(|s| &s.trial)),
+        }
+    }
+
+    /// The cut under way at capture time `t_ns`, and how far into it that
+    /// is, s; none outside a cut, when the knife and tongs wait at home.
+    pub fn cut_at(&self, t_ns: i64) -> Option<(&CutPlan, f64)> {
+        match &self.plan {
+            Some((phase, Plan::Cut(plan))) => Some((plan, (t_ns - phase.start_ns) as f64 * 1e-9)),
+            _ => None,
         }
     }
 }

@@ -28,7 +28,7 @@ use pwf_embed::live::{Card, LiveModels};
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{AgentName, ControlKey};
 use pwf_protocol::messages::{
-    Command, CommandReply, Embedding, Prediction, Trial, TrialFeatures, TrialPredictions,
+    Command, CommandReply, Embedding, Prediction, Trial, TrialFeatures, TrialKind, TrialPredictions,
 };
 use tokio::sync::mpsc;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
@@ -198,8 +198,12 @@ impl Analyzer {
             .map_err(|e| e.to_string())
             .and_then(|sample| {
                 if let (AnySample::Event(event), Some(live)) = (&sample, &mut self.live) {
-                    let paired = live.pairing.event(event.t_ns, &event.body);
-                    live.take_paired(paired);
+                    // Embeddings are of the slices played, not of the cuts.
+                    let cutting = event.body.trial.as_ref().map(|t| t.kind) == Some(TrialKind::Cut);
+                    if !cutting {
+                        let paired = live.pairing.event(event.t_ns, &event.body);
+                        live.take_paired(paired);
+                    }
                 }
                 self.collector.feed(&received.source, sample)
             });

@@ -16,7 +16,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::{
-    Action, ActionWindow, ArmState, AudioChunk, Event, EventKind, MissingFeature, Trial,
+    Action, ActionWindow, ArmState, AudioChunk, Event, EventKind, MissingFeature, Trial, TrialKind,
 };
 use pwf_protocol::Sample;
 
@@ -238,6 +238,11 @@ impl Collector {
         let Some(trial) = &sample.body.trial else {
             return;
         };
+        // A cutting trial has no push, grasp or release: the collector
+        // gathers playing trials.
+        if trial.kind == TrialKind::Cut {
+            return;
+        }
         let t_ns = sample.t_ns;
         let Some(pending) = self.pending_mut(trial) else {
             return;
@@ -457,6 +462,7 @@ impl Collector {
 pub fn action_name(action: Action) -> &'static str {
     match action {
         Action::CaptureBefore => "capture_before",
+        Action::Cut => "cut",
         Action::Push => "push",
         Action::Reset => "reset",
         Action::Grasp => "grasp",
@@ -476,6 +482,8 @@ pub(crate) mod tests {
     pub(crate) fn trial(id: &str) -> Trial {
         Trial {
             id: id.into(),
+            kind: pwf_protocol::messages::TrialKind::Play,
+            cut_trial: None,
             food: "apple".into(),
             cooked: false,
             slice_type: 1,

@@ -412,9 +412,15 @@ impl Rig {
             .map(String::as_str)
             .filter(|n| *n != name)
             .collect();
+        let arm_with = |tool: &str| {
+            self.of_kind(Kind::Arm)
+                .find(|n| self.agents[*n].option("tool").unwrap_or("gripper") == tool)
+                .map(str::to_owned)
+        };
         let mut roles = Vec::new();
         let derived = [
-            ("arm", self.of_kind(Kind::Arm).next().map(str::to_owned)),
+            ("arm", arm_with("gripper")),
+            ("knife", arm_with("knife")),
             ("overhead", cameras(true).first().map(|s| (*s).to_owned())),
             ("clocked", Some(clocked.join(","))),
             (

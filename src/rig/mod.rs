@@ -71,7 +71,7 @@ pub struct UpArgs {
     pub models: Option<PathBuf>,
     /// A rig file (see `deploy/`): start the agents it puts on `--host`.
     #[arg(long, value_name = "FILE", conflicts_with_all = [
-        "sim", "connect", "foods", "slices", "trials", "cooked", "speed", "seed", "epoch_ns",
+        "sim", "connect", "foods", "slices", "trials", "cooked", "cutting", "speed", "seed", "epoch_ns",
         "side_fps", "side_size", "pca", "models",
     ])]
     pub rig_file: Option<PathBuf>,
@@ -379,7 +379,7 @@ pub async fn up(args: UpArgs) -> Result<()> {
         trials,
         rig.connect.join(", ")
     );
-    run_protocol(&session, &plan, trials, &logs)
+    run_protocol(&session, &plan, rig.protocol()?.played()?, &logs)
         .await
         .map(|_| ())
 }
@@ -435,6 +435,17 @@ fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig>
         ("conductor", AgentDef::new(Kind::Conductor, &[])),
     ]
     .into_iter()
+    .chain(
+        // The cutting rig: knife and tongs, each with its microphone.
+        [
+            ("knife", AgentDef::new(Kind::Arm, &["--tool", "knife"])),
+            ("tongs", AgentDef::new(Kind::Arm, &["--tool", "tongs"])),
+            ("mic-knife", AgentDef::new(Kind::Mic, &["--mount", "knife"])),
+            ("mic-tongs", AgentDef::new(Kind::Mic, &["--mount", "tongs"])),
+        ]
+        .into_iter()
+        .filter(|_| args.protocol.cutting),
+    )
     .map(|(name, agent)| (name.to_owned(), agent))
     .collect();
     Ok(Rig {
@@ -487,7 +498,7 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         "rig {} up on {endpoint}: {trials} trials at speed {}",
         args.rig, args.protocol.speed
     );
-    run_protocol(&session, &plan, trials, &logs).await
+    run_protocol(&session, &plan, args.protocol.played()?, &logs).await
 }
 
 /// Runs a host's agents that have no conductor until SIGINT or SIGTERM, or
@@ -567,7 +578,7 @@ async fn stop_all(agents: Vec<Running>) {
 async fn run_protocol(
     session: &zenoh::Session,
     plan: &Plan,
-    trials: usize,
+    played: usize,
     logs: &Path,
 ) -> Result<RigReport> {
     let started = Instant::now();
@@ -614,7 +625,7 @@ async fn run_protocol(
     let drained = match outcome {
         Ok(()) => {
             let features = if plan.has_analyzer {
-                await_features(session, &plan.rig, trials).await
+                await_features(session, &plan.rig, played).await
             } else {
                 Ok(())
             };

@@ -35,6 +35,10 @@ pub enum MountArg {
     Board,
     /// On the gripper.
     Hand,
+    /// On the knife of the cutting rig.
+    Knife,
+    /// On the tongs of the cutting rig.
+    Tongs,
 }
 
 /// Options of `pwf agent mic`.

@@ -7,7 +7,7 @@ use pwf_protocol::messages::{AudioChunk, SampleFormat};
 
 use super::{MicArgs, MountArg, CHUNKS_PER_S};
 use crate::runtime::{Agent, OnCommand, Stream};
-use crate::sim::{self, Grid, SimAgent, SimState};
+use crate::sim::{self, Grid, Plan, SimAgent, SimState};
 use crate::world::sound::{self, Mount, PlacedCue};
 
 struct SimMic {
@@ -28,7 +28,10 @@ impl SimAgent for SimMic {
         if let Some((phase, plan)) = state.plan() {
             if self.cue_origin_ns != Some(phase.start_ns) {
                 let origin_s = (phase.start_ns - self.epoch_ns) as f64 * 1e-9;
-                self.cues.extend(PlacedCue::from_plan(plan, origin_s));
+                match plan {
+                    Plan::Play(plan) => self.cues.extend(PlacedCue::from_plan(plan, origin_s)),
+                    Plan::Cut(cut) => self.cues.push(PlacedCue::from_cut(cut.clone(), origin_s)),
+                }
                 self.cue_origin_ns = Some(phase.start_ns);
             }
         }
@@ -69,6 +72,8 @@ pub(super) async fn serve(agent: &Agent, args: &MicArgs, audio: Stream<AudioChun
         mount: match args.mount {
             MountArg::Board => Mount::Board,
             MountArg::Hand => Mount::Hand,
+            MountArg::Knife => Mount::Knife,
+            MountArg::Tongs => Mount::Tongs,
         },
         rate_hz: args.sample_rate_hz,
         epoch_ns,

@@ -7,7 +7,7 @@
 //! and two in-hand cuts between the tongs. A trial's slice *number* (1–10 in
 //! the playing set) maps to a slice type per food by [`slice_type_of`].
 
-use pwf_protocol::messages::{Hardness, Juiciness, Trial};
+use pwf_protocol::messages::{Hardness, Juiciness, Trial, TrialKind};
 
 const CATALOG_CSV: &str = include_str!("../../data/food-catalog.csv");
 
@@ -193,6 +193,8 @@ pub fn trial(food: &Food, slice_number: u8, trial: u32) -> Trial {
     let slice = slice_type_of(food, slice_number);
     Trial {
         id: format!("{}/s{slice_number:02}/t{trial}", food.slug()),
+        kind: TrialKind::Play,
+        cut_trial: None,
         food: food.name.clone(),
         cooked: food.cooked,
         slice_type: slice.id,
@@ -202,6 +204,16 @@ pub fn trial(food: &Food, slice_number: u8, trial: u32) -> Trial {
         thickness_mm: slice.thickness_mm,
         angle_deg: slice.angle_deg,
         in_hand: slice.in_hand,
+    }
+}
+
+/// The cutting trial that makes slice `slice_number` of a food: the same
+/// labels as the slice's playing trials, which name it in their `cut_trial`.
+pub fn cut_trial(food: &Food, slice_number: u8) -> Trial {
+    Trial {
+        id: format!("{}/s{slice_number:02}/cut", food.slug()),
+        kind: TrialKind::Cut,
+        ..trial(food, slice_number, 0)
     }
 }
 

@@ -33,7 +33,7 @@ use pwf_protocol::messages::Trial;
 
 use super::catalog::{food_of, Food, Shape};
 use super::noise;
-use super::plan::{slice_position_m, HOME_Z_M};
+use super::plan::{min_jerk, slice_position_m, Kinematics, HOME_Z_M};
 use crate::dmp::{chain, Demonstration, Dmp, DmpConfig, Link, State};
 
 /// The knife's state rate, Hz: its plan is sampled on the arm's 1 kHz grid.
@@ -52,9 +52,18 @@ const APPROACH_GAP_M: f64 = 0.002;
 const MOVE_S: f64 = 0.8;
 /// Pause on the board after cut-through, s.
 const DWELL_S: f64 = 0.2;
-/// The board's stiffness under the blade, N/m, and how fast the knock fades, s.
+/// The board's stiffness under the blade, N/m.
 const BOARD_N_M: f64 = 2.0e4;
+/// How fast the board's push fades once the arm stops pressing, s.
 const KNOCK_S: f64 = 0.015;
+/// Where the knife waits between cuts: its edge above the board, m.
+pub const KNIFE_HOME_M: [f64; 3] = [0.45, 0.06, HOME_Z_M];
+/// Where the tongs wait between cuts, m.
+pub const TONGS_HOME_M: [f64; 3] = [0.50, -0.15, HOME_Z_M];
+/// How hard the tongs hold the food, N: on the board, and for an in-hand cut.
+const HOLD_FORCE_N: (f64, f64) = (15.0, 30.0);
+/// Share of the knife's push the tongs feel: on the board, and in hand.
+const TONGS_SHARE: (f64, f64) = (0.1, 0.45);
 /// Spacing of crunchy food's cracks along the cut, m.
 const CRACK_SPACING_M: f64 = 0.0006;
 
@@ -148,12 +157,22 @@ pub struct CutPlan {
     path: Vec<[f64; 3]>,
     strokes: usize,
     through_s: f64,
+    /// Cut between the tongs.
+    in_hand: bool,
+    /// Where the tongs hold the food, m.
+    hold_m: [f64; 3],
 }
 
-/// Minimum-jerk progress 0 → 1.
-fn min_jerk(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+/// A minimum-jerk move from `from` to `to` over [`MOVE_S`], both ends
+/// included, at [`RATE_HZ`].
+fn move_between(from: [f64; 3], to: [f64; 3]) -> Vec<[f64; 3]> {
+    let samples = (MOVE_S * RATE_HZ) as usize;
+    (0..=samples)
+        .map(|k| {
+            let p = min_jerk(k as f64 / samples as f64).0;
+            [0, 1, 2].map(|d| from[d] + (to[d] - from[d]) * p)
+        })
+        .collect()
 }
 
 impl CutPlan {
@@ -171,13 +190,7 @@ impl CutPlan {
             y + trial.thickness_mm * 1e-3,
             height_m + APPROACH_GAP_M,
         ];
-        let home = [top[0], top[1], HOME_Z_M];
-        let mut path: Vec<[f64; 3]> = (0..=(MOVE_S * RATE_HZ) as usize)
-            .map(|k| {
-                let p = min_jerk(k as f64 / (MOVE_S * RATE_HZ));
-                [home[0], home[1], home[2] + (top[2] - home[2]) * p]
-            })
-            .collect();
+        let mut path = move_between(KNIFE_HOME_M, top);
 
         // Each stroke's goal: sink as deep as its work allows at the chord
         // it starts from, aiming 1 mm into the board for the last one.
@@ -216,21 +229,21 @@ impl CutPlan {
             path.push([p[0], p[1], p[2]]);
         }
         let through_index = through.unwrap_or(path.len() - 1);
-        let stroke_count = goals
-            .len()
-            .min((through_index - (MOVE_S * RATE_HZ) as usize) / (STROKE_S * RATE_HZ) as usize + 1);
+        // The strokes begin at the approach's last sample; stroke `j` holds
+        // the chain's samples (j·n, (j+1)·n].
+        let approach_end = (MOVE_S * RATE_HZ) as usize;
+        let per_stroke = (STROKE_S * RATE_HZ) as usize;
+        let stroke_count = (through_index - approach_end).saturating_sub(1) / per_stroke + 1;
         let rest = path[through_index];
         path.extend(std::iter::repeat_n(rest, (DWELL_S * RATE_HZ) as usize));
-        let lift = (MOVE_S * RATE_HZ) as usize;
-        path.extend((1..=lift).map(|k| {
-            let p = min_jerk(k as f64 / lift as f64);
-            [rest[0], rest[1], rest[2] + (HOME_Z_M - rest[2]) * p]
-        }));
+        path.extend(move_between(rest, KNIFE_HOME_M).into_iter().skip(1));
         Self {
             food,
             properties,
             height_m,
             angle_rad,
+            in_hand: trial.in_hand,
+            hold_m: [x, y - 0.02, 0.5 * height_m],
             path,
             strokes: stroke_count,
             through_s: through_index as f64 / RATE_HZ,
@@ -312,6 +325,33 @@ impl CutPlan {
         }
     }
 
+    /// The tongs `t_s` seconds into the cut: they come down with the knife,
+    /// hold the food beside the cut (harder, and taking more of the push,
+    /// for an in-hand cut) and let go once the knife is through.
+    pub fn tongs_at(&self, t_s: f64) -> Kinematics {
+        let mut k = tongs_home();
+        let release_s = self.through_s + DWELL_S;
+        let (from, to, since) = if t_s < release_s {
+            (TONGS_HOME_M, self.hold_m, t_s)
+        } else {
+            (self.hold_m, TONGS_HOME_M, t_s - release_s)
+        };
+        let (p, dp) = min_jerk(since / MOVE_S);
+        k.ee_m = [0, 1, 2].map(|d| from[d] + (to[d] - from[d]) * p);
+        k.ee_vz_m_s = (to[2] - from[2]) * dp / MOVE_S;
+        if t_s >= MOVE_S && t_s < release_s {
+            let (force, share) = if self.in_hand {
+                (HOLD_FORCE_N.1, TONGS_SHARE.1)
+            } else {
+                (HOLD_FORCE_N.0, TONGS_SHARE.0)
+            };
+            k.gripper_width_m = chord_m(&self.food, 0.5 * self.height_m);
+            k.gripper_force_n = force;
+            k.force_z_n = share * self.at(t_s).force_n[2];
+        }
+        k
+    }
+
     /// When the food cracks, s since the cut began: each time the edge
     /// sinks past another crack of a crunchy food (the sound's clicks).
     pub fn cracks_s(&self) -> Vec<f64> {
@@ -329,6 +369,36 @@ impl CutPlan {
         }
         cracks
     }
+}
+
+impl KnifeKinematics {
+    /// The knife as an arm's state: its edge is the end effector, the food's
+    /// push and drag its wrench.
+    pub fn as_arm(&self) -> Kinematics {
+        Kinematics {
+            ee_m: self.edge_m,
+            ee_vz_m_s: self.velocity_m_s[2],
+            gripper_width_m: 0.0,
+            force_z_n: self.force_n[2],
+            force_x_n: self.force_n[0],
+            gripper_force_n: 0.0,
+            slice_bottom_m: 0.0,
+        }
+    }
+}
+
+/// The knife waiting at [`KNIFE_HOME_M`].
+pub fn knife_home() -> Kinematics {
+    Kinematics {
+        ee_m: KNIFE_HOME_M,
+        gripper_width_m: 0.0,
+        ..Kinematics::home([KNIFE_HOME_M[0], KNIFE_HOME_M[1]])
+    }
+}
+
+/// The tongs waiting at [`TONGS_HOME_M`], open.
+pub fn tongs_home() -> Kinematics {
+    Kinematics::home([TONGS_HOME_M[0], TONGS_HOME_M[1]])
 }
 
 #[cfg(test)]
@@ -360,9 +430,17 @@ mod tests {
             assert!(p.at(p.through_s() - 0.05).edge_m[2] > 0.0, "{name}");
             let end = p.at(p.duration_s());
             assert!(
-                (end.edge_m[2] - HOME_Z_M).abs() < 1e-9,
+                (0..3).all(|d| (end.edge_m[d] - KNIFE_HOME_M[d]).abs() < 1e-9),
                 "{name} ends at {end:?}"
             );
+            assert_eq!(p.at(0.0).edge_m, KNIFE_HOME_M, "{name} starts at home");
+            // The tongs hold the food while the knife cuts, and go home.
+            let holding = p.tongs_at(p.through_s() - 0.1);
+            assert!(
+                holding.gripper_force_n > 10.0 && holding.force_z_n > 0.0,
+                "{holding:?}"
+            );
+            assert_eq!(p.tongs_at(p.duration_s() + 1.0).ee_m, TONGS_HOME_M);
             assert!(
                 p.strokes() >= 2 && p.strokes() < MAX_STROKES,
                 "{name}: {}",

@@ -46,6 +46,8 @@ pub struct Kinematics {
     pub gripper_width_m: f64,
     /// Vertical reaction on the hand, N (food pushing up is positive).
     pub force_z_n: f64,
+    /// Force along x on the hand, N (the food's drag on a knife).
+    pub force_x_n: f64,
     /// Grip force, N.
     pub gripper_force_n: f64,
     /// Height of the slice's underside above the board, m.
@@ -60,6 +62,7 @@ impl Kinematics {
             ee_vz_m_s: 0.0,
             gripper_width_m: OPEN_WIDTH_M,
             force_z_n: 0.0,
+            force_x_n: 0.0,
             gripper_force_n: 0.0,
             slice_bottom_m: 0.0,
         }
@@ -109,7 +112,7 @@ pub struct ActionPlan {
 }
 
 /// Minimum-jerk progress from 0 to 1 and its derivative, for `tau` in [0, 1].
-fn min_jerk(tau: f64) -> (f64, f64) {
+pub(crate) fn min_jerk(tau: f64) -> (f64, f64) {
     let t = tau.clamp(0.0, 1.0);
     (
         t * t * t * (10.0 - 15.0 * t + 6.0 * t * t),
@@ -172,6 +175,8 @@ impl ActionPlan {
         };
         match self.action {
             Action::CaptureBefore | Action::CaptureAfter => add(CAPTURE_S),
+            // The playing arm takes no part in a cut: it stays home.
+            Action::Cut => {}
             Action::Push => {
                 let approach_z = self.thickness_m + APPROACH_GAP_M;
                 add(fast_move_s(HOME_Z_M - approach_z));
@@ -292,7 +297,7 @@ impl ActionPlan {
             }
         };
         match self.action {
-            Action::CaptureBefore | Action::CaptureAfter => {}
+            Action::CaptureBefore | Action::CaptureAfter | Action::Cut => {}
             Action::Push => {
                 let approach_z = h + APPROACH_GAP_M;
                 let closing = phase(0);

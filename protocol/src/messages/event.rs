@@ -47,8 +47,9 @@ impl Juiciness {
     }
 }
 
-/// The actions of one playing trial, in the order the conductor runs them
-/// (which is also their sort order).
+/// The actions of a trial, in the order the conductor runs them (which is
+/// also their sort order): a cutting trial's capture, cut, capture, or a
+/// playing trial's capture, push, reset, grasp, release, capture.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
 )]
@@ -56,6 +57,9 @@ impl Juiciness {
 pub enum Action {
     /// Overhead RGB-D capture before the interaction.
     CaptureBefore,
+    /// Cut the slice off: the knife's slicing strokes, chained until the
+    /// blade reaches the board, the tongs holding the food.
+    Cut,
     /// Push down on the slice until 10 N.
     Push,
     /// Return to the pre-grasp pose.
@@ -69,7 +73,10 @@ pub enum Action {
 }
 
 impl Action {
-    /// Every action of a trial, in protocol order.
+    /// Every action of a cutting trial, in protocol order.
+    pub const CUTTING: [Action; 3] = [Action::CaptureBefore, Action::Cut, Action::CaptureAfter];
+
+    /// Every action of a playing trial, in protocol order.
     pub const PROTOCOL: [Action; 6] = [
         Action::CaptureBefore,
         Action::Push,
@@ -80,11 +87,40 @@ impl Action {
     ];
 }
 
+/// What a trial does to its slice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialKind {
+    /// Push, grasp and drop the slice ([`Action::PROTOCOL`]).
+    #[default]
+    Play,
+    /// Cut the slice off the food ([`Action::CUTTING`]).
+    Cut,
+}
+
+impl TrialKind {
+    /// The actions of a trial of this kind, in protocol order.
+    pub fn actions(self) -> &'static [Action] {
+        match self {
+            TrialKind::Play => &Action::PROTOCOL,
+            TrialKind::Cut => &Action::CUTTING,
+        }
+    }
+}
+
 /// One trial: which slice of which food, and the human labels it carries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Trial {
-    /// Stable id, `<food>[-boiled]/s<slice>/t<trial>`, e.g. `apple/s03/t1`.
+    /// Stable id, `<food>[-boiled]/s<slice>/t<trial>` for a playing trial
+    /// (e.g. `apple/s03/t1`), `<food>[-boiled]/s<slice>/cut` for the cut
+    /// that made the slice.
     pub id: String,
+    /// Playing or cutting; recordings from before cutting trials are playing.
+    #[serde(default)]
+    pub kind: TrialKind,
+    /// For a playing trial of a slice this run cut: the cutting trial's id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut_trial: Option<String>,
     /// Food name as in the catalog, e.g. `bell pepper`.
     pub food: String,
     /// Boiled for 10 minutes before slicing.

@@ -21,7 +21,7 @@ pub use audio::{AudioChunk, SampleFormat};
 pub use clock::{ClockOffset, ClockReading};
 pub use command::{Command, CommandReply};
 pub use embedding::{Embedding, Prediction, TrialPredictions};
-pub use event::{Action, Event, EventKind, Hardness, Juiciness, Trial};
+pub use event::{Action, Event, EventKind, Hardness, Juiciness, Trial, TrialKind};
 pub use features::{ActionWindow, MissingFeature, TrialFeatures};
 pub use image::{Image, ImageEncoding};
 pub use info::{AgentInfo, StreamInfo};

@@ -6,6 +6,8 @@ use pwf_protocol::Sample;
 pub fn trial() -> Trial {
     Trial {
         id: "bell-pepper/s03/t1".into(),
+        kind: TrialKind::Play,
+        cut_trial: Some("bell-pepper/s03/cut".into()),
         food: "bell pepper".into(),
         cooked: false,
         slice_type: 3,
