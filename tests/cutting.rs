@@ -84,20 +84,7 @@ fn every_stream_of_the_cutting_rig_is_recorded_and_nothing_missed() {
     expected.sort_unstable();
     let topics: Vec<&str> = streams.keys().map(String::as_str).collect();
     assert_eq!(topics, expected);
-    for (topic, samples) in &streams {
-        let mut seqs: Vec<u64> = samples.iter().map(AnySample::seq).collect();
-        seqs.sort_unstable();
-        let contiguous: Vec<u64> = (0..samples.len() as u64).collect();
-        assert_eq!(seqs, contiguous, "{topic}: seq not contiguous from 0");
-    }
-    for (topic, stats) in recording.stats() {
-        assert_eq!(
-            (stats.missed, stats.malformed),
-            (0, 0),
-            "{topic}: {stats:?}"
-        );
-        assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
-    }
+    assert_complete(recording, &streams);
     // The knife and tongs keep the arm's 1 kHz over the whole run.
     let arm = streams["pwf/lab1/arm/state"].len();
     for arm_topic in ["pwf/lab1/knife/state", "pwf/lab1/tongs/state"] {

@@ -46,20 +46,7 @@ fn every_stream_is_recorded_with_contiguous_seq_from_zero_and_nothing_missed() {
     let streams = decoded(recording);
     let topics: Vec<&str> = streams.keys().map(String::as_str).collect();
     assert_eq!(topics, SIM_TOPICS);
-    for (topic, samples) in &streams {
-        let mut seqs: Vec<u64> = samples.iter().map(AnySample::seq).collect();
-        seqs.sort_unstable();
-        let expected: Vec<u64> = (0..samples.len() as u64).collect();
-        assert_eq!(seqs, expected, "{topic}: seq not contiguous from 0");
-    }
-    for (topic, stats) in recording.stats() {
-        assert_eq!(
-            (stats.missed, stats.malformed),
-            (0, 0),
-            "{topic}: {stats:?}"
-        );
-        assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
-    }
+    assert_complete(recording, &streams);
 }
 
 fn run_span_ns(streams: &BTreeMap<String, Vec<AnySample>>) -> (i64, i64) {

@@ -238,6 +238,26 @@ pub fn decoded(recording: &Recording) -> BTreeMap<String, Vec<AnySample>> {
     out
 }
 
+/// Every stream of `streams` (decoded from `recording`) numbers its samples
+/// from 0 without a gap, and the recorder counted each one received and
+/// none missed or malformed.
+pub fn assert_complete(recording: &Recording, streams: &BTreeMap<String, Vec<AnySample>>) {
+    for (topic, samples) in streams {
+        let mut seqs: Vec<u64> = samples.iter().map(AnySample::seq).collect();
+        seqs.sort_unstable();
+        let expected: Vec<u64> = (0..samples.len() as u64).collect();
+        assert_eq!(seqs, expected, "{topic}: seq not contiguous from 0");
+    }
+    for (topic, stats) in recording.stats() {
+        assert_eq!(
+            (stats.missed, stats.malformed),
+            (0, 0),
+            "{topic}: {stats:?}"
+        );
+        assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
+    }
+}
+
 /// Payloads per topic, in file order: what "identical bodies" compares.
 /// The recorder's clock offsets are left out: they measure this run.
 pub fn payloads(recording: &Recording) -> BTreeMap<String, Vec<Vec<u8>>> {
