@@ -44,7 +44,8 @@ pub const STROKE_S: f64 = 1.2;
 const STROKE_WORK_J: f64 = 0.06;
 /// Shallowest and deepest stroke, m.
 const STROKE_DEPTH_M: (f64, f64) = (0.0015, 0.012);
-/// A cut that has not reached the board after this many strokes gives up.
+/// The most strokes a cut takes: tough, tall food is pressed harder so
+/// that it is through by then.
 const MAX_STROKES: usize = 40;
 /// The edge waits this far above the food before the first stroke, m.
 const APPROACH_GAP_M: f64 = 0.002;
@@ -197,14 +198,19 @@ impl CutPlan {
         let mut goals = Vec::new();
         let mut depth = 0.0;
         let stroke = stroke_skill();
-        while depth < height_m + APPROACH_GAP_M && goals.len() < MAX_STROKES {
+        let through_depth = height_m + APPROACH_GAP_M + 0.001;
+        while depth < height_m + APPROACH_GAP_M {
             let along = chord_m(&food, depth - APPROACH_GAP_M) / angle_rad.cos();
             // A person's strokes vary by a tenth.
             let jitter = 1.0 + 0.1 * noise::gaussian(seed, 0xc07, goals.len() as u64);
             let sink = (STROKE_WORK_J / (properties.toughness_j_m2 * along))
                 .clamp(STROKE_DEPTH_M.0, STROKE_DEPTH_M.1)
                 * jitter.clamp(0.7, 1.3);
-            depth = (depth + sink).min(height_m + APPROACH_GAP_M + 0.001);
+            // A tall, tough food is pressed harder rather than sawn for
+            // ever: the cut is through by its last allowed stroke.
+            let strokes_left = (MAX_STROKES - goals.len()) as f64;
+            let sink = sink.max((through_depth - depth) / strokes_left);
+            depth = (depth + sink).min(through_depth);
             let lateral = (depth - APPROACH_GAP_M).max(0.0) * angle_rad.tan();
             goals.push([top[0], top[1] + lateral, top[2] - depth]);
         }
@@ -456,6 +462,23 @@ mod tests {
             // The board knocks back.
             let knock = p.at(p.through_s() + 0.001).force_n[2];
             assert!(knock > 10.0, "{name}: knock {knock} N");
+        }
+    }
+
+    #[test]
+    fn every_food_of_the_catalog_is_cut_through() {
+        for food in crate::world::catalog::foods() {
+            for slice in [1, 5] {
+                let p = CutPlan::new(3, &trial(&food, slice, 0));
+                let through = p.at(p.through_s());
+                assert!(
+                    through.edge_m[2].abs() < 1e-12 && p.strokes() <= MAX_STROKES,
+                    "{} slice {slice}: {} strokes, stops at {:?}",
+                    food.slug(),
+                    p.strokes(),
+                    through.edge_m
+                );
+            }
         }
     }
 
