@@ -27,8 +27,6 @@ const CUTTING_TOPICS: [&str; 4] = [
 fn cutting_run() -> &'static (Scratch, Recording) {
     static RUN: OnceLock<(Scratch, Recording)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let dir = scratch("cutting");
-        let zenohd = Zenohd::start();
         let protocol = [
             "--foods",
             "carrot,tomato",
@@ -40,14 +38,7 @@ fn cutting_run() -> &'static (Scratch, Recording) {
             "--speed",
             "max",
         ];
-        let output = rig_up(&dir, &protocol, Some(&zenohd.endpoint));
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        assert!(
-            stdout.contains("complete: every published sample is in the recording"),
-            "{stdout}"
-        );
-        let recording = read(&dir.join("lab1.mcap"));
-        (dir, recording)
+        recorded_sim_run("cutting", &protocol)
     })
 }
 

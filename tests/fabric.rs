@@ -17,8 +17,6 @@ use pwf_recorder::read::Recording;
 fn recorded_run() -> &'static (Scratch, Recording) {
     static RUN: OnceLock<(Scratch, Recording)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let dir = scratch("fabric");
-        let zenohd = Zenohd::start();
         let protocol = [
             "--foods",
             "apple,carrot",
@@ -29,14 +27,7 @@ fn recorded_run() -> &'static (Scratch, Recording) {
             "--speed",
             "max",
         ];
-        let output = rig_up(&dir, &protocol, Some(&zenohd.endpoint));
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        assert!(
-            stdout.contains("complete: every published sample is in the recording"),
-            "{stdout}"
-        );
-        let recording = read(&dir.join("lab1.mcap"));
-        (dir, recording)
+        recorded_sim_run("fabric", &protocol)
     })
 }
 

@@ -290,6 +290,22 @@ pub const SIM_TOPICS: [&str; 10] = [
     CLOCK_OFFSETS_TOPIC,
 ];
 
+/// A simulated run of `protocol` through its own zenohd, recorded into a
+/// scratch folder `name` and checked complete by `pwf rig up`'s summary:
+/// what a test file's shared run is made of.
+pub fn recorded_sim_run(name: &str, protocol: &[&str]) -> (Scratch, Recording) {
+    let dir = scratch(name);
+    let zenohd = Zenohd::start();
+    let output = rig_up(&dir, protocol, Some(&zenohd.endpoint));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("complete: every published sample is in the recording"),
+        "{stdout}"
+    );
+    let recording = read(&dir.join("lab1.mcap"));
+    (dir, recording)
+}
+
 /// `pwf rig up --sim` with a protocol, writing into `out`; joins `connect` if given.
 pub fn rig_up(out: &Path, protocol: &[&str], connect: Option<&str>) -> Output {
     let mut command = pwf();

@@ -64,8 +64,21 @@ const CLICK_GRID_S: f64 = 0.001;
 enum Heard {
     /// A moment of a playing skill.
     Contact(Cue),
-    /// A whole cut, with its cracks' times (s since the cut began).
-    Cut(Arc<CutPlan>, Vec<f64>),
+    /// A whole cut.
+    Cut(CutSound),
+}
+
+/// What a cut's sound needs beyond its plan, worked out once per cut rather
+/// than per frame.
+#[derive(Debug, Clone)]
+struct CutSound {
+    plan: Arc<CutPlan>,
+    /// The cracks' times, s since the cut began.
+    cracks: Vec<f64>,
+    /// The knock's loudness: the arm presses the blade onto the board, so
+    /// it knocks even when the stroke was slowing, louder when it came down
+    /// fast.
+    knock_energy: f64,
 }
 
 /// A cue placed on the rig clock, with the food it sounds like.
@@ -95,10 +108,16 @@ impl PlacedCue {
     /// The sound of the cut `plan`, which began `origin_s` into the stream.
     pub fn from_cut(plan: Arc<CutPlan>, origin_s: f64) -> PlacedCue {
         let cracks = plan.cracks_s();
+        let speed = plan.at(plan.through_s()).velocity_m_s[2].abs();
+        let knock_energy = 0.6 + (speed / 0.02).min(1.4);
         PlacedCue {
             food: plan.food().clone(),
             mass_kg: 0.0,
-            heard: Heard::Cut(plan, cracks),
+            heard: Heard::Cut(CutSound {
+                plan,
+                cracks,
+                knock_energy,
+            }),
             origin_s,
         }
     }
@@ -113,7 +132,7 @@ impl PlacedCue {
                 let (_, decay) = modes(&self.food);
                 (self.origin_s + t_s, self.origin_s + t_s + decay * 8.0)
             }
-            Heard::Cut(plan, _) => (
+            Heard::Cut(CutSound { plan, .. }) => (
                 self.origin_s,
                 self.origin_s + plan.through_s() + KNOCK_DECAY_S * 8.0,
             ),
@@ -176,7 +195,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
     let local = t - placed.origin_s;
     let cue = match &placed.heard {
         Heard::Contact(cue) => *cue,
-        Heard::Cut(plan, cracks) => return cut_sample(plan, cracks, local, n, seed, mount),
+        Heard::Cut(cut) => return cut_sample(cut, local, n, seed, mount),
     };
     match cue {
         Cue::Deform {
@@ -242,7 +261,8 @@ const KNOCK_DECAY_S: f64 = 0.02;
 const BOARD_HZ: f64 = 820.0;
 
 /// One frame of a cut `local` seconds after it began.
-fn cut_sample(plan: &CutPlan, cracks: &[f64], local: f64, n: u64, seed: u64, mount: Mount) -> f64 {
+fn cut_sample(cut: &CutSound, local: f64, n: u64, seed: u64, mount: Mount) -> f64 {
+    let (plan, cracks) = (&cut.plan, &cut.cracks);
     let (hiss_gain, crack_gain, knock_gain) = mount.cut_gains();
     let food = plan.food();
     let properties = plan.properties();
@@ -281,13 +301,9 @@ fn cut_sample(plan: &CutPlan, cracks: &[f64], local: f64, n: u64, seed: u64, mou
     }
     let since_knock = local - plan.through_s();
     if since_knock >= 0.0 {
-        let speed = plan.at(plan.through_s()).velocity_m_s[2].abs();
-        // The arm presses the blade onto the board: a knock even when the
-        // stroke was slowing, louder when it came down fast.
-        let energy = 0.6 + (speed / 0.02).min(1.4);
         value += knock_gain
             * 0.25
-            * energy
+            * cut.knock_energy
             * (-since_knock / KNOCK_DECAY_S).exp()
             * (TAU * BOARD_HZ * since_knock).sin();
     }
