@@ -1,26 +1,33 @@
 //! `pwf features FILE.mcap... --out DIR`: the paper's per-trial features
-//! from recordings, in files pandas and numpy read directly.
+//! from recordings, in files pandas and numpy read directly. Row `i` of
+//! every matrix is row `i` of `trials.csv`.
 //!
-//! - `trials.csv`: one row per trial: id, labels, `P` (`z_f_m`,
-//!   `delta_z_m`, `w_g_m`, empty when missing), whether `A_play` is
-//!   complete, and the missing features with their reasons;
-//! - `a_play.npy`: float64, trials × features, NaN rows where incomplete;
-//!   `a_play_columns.txt` names the columns (see
-//!   [`pwf_analyzer::play_audio`] for the layout);
-//! - `a_play_pca.json`: the PCA fitted on the complete rows, which
+//! - `trials.csv`: one row per trial: id, kind (`play`, or `cut` for a
+//!   cutting trial) and the cutting trial of its slice, labels, `P`
+//!   (`z_f_m`, `delta_z_m`, `w_g_m`, empty when missing), whether `A_play`
+//!   and `A_cut` are complete, and the missing features with their reasons;
+//! - `a_play.npy`: float64, trials × features, NaN rows where incomplete
+//!   (and for cutting trials); `a_play_columns.txt` names the columns (see
+//!   [`pwf_analyzer::audio_features`] for the layout);
+//! - `a_play_pca.json`: the PCA fitted on the complete playing rows, which
 //!   `pwf agent analyzer --pca` (and `pwf rig up --pca`) load;
-//! - `a_play_pca.npy`: float64, trials × components, the rows projected.
+//! - `a_play_pca.npy`: float64, trials × components, the rows projected;
+//! - when the recordings have cutting trials, the same four files of
+//!   `A_cut` (`a_cut.npy`, …, its PCA fitted on the cutting trials, which
+//!   `--cut-pca` loads): a cutting trial's row is its cut, and each playing
+//!   trial's row is its slice's cut again.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use pwf_analyzer::audio_features;
 use pwf_analyzer::features::FeatureConfig;
 use pwf_analyzer::offline::Offline;
 use pwf_analyzer::pca::Pca;
-use pwf_analyzer::play_audio;
 use pwf_analyzer::sources::SourceArgs;
-use pwf_protocol::messages::TrialFeatures;
+use pwf_analyzer::trial::{CUT_FEATURE_ACTIONS, FEATURE_ACTIONS};
+use pwf_protocol::messages::{TrialFeatures, TrialKind};
 
 /// Options of `pwf features`.
 #[derive(Debug, clap::Args)]
@@ -55,8 +62,8 @@ fn csv_number(value: Option<f64>) -> String {
 
 fn trials_csv(features: &[TrialFeatures]) -> String {
     let mut csv = String::from(
-        "trial_id,food,cooked,slice_type,trial,hardness,juiciness,thickness_mm,angle_deg,in_hand,\
-         z_f_m,delta_z_m,w_g_m,a_play_complete,missing\n",
+        "trial_id,kind,cut_trial,food,cooked,slice_type,trial,hardness,juiciness,thickness_mm,\
+         angle_deg,in_hand,z_f_m,delta_z_m,w_g_m,a_play_complete,a_cut_complete,missing\n",
     );
     for f in features {
         let t = &f.trial;
@@ -67,8 +74,10 @@ fn trials_csv(features: &[TrialFeatures]) -> String {
             .collect();
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&t.id),
+            kind_name(t.kind),
+            csv_field(t.cut_trial.as_deref().unwrap_or_default()),
             csv_field(&t.food),
             t.cooked,
             t.slice_type,
@@ -82,25 +91,124 @@ fn trials_csv(features: &[TrialFeatures]) -> String {
             csv_number(f.delta_z_m),
             csv_number(f.w_g_m),
             f.a_play.is_some(),
+            f.a_cut.is_some(),
             csv_field(&missing.join("; "))
         );
     }
     csv
 }
 
-/// Rows of `A_play`, NaN where a trial's is incomplete.
-fn matrix(
-    features: &[TrialFeatures],
-    width: usize,
-    row: impl Fn(&TrialFeatures) -> Option<&Vec<f64>>,
-) -> Vec<f64> {
-    features
-        .iter()
-        .flat_map(|f| match row(f) {
+/// `rows` as one row-major matrix of `width` columns, NaN rows where a
+/// trial has none.
+fn matrix(rows: &[Option<Vec<f64>>], width: usize) -> Vec<f64> {
+    rows.iter()
+        .flat_map(|row| match row {
             Some(values) => values.clone(),
             None => vec![f64::NAN; width],
         })
         .collect()
+}
+
+/// An audio feature's vector in a trial's features, and its projection.
+type FeatureParts = fn(&mut TrialFeatures) -> (&Option<Vec<f64>>, &mut Option<Vec<f64>>);
+
+/// One audio feature of the trials: its name (`a_play`, `a_cut`), its
+/// columns, and which trials its PCA is fitted on.
+struct AudioFeature {
+    name: &'static str,
+    columns: Vec<String>,
+    /// The paper's name, for what is printed.
+    title: &'static str,
+    /// The field and its projection.
+    parts: FeatureParts,
+    /// The trials whose vectors the PCA is fitted on: each cut once (its
+    /// cutting trial), not again for every playing trial of the slice.
+    fitted_on: TrialKind,
+}
+
+fn a_play_parts(f: &mut TrialFeatures) -> (&Option<Vec<f64>>, &mut Option<Vec<f64>>) {
+    (&f.a_play, &mut f.a_play_pca)
+}
+
+fn a_cut_parts(f: &mut TrialFeatures) -> (&Option<Vec<f64>>, &mut Option<Vec<f64>>) {
+    (&f.a_cut, &mut f.a_cut_pca)
+}
+
+impl AudioFeature {
+    /// Fits the PCA, projects every trial that has the feature, and writes
+    /// the matrix, its columns, the model and the projection into `out`.
+    fn write(&self, out: &Path, features: &mut [TrialFeatures], components: usize) -> Result<()> {
+        let fit_rows: Vec<Vec<f64>> = features
+            .iter_mut()
+            .filter(|f| f.trial.kind == self.fitted_on)
+            .filter_map(|f| (self.parts)(f).0.clone())
+            .collect();
+        let (name, width) = (self.name, self.columns.len());
+        write(
+            out,
+            &format!("{name}_columns.txt"),
+            self.columns.join("\n") + "\n",
+        )?;
+        let rows: Vec<Option<Vec<f64>>> = features
+            .iter_mut()
+            .map(|f| (self.parts)(f).0.clone())
+            .collect();
+        crate::npy::write(
+            &out.join(format!("{name}.npy")),
+            &[rows.len() as u64, width as u64],
+            matrix(&rows, width),
+        )?;
+        println!(
+            "{} of {} trials with complete {} → {name}.npy ({} × {width})",
+            rows.iter().flatten().count(),
+            rows.len(),
+            self.title,
+            rows.len()
+        );
+        if fit_rows.len() < 2 {
+            println!(
+                "PCA of {} not fitted: it needs at least 2 {} trials with it complete",
+                self.title,
+                kind_name(self.fitted_on)
+            );
+            return Ok(());
+        }
+        let pca = Pca::fit(&fit_rows, components.min(fit_rows.len()).min(width))?;
+        let mut projected = Vec::with_capacity(features.len());
+        for f in features.iter_mut() {
+            let (vector, projection) = (self.parts)(f);
+            *projection = vector.as_ref().map(|v| pca.transform(v)).transpose()?;
+            projected.push(projection.clone());
+        }
+        let k = pca.components.len();
+        pca.save(&out.join(format!("{name}_pca.json")))?;
+        crate::npy::write(
+            &out.join(format!("{name}_pca.npy")),
+            &[features.len() as u64, k as u64],
+            matrix(&projected, k),
+        )?;
+        let ratios: Vec<String> = pca
+            .explained_variance_ratio
+            .iter()
+            .map(|r| format!("{r:.3}"))
+            .collect();
+        println!(
+            "PCA of {}: {k} components fitted on {} {} trials, explained variance ratio {} → {name}_pca.json, {name}_pca.npy",
+            self.title,
+            fit_rows.len(),
+            kind_name(self.fitted_on),
+            ratios.join(" ")
+        );
+        Ok(())
+    }
+}
+
+/// A trial kind as `trials.csv` spells it.
+fn kind_name(kind: TrialKind) -> &'static str {
+    match kind {
+        TrialKind::Play => "play",
+        TrialKind::Cut => "cut",
+    }
 }
 
 /// Runs `pwf features`.
@@ -133,56 +241,31 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let n_mfcc = features[0].n_mfcc as usize;
-    let columns = play_audio::column_names(&sources.mics, n_mfcc);
-    let complete: Vec<Vec<f64>> = features.iter().filter_map(|f| f.a_play.clone()).collect();
-    let pca = if complete.len() >= 2 {
-        let k = args.pca_components.min(complete.len()).min(columns.len());
-        let pca = Pca::fit(&complete, k)?;
-        for f in &mut features {
-            f.a_play_pca = f.a_play.as_ref().map(|v| pca.transform(v)).transpose()?;
-        }
-        Some(pca)
-    } else {
-        None
-    };
-    write(&args.out, "trials.csv", trials_csv(&features))?;
-    write(&args.out, "a_play_columns.txt", columns.join("\n") + "\n")?;
-    crate::npy::write(
-        &args.out.join("a_play.npy"),
-        &[features.len() as u64, columns.len() as u64],
-        matrix(&features, columns.len(), |f| f.a_play.as_ref()),
-    )?;
-    println!(
-        "{} trials ({} with complete A_play) → {}: trials.csv, a_play.npy ({} × {})",
-        features.len(),
-        complete.len(),
-        args.out.display(),
-        features.len(),
-        columns.len()
-    );
-    match pca {
-        Some(pca) => {
-            let k = pca.components.len();
-            pca.save(&args.out.join("a_play_pca.json"))?;
-            crate::npy::write(
-                &args.out.join("a_play_pca.npy"),
-                &[features.len() as u64, k as u64],
-                matrix(&features, k, |f| f.a_play_pca.as_ref()),
-            )?;
-            let ratios: Vec<String> = pca
-                .explained_variance_ratio
-                .iter()
-                .map(|r| format!("{:.3}", r))
-                .collect();
-            println!(
-                "PCA of A_play: {k} components, explained variance ratio {} → a_play_pca.json, a_play_pca.npy",
-                ratios.join(" ")
-            );
-        }
-        None => {
-            println!("PCA of A_play not fitted: it needs at least 2 trials with complete A_play")
-        }
+    let mut audio = vec![AudioFeature {
+        name: "a_play",
+        title: "A_play",
+        columns: audio_features::column_names(&sources.mics, &FEATURE_ACTIONS, n_mfcc),
+        parts: a_play_parts,
+        fitted_on: TrialKind::Play,
+    }];
+    if features.iter().any(|f| f.trial.kind == TrialKind::Cut) {
+        audio.push(AudioFeature {
+            name: "a_cut",
+            title: "A_cut",
+            columns: audio_features::column_names(&sources.cut_mics, &CUT_FEATURE_ACTIONS, n_mfcc),
+            parts: a_cut_parts,
+            fitted_on: TrialKind::Cut,
+        });
     }
+    for feature in &audio {
+        feature.write(&args.out, &mut features, args.pca_components)?;
+    }
+    write(&args.out, "trials.csv", trials_csv(&features))?;
+    println!(
+        "{} trials → {}: trials.csv",
+        features.len(),
+        args.out.display()
+    );
     Ok(())
 }
 

@@ -5,54 +5,14 @@
 
 mod common;
 
-use std::collections::BTreeMap;
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 use common::*;
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec::AnySample;
-use pwf_protocol::messages::{Event, TrialFeatures};
+use pwf_protocol::messages::Event;
 
 const TOLERANCE: f64 = 1e-6;
-
-/// The features the live analyzer published, as the recorder wrote them.
-fn live_features(recording: &Path) -> Vec<TrialFeatures> {
-    decoded(&read(recording))
-        .remove("pwf/lab1/analyzer/features")
-        .expect("the recording has the analyzer's features")
-        .into_iter()
-        .map(|s| match s {
-            AnySample::TrialFeatures(s) => s.body,
-            other => panic!("not features: {other:?}"),
-        })
-        .collect()
-}
-
-fn load_npy(path: &Path) -> (Vec<u64>, Vec<f64>) {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
-    let shape = npy.shape().to_vec();
-    (shape, npy.into_vec::<f64>().unwrap())
-}
-
-/// `trials.csv` as trial id → column → text.
-fn trials_csv(dir: &Path) -> BTreeMap<String, BTreeMap<String, String>> {
-    let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    lines
-        .map(|line| {
-            // The ids, foods and (empty) reasons of these runs hold no commas.
-            let row: BTreeMap<String, String> = header
-                .iter()
-                .zip(line.split(','))
-                .map(|(h, v)| (h.to_string(), v.to_owned()))
-                .collect();
-            (row["trial_id"].clone(), row)
-        })
-        .collect()
-}
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= TOLERANCE
@@ -70,7 +30,7 @@ fn live_and_offline_features_agree_and_the_fitted_pca_projects_live() {
         "max",
     ];
     rig_up(&dir.join("a"), &protocol, None);
-    let live = live_features(&dir.join("a/lab1.mcap"));
+    let live = live_features(&read(&dir.join("a/lab1.mcap")));
     let ids: Vec<&str> = live.iter().map(|f| f.trial.id.as_str()).collect();
     assert_eq!(
         ids,
@@ -171,7 +131,7 @@ fn live_and_offline_features_agree_and_the_fitted_pca_projects_live() {
     let mut with_pca: Vec<&str> = protocol.to_vec();
     with_pca.extend(["--pca", pca.to_str().unwrap()]);
     rig_up(&dir.join("b"), &with_pca, None);
-    let projected = live_features(&dir.join("b/lab1.mcap"));
+    let projected = live_features(&read(&dir.join("b/lab1.mcap")));
     let (shape, offline_pca) = load_npy(&offline_dir.join("a_play_pca.npy"));
     assert_eq!(shape, [4, 4]);
     for (row, f) in projected.iter().enumerate() {
@@ -192,7 +152,7 @@ fn missing_audio_is_marked_and_malformed_samples_do_not_stop_the_analyzer() {
         ],
         None,
     );
-    let original = live_features(&dir.join("a/lab1.mcap"));
+    let original = live_features(&read(&dir.join("a/lab1.mcap")));
 
     let zenohd = Zenohd::start();
     let session = zenoh_client(&zenohd.endpoint);
@@ -238,7 +198,7 @@ fn missing_audio_is_marked_and_malformed_samples_do_not_stop_the_analyzer() {
     assert_eq!(terminate(&mut recorder).code(), Some(0));
     assert_eq!(terminate(&mut analyzer).code(), Some(0));
 
-    let marked = live_features(&dir.join("b.mcap"));
+    let marked = live_features(&read(&dir.join("b.mcap")));
     assert_eq!(marked.len(), 2);
     for (f, full) in marked.iter().zip(&original) {
         assert_eq!(f.trial, full.trial);

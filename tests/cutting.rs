@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 
 use common::*;
 use pwf_protocol::codec::AnySample;
-use pwf_protocol::messages::{Action, Event, EventKind, TrialKind};
+use pwf_protocol::messages::{Action, Event, EventKind, TrialFeatures, TrialKind};
 use pwf_protocol::Sample;
 use pwf_recorder::read::Recording;
 
@@ -22,16 +22,26 @@ const CUTTING_TOPICS: [&str; 4] = [
     "pwf/lab1/tongs/state",
 ];
 
-/// Slice 1 of a carrot and of a tomato, each cut and then played once, at
-/// `--speed max`: shared by the tests of this file.
+/// The catalog's four hard foods and four of its soft ones.
+const HARD: [&str; 4] = ["apple", "carrot", "celery", "potato"];
+const SOFT: [&str; 4] = ["banana", "bread", "kiwi", "tomato"];
+
+/// Slice type 2 of each food of [`HARD`] and [`SOFT`], cut and then played
+/// once, at `--speed max`: shared by the tests of this file.
 fn cutting_run() -> &'static (Scratch, Recording) {
     static RUN: OnceLock<(Scratch, Recording)> = OnceLock::new();
     RUN.get_or_init(|| {
+        let foods = HARD
+            .iter()
+            .chain(&SOFT)
+            .copied()
+            .collect::<Vec<_>>()
+            .join(",");
         let protocol = [
             "--foods",
-            "carrot,tomato",
+            &foods,
             "--slices",
-            "1",
+            "2",
             "--trials",
             "1",
             "--cutting",
@@ -96,23 +106,18 @@ fn each_slice_is_cut_through_before_it_is_played_and_its_trials_name_the_cut() {
             (t.id, t.kind, t.cut_trial)
         })
         .collect();
-    assert_eq!(
-        started,
-        [
-            ("carrot/s01/cut".into(), TrialKind::Cut, None),
-            (
-                "carrot/s01/t0".into(),
-                TrialKind::Play,
-                Some("carrot/s01/cut".into())
-            ),
-            ("tomato/s01/cut".into(), TrialKind::Cut, None),
-            (
-                "tomato/s01/t0".into(),
-                TrialKind::Play,
-                Some("tomato/s01/cut".into())
-            ),
-        ]
-    );
+    let expected: Vec<(String, TrialKind, Option<String>)> = HARD
+        .iter()
+        .chain(&SOFT)
+        .flat_map(|food| {
+            let cut = format!("{food}/s02/cut");
+            [
+                (cut.clone(), TrialKind::Cut, None),
+                (format!("{food}/s02/t0"), TrialKind::Play, Some(cut)),
+            ]
+        })
+        .collect();
+    assert_eq!(started, expected);
     let knife: Vec<(i64, [f64; 3], f64)> = streams["pwf/lab1/knife/state"]
         .iter()
         .map(|s| match s {
@@ -161,11 +166,9 @@ fn each_slice_is_cut_through_before_it_is_played_and_its_trials_name_the_cut() {
     println!("peak push of the food on the knife, N: {peak_push:?}");
     // The carrot is tougher: the knife feels it more than the tomato.
     assert!(
-        peak_push["carrot/s01/cut"] > 2.0 * peak_push["tomato/s01/cut"],
+        peak_push["carrot/s02/cut"] > 2.0 * peak_push["tomato/s02/cut"],
         "{peak_push:?}"
     );
-    // Features are the playing trials'.
-    assert_eq!(streams["pwf/lab1/analyzer/features"].len(), 2);
 }
 
 #[test]
@@ -186,7 +189,7 @@ fn the_knife_microphone_hears_the_cut() {
             .collect();
         (samples.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>() / samples.len() as f64).sqrt()
     };
-    let (start, end) = windows["carrot/s01/cut"];
+    let (start, end) = windows["carrot/s02/cut"];
     let quiet = rms_over("pwf/lab1/mic-knife/audio", start, start + 500_000_000);
     let cutting = rms_over(
         "pwf/lab1/mic-knife/audio",
@@ -202,4 +205,111 @@ fn the_knife_microphone_hears_the_cut() {
     );
     println!("tong microphone RMS while cutting: {tongs:.4}");
     assert!(cutting > tongs, "knife {cutting}, tongs {tongs}");
+}
+
+#[test]
+fn a_cut_is_computed_live_and_offline_and_each_played_slice_carries_its_cut() {
+    let (dir, recording) = cutting_run();
+    let live = live_features(recording);
+    assert_eq!(
+        live.len(),
+        2 * (HARD.len() + SOFT.len()),
+        "a cut and a play per food"
+    );
+    let by_id: BTreeMap<&str, &TrialFeatures> =
+        live.iter().map(|f| (f.trial.id.as_str(), f)).collect();
+    for f in &live {
+        assert!(f.missing.is_empty(), "{}: {:?}", f.trial.id, f.missing);
+        let a_cut = f.a_cut.as_ref().expect("every slice here was cut");
+        // Three cutting microphones, 20 MFCC means and 20 spreads each.
+        assert_eq!(f.a_cut_mics, ["mic-board", "mic-knife", "mic-tongs"]);
+        assert_eq!(a_cut.len(), 120, "{}", f.trial.id);
+        match f.trial.kind {
+            TrialKind::Cut => assert!(f.a_play.is_none() && f.z_f_m.is_none()),
+            TrialKind::Play => {
+                assert!(f.a_play.is_some() && f.w_g_m.is_some());
+                let cut = by_id[f.trial.cut_trial.as_deref().unwrap()];
+                assert_eq!(f.a_cut, cut.a_cut, "{} carries its cut's A_cut", f.trial.id);
+            }
+        }
+    }
+
+    let offline_dir = dir.join("features");
+    run_ok(
+        pwf()
+            .arg("features")
+            .arg(dir.join("lab1.mcap"))
+            .arg("--out")
+            .arg(&offline_dir),
+    );
+    let table = trials_csv(&offline_dir);
+    let (shape, offline) = load_npy(&offline_dir.join("a_cut.npy"));
+    assert_eq!(shape, [live.len() as u64, 120]);
+    for (row, f) in live.iter().enumerate() {
+        assert_eq!(table[&f.trial.id]["a_cut_complete"], "true");
+        let worst = offline[row * 120..(row + 1) * 120]
+            .iter()
+            .zip(f.a_cut.as_ref().unwrap())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-6, "{}: A_cut differs by {worst}", f.trial.id);
+    }
+}
+
+#[test]
+fn a_cut_tells_hard_foods_from_soft_ones() {
+    let (dir, _) = cutting_run();
+    let offline_dir = dir.join("features-hardness");
+    run_ok(
+        pwf()
+            .arg("features")
+            .arg(dir.join("lab1.mcap"))
+            .arg("--out")
+            .arg(&offline_dir),
+    );
+    // The cuts in A_cut's PCA space (fitted on the cuts), with hardness.
+    let table = trials_csv(&offline_dir);
+    let (shape, projected) = load_npy(&offline_dir.join("a_cut_pca.npy"));
+    let k = shape[1] as usize;
+    let cuts: Vec<(String, bool, &[f64])> = projected
+        .chunks_exact(k)
+        .zip(trial_ids(&offline_dir))
+        .filter(|(_, id)| table[id]["kind"] == "cut")
+        .map(|(row, id)| {
+            let hardness = &table[&id]["hardness"];
+            assert!(hardness == "hard" || hardness == "soft", "{id}: {hardness}");
+            (id.clone(), hardness == "hard", row)
+        })
+        .collect();
+    assert_eq!(cuts.len(), HARD.len() + SOFT.len());
+    // Leave one cut out, and label it as its nearest other cut: with one
+    // cut per food, the neighbour is always another food.
+    let distance =
+        |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum() };
+    let right = cuts
+        .iter()
+        .filter(|(id, hard, row)| {
+            let (nearest, ..) = cuts
+                .iter()
+                .filter(|(other, ..)| other != id)
+                .map(|c| (c, distance(row, c.2)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            println!("{id}: nearest cut {}", nearest.0);
+            nearest.1 == *hard
+        })
+        .count();
+    let accuracy = right as f64 / cuts.len() as f64;
+    println!("A_cut nearest-neighbour hardness (hard vs soft), leave one out: {right}/{} = {accuracy:.3}", cuts.len());
+    // Chance is 1/2 (four foods of each); the margin asked is 3/8 above it.
+    assert!(accuracy >= 0.5 + 0.375, "{right} of {} right", cuts.len());
+}
+
+/// The trial ids of `trials.csv` in `dir`, in its (the matrices') row order.
+fn trial_ids(dir: &std::path::Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|line| line.split(',').next().unwrap().to_owned())
+        .collect()
 }

@@ -17,7 +17,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{AgentName, ControlKey};
 use pwf_protocol::messages::{
-    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial, TrialKind,
+    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial,
 };
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
@@ -130,12 +130,6 @@ impl ProtocolArgs {
             args.push("--cutting".into());
         }
         args
-    }
-
-    /// How many of the run's trials are played (and so get features).
-    pub fn played(&self) -> Result<usize> {
-        let trials = self.trials()?;
-        Ok(trials.iter().filter(|t| t.kind == TrialKind::Play).count())
     }
 
     /// The trials of the run, in protocol order: food, then slice, then
@@ -556,7 +550,7 @@ mod tests {
             ]
         );
         assert_eq!(trials.len(), 2 * 2 * 3);
-        assert_eq!(trials[0].kind, TrialKind::Cut);
+        assert_eq!(trials[0].kind, pwf_protocol::messages::TrialKind::Cut);
         assert_eq!(trials[2].cut_trial.as_deref(), Some("apple/s01/cut"));
         assert_eq!(trials[2].slice_type, trials[0].slice_type);
         let cut_only = ProtocolArgs {

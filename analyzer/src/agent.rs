@@ -48,6 +48,9 @@ pub struct AnalyzerArgs {
     /// A PCA model (from `pwf features`) to project `A_play` with.
     #[arg(long, value_name = "FILE")]
     pub pca: Option<PathBuf>,
+    /// A PCA model (from `pwf features`) to project `A_cut` with.
+    #[arg(long, value_name = "FILE")]
+    pub cut_pca: Option<PathBuf>,
     /// How long after a trial ends to wait for late data before publishing
     /// it with the missing parts marked, ms.
     #[arg(long, default_value_t = 2000)]
@@ -304,10 +307,8 @@ async fn subscribe(
 /// Runs the analyzer until SIGINT/SIGTERM.
 pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let sources = args.sources.sources()?;
-    let pca = match &args.pca {
-        Some(path) => Some(Pca::load(path)?),
-        None => None,
-    };
+    let pca = args.pca.as_deref().map(Pca::load).transpose()?;
+    let cut_pca = args.cut_pca.as_deref().map(Pca::load).transpose()?;
     let models = match &args.models {
         Some(dir) => Some(
             LiveModels::load(dir)
@@ -318,15 +319,25 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let agent = Agent::start_as(&args.connect, AgentName::analyzer(), "analyzer", "pwf").await?;
     agent.calibrate("arm", &sources.arm);
     agent.calibrate("mics", sources.mics.join(","));
+    agent.calibrate("cut_mics", sources.cut_mics.join(","));
     agent.calibrate(
         "a_play",
         "MFCC mean and std over frames, per mic × push/grasp/release",
     );
-    if let Some(path) = &args.pca {
-        agent.calibrate("pca", path.display());
+    agent.calibrate(
+        "a_cut",
+        "MFCC mean and std over frames, per cutting mic × cut",
+    );
+    for (name, path) in [("pca", &args.pca), ("cut_pca", &args.cut_pca)] {
+        if let Some(path) = path {
+            agent.calibrate(name, path.display());
+        }
     }
     let features = agent
-        .stream::<TrialFeatures>("features", per_trial("m (P), dB-scaled MFCC (A_play)"))
+        .stream::<TrialFeatures>(
+            "features",
+            per_trial("m (P), dB-scaled MFCC (A_play, A_cut)"),
+        )
         .await?;
 
     let (embedded_tx, mut embedded_rx) = mpsc::unbounded_channel();
@@ -373,10 +384,11 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
     agent.announce().await?;
 
     let mut analyzer = Analyzer {
-        collector: Collector::new(sources.mics.clone()),
+        collector: Collector::new(sources.clone()),
         live,
         extractor: Extractor::new(FeatureConfig {
             pca,
+            cut_pca,
             ..FeatureConfig::default()
         }),
         features,

@@ -1,8 +1,10 @@
-//! One trial's features from its [`TrialData`]: `P`, `A_play` (and its PCA
-//! projection) and the labels, with every part that cannot be computed
-//! marked and explained rather than dropped.
+//! One trial's features from its [`TrialData`]: `P`, `A_play`, `A_cut`
+//! (and their PCA projections) and the labels, with every part that cannot
+//! be computed marked and explained rather than dropped.
 //!
-//! Features are computed window by window (push, grasp, release). Live, a
+//! Features are computed window by window (push, grasp, release; or the
+//! cut). A cutting trial's `A_cut` is kept and given to each playing trial
+//! of its slice as well. Live, a
 //! window can be worked out as soon as its data is in
 //! ([`Extractor::work_ahead`]), so a trial's features are ready moments
 //! after it ends; the result is the same either way.
@@ -10,15 +12,15 @@
 use std::collections::hash_map::{Entry, HashMap};
 
 use pwf_protocol::messages::{
-    Action, ActionWindow, ArmState, AudioChunk, MissingFeature, TrialFeatures,
+    Action, ActionWindow, ArmState, AudioChunk, MissingFeature, TrialFeatures, TrialKind,
 };
 use pwf_protocol::Sample;
 
+use crate::audio_features::{self, block_name};
 use crate::dsp::mfcc::{MfccParams, MfccPlan};
 use crate::pca::Pca;
-use crate::play_audio::{self, block_name};
 use crate::proprio;
-use crate::trial::{action_name, TrialData, WindowData, FEATURE_ACTIONS};
+use crate::trial::{action_name, feature_actions, TrialData, WindowData};
 
 /// How features are computed.
 #[derive(Debug, Clone, Default)]
@@ -27,6 +29,8 @@ pub struct FeatureConfig {
     pub mfcc: MfccParams,
     /// A fitted PCA to project `A_play` with.
     pub pca: Option<Pca>,
+    /// A fitted PCA to project `A_cut` with.
+    pub cut_pca: Option<Pca>,
 }
 
 /// Computes trials' features, reusing MFCC plans across trials.
@@ -35,6 +39,9 @@ pub struct Extractor {
     plans: HashMap<u32, MfccPlan>,
     /// Windows computed ahead of their trial's end, by trial id and action.
     ahead: HashMap<(String, Action), WindowFeatures>,
+    /// Each cutting trial's `A_cut`, by trial id, for its slice's playing
+    /// trials (about a kilobyte a cut).
+    cuts: HashMap<String, CutAudio>,
 }
 
 impl Extractor {
@@ -44,11 +51,12 @@ impl Extractor {
             config,
             plans: HashMap::new(),
             ahead: HashMap::new(),
+            cuts: HashMap::new(),
         }
     }
 
     /// The MFCC of one window, with the plan for its sample rate.
-    fn summary(&mut self, audio: &play_audio::WindowAudio) -> Result<Vec<f64>, String> {
+    fn summary(&mut self, audio: &audio_features::WindowAudio) -> Result<Vec<f64>, String> {
         let plan = match self.plans.entry(audio.sample_rate_hz) {
             Entry::Occupied(plan) => plan.into_mut(),
             Entry::Vacant(slot) => slot.insert(
@@ -56,11 +64,12 @@ impl Extractor {
                     .map_err(|e| e.to_string())?,
             ),
         };
-        play_audio::mfcc_summary(audio, plan)
+        audio_features::mfcc_summary(audio, plan)
     }
 
     /// What one feature window gives, from its data: `P`'s part (push:
-    /// `z_f`, `Δz`; grasp: `w_g`) and each microphone's `A_play` block.
+    /// `z_f`, `Δz`; grasp: `w_g`) and each microphone's audio block
+    /// (`A_play`'s, or over a cut `A_cut`'s).
     fn window(
         &mut self,
         window: &ActionWindow,
@@ -79,7 +88,7 @@ impl Extractor {
         let audio = audio
             .iter()
             .map(|(_, chunks)| {
-                play_audio::window_audio(chunks, window.start_ns, window.end_ns)
+                audio_features::window_audio(chunks, window.start_ns, window.end_ns)
                     .and_then(|audio| self.summary(&audio))
             })
             .collect();
@@ -100,15 +109,16 @@ impl Extractor {
     }
 
     /// Computes a trial's features; never fails, reports instead.
+    ///
+    /// A playing trial gets `P`, `A_play` and, when its slice was cut in
+    /// this rig, the `A_cut` of its cutting trial (computed before it: the
+    /// collector hands cutting trials out first). A cutting trial gets its
+    /// `A_cut` only.
     pub fn compute(&mut self, data: &TrialData) -> TrialFeatures {
         let mut missing = data.problems.clone();
-        let mut note = |feature: &str, reason: String| {
-            missing.push(MissingFeature {
-                feature: feature.to_owned(),
-                reason,
-            })
-        };
-        let windows: Vec<Result<WindowFeatures, String>> = FEATURE_ACTIONS
+        let kind = data.trial.kind;
+        let actions = feature_actions(kind);
+        let windows: Vec<Result<WindowFeatures, String>> = actions
             .iter()
             .map(|&action| {
                 let window = data.window(action).ok_or_else(|| {
@@ -122,75 +132,168 @@ impl Extractor {
             })
             .collect();
         self.ahead.retain(|(id, _), _| *id != data.trial.id);
-        let [push, grasp, _release] = [0, 1, 2].map(|i| &windows[i]);
-
-        let (z_f_m, delta_z_m) = match push
-            .as_ref()
-            .map_err(Clone::clone)
-            .and_then(|w| w.proprio.clone())
-        {
-            Ok(p) => (Some(p[0]), Some(p[1])),
-            Err(reason) => {
-                note("z_f", reason.clone());
-                note("delta_z", reason);
-                (None, None)
-            }
-        };
-        let w_g_m = match grasp
-            .as_ref()
-            .map_err(Clone::clone)
-            .and_then(|w| w.proprio.clone())
-        {
-            Ok(p) => Some(p[0]),
-            Err(reason) => {
-                note("w_g", reason);
-                None
-            }
-        };
         let mics: Vec<String> = data.audio.iter().map(|(mic, _)| mic.clone()).collect();
-        let mut a_play = Some(Vec::new());
-        for (m, mic) in mics.iter().enumerate() {
-            for (action, window) in FEATURE_ACTIONS.iter().zip(&windows) {
-                let block = window
-                    .as_ref()
-                    .map_err(Clone::clone)
-                    .and_then(|w| w.audio[m].clone());
-                match block {
-                    Ok(values) => {
-                        if let Some(v) = a_play.as_mut() {
-                            v.extend(values);
-                        }
-                    }
-                    Err(reason) => {
-                        note(&block_name(mic, *action), reason);
-                        a_play = None;
-                    }
-                }
-            }
-        }
-        let a_play_pca = match (&a_play, &self.config.pca) {
-            (Some(v), Some(pca)) => match pca.transform(v) {
-                Ok(projected) => Some(projected),
-                Err(e) => {
-                    note("a_play_pca", e.to_string());
-                    None
-                }
-            },
-            _ => None,
-        };
-        TrialFeatures {
+        let mut features = TrialFeatures {
             trial: data.trial.clone(),
             windows: data.windows.clone(),
-            z_f_m,
-            delta_z_m,
-            w_g_m,
-            a_play_mics: mics,
+            z_f_m: None,
+            delta_z_m: None,
+            w_g_m: None,
+            a_play_mics: Vec::new(),
             n_mfcc: self.config.mfcc.n_mfcc as u32,
-            a_play,
-            a_play_pca,
-            missing,
+            a_play: None,
+            a_play_pca: None,
+            a_cut_mics: Vec::new(),
+            a_cut: None,
+            a_cut_pca: None,
+            missing: Vec::new(),
+        };
+        match kind {
+            TrialKind::Play => {
+                let [push, grasp, _release] = [0, 1, 2].map(|i| &windows[i]);
+                let proprio = |w: &Result<WindowFeatures, String>| {
+                    w.as_ref()
+                        .map_err(Clone::clone)
+                        .and_then(|w| w.proprio.clone())
+                };
+                match proprio(push) {
+                    Ok(p) => (features.z_f_m, features.delta_z_m) = (Some(p[0]), Some(p[1])),
+                    Err(reason) => {
+                        note(&mut missing, "z_f", reason.clone());
+                        note(&mut missing, "delta_z", reason);
+                    }
+                }
+                match proprio(grasp) {
+                    Ok(p) => features.w_g_m = Some(p[0]),
+                    Err(reason) => note(&mut missing, "w_g", reason),
+                }
+                let a_play = audio_vector("a_play", &mics, actions, &windows, &mut missing);
+                features.a_play_pca = project(
+                    self.config.pca.as_ref(),
+                    &a_play,
+                    "a_play_pca",
+                    &mut missing,
+                );
+                (features.a_play_mics, features.a_play) = (mics, a_play);
+                if let Some(cut_id) = &data.trial.cut_trial {
+                    match self.cuts.get(cut_id) {
+                        Some(cut) => match &cut.a_cut {
+                            Ok(values) => {
+                                features.a_cut_mics = cut.mics.clone();
+                                features.a_cut = Some(values.clone());
+                                features.a_cut_pca = cut.a_cut_pca.clone();
+                            }
+                            Err(reason) => note(
+                                &mut missing,
+                                "a_cut",
+                                format!("the cut of this slice ({cut_id}) lacks it: {reason}"),
+                            ),
+                        },
+                        None => note(
+                            &mut missing,
+                            "a_cut",
+                            format!("its cutting trial {cut_id} never ended in this data"),
+                        ),
+                    }
+                }
+            }
+            TrialKind::Cut => {
+                let before = missing.len();
+                let a_cut = audio_vector("a_cut", &mics, actions, &windows, &mut missing);
+                let a_cut_pca = project(
+                    self.config.cut_pca.as_ref(),
+                    &a_cut,
+                    "a_cut_pca",
+                    &mut missing,
+                );
+                let why: Vec<String> = missing[before..]
+                    .iter()
+                    .map(|m| format!("{}: {}", m.feature, m.reason))
+                    .collect();
+                self.cuts.insert(
+                    data.trial.id.clone(),
+                    CutAudio {
+                        mics: mics.clone(),
+                        a_cut: a_cut.clone().ok_or_else(|| why.join("; ")),
+                        a_cut_pca: a_cut_pca.clone(),
+                    },
+                );
+                (features.a_cut_mics, features.a_cut, features.a_cut_pca) =
+                    (mics, a_cut, a_cut_pca);
+            }
+        }
+        features.missing = missing;
+        features
+    }
+}
+
+/// Records that `feature` is missing, and why.
+fn note(missing: &mut Vec<MissingFeature>, feature: &str, reason: String) {
+    missing.push(MissingFeature {
+        feature: feature.to_owned(),
+        reason,
+    });
+}
+
+/// An audio feature vector (`A_play` or `A_cut`, named `feature`): each
+/// microphone's block over each of `actions`' windows, in that order, or
+/// `None` with every missing block noted.
+fn audio_vector(
+    feature: &str,
+    mics: &[String],
+    actions: &[Action],
+    windows: &[Result<WindowFeatures, String>],
+    missing: &mut Vec<MissingFeature>,
+) -> Option<Vec<f64>> {
+    let mut vector = Some(Vec::new());
+    for (m, mic) in mics.iter().enumerate() {
+        for (action, window) in actions.iter().zip(windows) {
+            let block = window
+                .as_ref()
+                .map_err(Clone::clone)
+                .and_then(|w| w.audio[m].clone());
+            match block {
+                Ok(values) => {
+                    if let Some(v) = vector.as_mut() {
+                        v.extend(values);
+                    }
+                }
+                Err(reason) => {
+                    note(missing, &block_name(feature, mic, *action), reason);
+                    vector = None;
+                }
+            }
         }
     }
+    vector
+}
+
+/// `vector` projected by `pca`, when both are there; a projection that
+/// fails (a model of another shape) is noted as `feature` missing.
+fn project(
+    pca: Option<&Pca>,
+    vector: &Option<Vec<f64>>,
+    feature: &str,
+    missing: &mut Vec<MissingFeature>,
+) -> Option<Vec<f64>> {
+    match pca?.transform(vector.as_ref()?) {
+        Ok(projected) => Some(projected),
+        Err(e) => {
+            note(missing, feature, e.to_string());
+            None
+        }
+    }
+}
+
+/// A cutting trial's `A_cut`, kept for the playing trials of its slice.
+#[derive(Debug, Clone)]
+struct CutAudio {
+    /// Its microphones, in order.
+    mics: Vec<String>,
+    /// The vector, or why it is missing.
+    a_cut: Result<Vec<f64>, String>,
+    /// Its projection, when the extractor has a cutting PCA.
+    a_cut_pca: Option<Vec<f64>>,
 }
 
 /// The features of one window.

@@ -10,7 +10,8 @@
 //! - [`wav`]: WAV files into signals, with an explicit channel choice;
 //! - [`sources`]: which streams feed the features;
 //! - [`trial`]: a trial's samples gathered between the conductor's events;
-//! - [`proprio`] and [`play_audio`]: the paper's `P` and `A_play`;
+//! - [`proprio`] and [`audio_features`]: the paper's `P`, and its `A_play`
+//!   and `A_cut`;
 //! - [`features`]: one trial's features, missing parts marked with reasons;
 //! - [`embedding`]: overhead images through the trained models;
 //! - [`captures`]: which overhead image belongs to which trial;
@@ -31,13 +32,13 @@
 //! ```
 
 pub mod agent;
+pub mod audio_features;
 pub mod captures;
 pub mod dsp;
 pub mod embedding;
 pub mod features;
 pub mod offline;
 pub mod pca;
-pub mod play_audio;
 pub mod proprio;
 pub mod sources;
 pub mod trial;

@@ -23,7 +23,7 @@ use crate::trial::{Collector, TrialData};
 pub struct Trials {
     sources: Sources,
     /// Makes a fresh collector (each run of the recordings gets one).
-    new_collector: fn(Vec<String>) -> Collector,
+    new_collector: fn(Sources) -> Collector,
     collector: Collector,
     latest_capture_ns: i64,
     refused: (u64, Option<String>),
@@ -42,9 +42,9 @@ impl Trials {
         Self::with(sources, Collector::whole_trials)
     }
 
-    fn with(sources: Sources, new_collector: fn(Vec<String>) -> Collector) -> Self {
+    fn with(sources: Sources, new_collector: fn(Sources) -> Collector) -> Self {
         Self {
-            collector: new_collector(sources.mics.clone()),
+            collector: new_collector(sources.clone()),
             new_collector,
             sources,
             latest_capture_ns: i64::MIN,
@@ -59,7 +59,7 @@ impl Trials {
             return Vec::new();
         }
         let unfinished = self.flush();
-        self.collector = (self.new_collector)(self.sources.mics.clone());
+        self.collector = (self.new_collector)(self.sources.clone());
         unfinished
     }
 

@@ -6,6 +6,7 @@
 
 use anyhow::Result;
 use pwf_protocol::keys::{AgentName, StreamKey};
+use pwf_protocol::messages::TrialKind;
 
 /// Options naming the arm and microphones, shared by the live analyzer and
 /// `pwf features`.
@@ -18,6 +19,11 @@ pub struct SourceArgs {
     /// the order of the `A_play` vector.
     #[arg(long, default_value = "mic-board,mic-hand")]
     pub mics: String,
+    /// Microphone agents whose audio over a cut gives `A_cut`,
+    /// comma-separated, in the order of the `A_cut` vector. A rig that
+    /// does not cut has none of them, and its trials simply have no `A_cut`.
+    #[arg(long, default_value = "mic-board,mic-knife,mic-tongs")]
+    pub cut_mics: String,
 }
 
 /// What a sample feeds.
@@ -38,25 +44,49 @@ pub struct Sources {
     pub arm: AgentName,
     /// Microphone agents, in `A_play` order.
     pub mics: Vec<String>,
+    /// Microphone agents, in `A_cut` order.
+    pub cut_mics: Vec<String>,
+}
+
+/// Agent names from a comma-separated list, validated.
+fn agent_list(list: &str) -> Result<Vec<String>> {
+    list.split(',')
+        .filter(|m| !m.trim().is_empty())
+        .map(|m| Ok(AgentName::new(m.trim())?.to_string()))
+        .collect()
 }
 
 impl SourceArgs {
     /// Validates the names.
     pub fn sources(&self) -> Result<Sources> {
-        let mics = self
-            .mics
-            .split(',')
-            .filter(|m| !m.trim().is_empty())
-            .map(|m| Ok(AgentName::new(m.trim())?.to_string()))
-            .collect::<Result<Vec<_>>>()?;
         Ok(Sources {
             arm: AgentName::new(&self.arm)?,
-            mics,
+            mics: agent_list(&self.mics)?,
+            cut_mics: agent_list(&self.cut_mics)?,
         })
     }
 }
 
 impl Sources {
+    /// Every microphone, playing and cutting, each once.
+    pub fn all_mics(&self) -> Vec<String> {
+        let mut all = self.mics.clone();
+        for mic in &self.cut_mics {
+            if !all.contains(mic) {
+                all.push(mic.clone());
+            }
+        }
+        all
+    }
+
+    /// The microphones whose audio a trial of `kind` is summarised from.
+    pub fn mics_of(&self, kind: TrialKind) -> &[String] {
+        match kind {
+            TrialKind::Play => &self.mics,
+            TrialKind::Cut => &self.cut_mics,
+        }
+    }
+
     /// The keys to subscribe to on `rig`, with what each feeds.
     pub fn keys(&self, rig: &pwf_protocol::keys::RigName) -> Vec<(String, Source)> {
         let mut keys = vec![
@@ -64,9 +94,9 @@ impl Sources {
             (format!("pwf/{rig}/{}/state", self.arm), Source::Arm),
         ];
         keys.extend(
-            self.mics
-                .iter()
-                .map(|m| (format!("pwf/{rig}/{m}/audio"), Source::Mic(m.clone()))),
+            self.all_mics()
+                .into_iter()
+                .map(|m| (format!("pwf/{rig}/{m}/audio"), Source::Mic(m))),
         );
         keys
     }
@@ -77,7 +107,7 @@ impl Sources {
         match (key.agent.as_str(), key.stream.as_str()) {
             ("", "events") => Some(Source::Events),
             (agent, "state") if agent == self.arm.as_str() => Some(Source::Arm),
-            (agent, "audio") if self.mics.iter().any(|m| m == agent) => {
+            (agent, "audio") if self.mics.iter().chain(&self.cut_mics).any(|m| m == agent) => {
                 Some(Source::Mic(agent.to_owned()))
             }
             _ => None,
@@ -94,6 +124,7 @@ mod tests {
         let sources = SourceArgs {
             arm: "arm".into(),
             mics: "mic-board, mic-hand".into(),
+            cut_mics: "mic-board,mic-knife".into(),
         }
         .sources()
         .unwrap();
@@ -101,11 +132,17 @@ mod tests {
         for (key, source) in sources.keys(&rig) {
             assert_eq!(sources.route(&key), Some(source), "{key}");
         }
+        assert_eq!(sources.keys(&rig).len(), 5, "mic-board once");
+        assert_eq!(
+            sources.route("pwf/lab1/mic-knife/audio"),
+            Some(Source::Mic("mic-knife".into()))
+        );
         assert_eq!(sources.route("pwf/lab1/cam-side/color"), None);
         assert_eq!(sources.route("pwf/lab1/mic-other/audio"), None);
         assert!(SourceArgs {
             arm: "Arm!".into(),
-            mics: String::new()
+            mics: String::new(),
+            cut_mics: String::new(),
         }
         .sources()
         .is_err());

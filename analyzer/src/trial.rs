@@ -3,8 +3,10 @@
 //! A [`Collector`] is fed samples in the order they arrive — live from the
 //! fabric or from a recording in log order — and hands out a
 //! [`TrialData`] for each trial once its `TrialEnd` event is in and every
-//! source (the arm and each microphone) has delivered data past the trial's
-//! last feature window. What a trial holds depends only on the samples'
+//! source it reads (for a playing trial the arm and the playing
+//! microphones, for a cutting trial the cutting microphones) has delivered
+//! data past the trial's last feature window. A playing trial is handed out
+//! after the cutting trial it names, so its slice's `A_cut` is known. What a trial holds depends only on the samples'
 //! capture times, never on when they arrived, so the live analyzer and
 //! `pwf features` on the recording compute the same features.
 //!
@@ -20,10 +22,21 @@ use pwf_protocol::messages::{
 };
 use pwf_protocol::Sample;
 
-use crate::sources::Source;
+use crate::sources::{Source, Sources};
 
-/// The actions whose windows the features read.
+/// The actions whose windows a playing trial's features read.
 pub const FEATURE_ACTIONS: [Action; 3] = [Action::Push, Action::Grasp, Action::Release];
+
+/// The actions whose windows a cutting trial's features read.
+pub const CUT_FEATURE_ACTIONS: [Action; 1] = [Action::Cut];
+
+/// The actions whose windows the features of a trial of `kind` read.
+pub fn feature_actions(kind: TrialKind) -> &'static [Action] {
+    match kind {
+        TrialKind::Play => &FEATURE_ACTIONS,
+        TrialKind::Cut => &CUT_FEATURE_ACTIONS,
+    }
+}
 
 /// Longest span of samples kept per source while no trial ends, ns.
 pub const MAX_BUFFER_NS: i64 = 120_000_000_000;
@@ -41,9 +54,9 @@ pub struct TrialData {
     pub problems: Vec<MissingFeature>,
     /// Arm states from the trial's first window to its last, by capture time.
     pub arm: Vec<Sample<ArmState>>,
-    /// Audio chunks overlapping the trial, per microphone in the
-    /// collector's order, by capture time. Every expected microphone has an
-    /// entry, empty if it sent nothing.
+    /// Audio chunks overlapping the trial, per microphone of its kind
+    /// (playing or cutting) in the sources' order, by capture time. Every
+    /// expected microphone has an entry, empty if it sent nothing.
     pub audio: Vec<(String, Vec<Sample<AudioChunk>>)>,
 }
 
@@ -117,7 +130,7 @@ impl PendingTrial {
     fn data_end_ns(&self) -> i64 {
         self.windows
             .iter()
-            .filter(|w| FEATURE_ACTIONS.contains(&w.action))
+            .filter(|w| feature_actions(self.trial.kind).contains(&w.action))
             .map(|w| w.end_ns)
             .max()
             .or(self.end_ns)
@@ -185,7 +198,7 @@ const MAX_CHUNK_NS: i64 = 1_000_000_000;
 /// Turns a stream of samples into complete trials. See the module docs.
 #[derive(Debug)]
 pub struct Collector {
-    mics: Vec<String>,
+    sources: Sources,
     /// Trials by id, in the order they were first heard of.
     pending: Vec<PendingTrial>,
     arm: Buffer<ArmState>,
@@ -198,11 +211,15 @@ pub struct Collector {
 }
 
 impl Collector {
-    /// A collector expecting audio from `mics` (agent names) and one arm.
-    pub fn new(mics: Vec<String>) -> Self {
-        let audio = mics.iter().map(|m| (m.clone(), Buffer::new())).collect();
+    /// A collector of the trials of `sources`.
+    pub fn new(sources: Sources) -> Self {
+        let audio = sources
+            .all_mics()
+            .into_iter()
+            .map(|m| (m, Buffer::new()))
+            .collect();
         Self {
-            mics,
+            sources,
             pending: Vec::new(),
             arm: Buffer::new(),
             audio,
@@ -214,10 +231,10 @@ impl Collector {
     /// A collector that hands a trial out only once every source has
     /// delivered past its last window (the capture after the play too):
     /// for copying whole trials out, where the features need not wait.
-    pub fn whole_trials(mics: Vec<String>) -> Self {
+    pub fn whole_trials(sources: Sources) -> Self {
         Self {
             whole_trials: true,
-            ..Self::new(mics)
+            ..Self::new(sources)
         }
     }
 
@@ -238,11 +255,6 @@ impl Collector {
         let Some(trial) = &sample.body.trial else {
             return;
         };
-        // A cutting trial has no push, grasp or release: the collector
-        // gathers playing trials.
-        if trial.kind == TrialKind::Cut {
-            return;
-        }
         let t_ns = sample.t_ns;
         let Some(pending) = self.pending_mut(trial) else {
             return;
@@ -333,48 +345,83 @@ impl Collector {
         Ok(())
     }
 
-    /// Whether every source has delivered past the trial's data.
+    /// Capture time up to which every source a trial of `kind` reads has
+    /// delivered, ns.
+    fn covered_ns(&self, kind: TrialKind) -> i64 {
+        let arm = (kind == TrialKind::Play).then_some(self.arm.covered_ns);
+        self.sources
+            .mics_of(kind)
+            .iter()
+            .map(|mic| self.audio[mic].covered_ns)
+            .chain(arm)
+            .min()
+            .unwrap_or(i64::MAX)
+    }
+
+    /// Whether the trial can be handed out: every source it reads has
+    /// delivered past its data, and the cutting trial it names (if still
+    /// pending) has been handed out before it.
     fn complete(&self, pending: &PendingTrial) -> bool {
         let until = match (self.whole_trials, pending.span()) {
             (true, Some((_, end))) => end,
             _ => pending.data_end_ns(),
         };
-        self.arm.covered_ns >= until && self.audio.values().all(|b| b.covered_ns >= until)
+        let cut_pending = pending
+            .trial
+            .cut_trial
+            .as_ref()
+            .is_some_and(|cut| self.pending.iter().any(|p| p.trial.id == *cut));
+        !cut_pending && self.covered_ns(pending.trial.kind) >= until
+    }
+
+    /// The chunks of each microphone of a trial of `kind` that may overlap
+    /// `[from_ns, until_ns]`.
+    fn audio_between(
+        &self,
+        kind: TrialKind,
+        from_ns: i64,
+        until_ns: i64,
+    ) -> Vec<(String, Vec<Sample<AudioChunk>>)> {
+        self.sources
+            .mics_of(kind)
+            .iter()
+            .map(|mic| {
+                let chunks = self.audio[mic].between(from_ns - MAX_CHUNK_NS, until_ns);
+                (mic.clone(), chunks)
+            })
+            .collect()
     }
 
     /// Feature windows of unended trials whose data is complete, each
     /// once: the analyzer can work on them before their trial ends.
     pub fn take_complete_windows(&mut self) -> Vec<WindowData> {
-        let covered = self
-            .audio
-            .values()
-            .map(|b| b.covered_ns)
-            .chain([self.arm.covered_ns])
-            .min()
-            .unwrap_or(i64::MIN);
         let mut out = Vec::new();
-        for pending in self.pending.iter_mut().filter(|p| p.end_ns.is_none()) {
-            for window in &pending.windows {
-                if FEATURE_ACTIONS.contains(&window.action)
-                    && !pending.ahead.contains(&window.action)
-                    && covered >= window.end_ns
-                {
-                    pending.ahead.push(window.action);
-                    out.push(WindowData {
-                        trial_id: pending.trial.id.clone(),
-                        window: window.clone(),
-                        arm: self.arm.between(window.start_ns, window.end_ns),
-                        audio: self
-                            .mics
-                            .iter()
-                            .map(|mic| {
-                                let chunks = self.audio[mic]
-                                    .between(window.start_ns - MAX_CHUNK_NS, window.end_ns);
-                                (mic.clone(), chunks)
-                            })
-                            .collect(),
-                    });
-                }
+        for i in 0..self.pending.len() {
+            let pending = &self.pending[i];
+            if pending.end_ns.is_some() {
+                continue;
+            }
+            let (kind, covered) = (pending.trial.kind, self.covered_ns(pending.trial.kind));
+            let ready: Vec<ActionWindow> = pending
+                .windows
+                .iter()
+                .filter(|w| {
+                    feature_actions(kind).contains(&w.action)
+                        && !pending.ahead.contains(&w.action)
+                        && covered >= w.end_ns
+                })
+                .cloned()
+                .collect();
+            for window in ready {
+                out.push(WindowData {
+                    trial_id: self.pending[i].trial.id.clone(),
+                    arm: self.arm.between(window.start_ns, window.end_ns),
+                    audio: self.audio_between(kind, window.start_ns, window.end_ns),
+                    window,
+                });
+                self.pending[i]
+                    .ahead
+                    .push(out.last().expect("just pushed").window.action);
             }
         }
         out
@@ -415,20 +462,23 @@ impl Collector {
     fn hand_out(&mut self, i: usize) -> TrialData {
         let pending = self.pending.remove(i);
         let end_ns = pending.end_ns.unwrap_or(i64::MIN);
+        let kind = pending.trial.kind;
         let (arm, audio) = match pending.span() {
+            // A cutting trial's features read no arm.
             Some((from, until)) => (
-                self.arm.between(from, until),
-                self.mics
-                    .iter()
-                    .map(|mic| {
-                        let chunks = self.audio[mic].between(from - MAX_CHUNK_NS, until);
-                        (mic.clone(), chunks)
-                    })
-                    .collect(),
+                match kind {
+                    TrialKind::Play => self.arm.between(from, until),
+                    TrialKind::Cut => Vec::new(),
+                },
+                self.audio_between(kind, from, until),
             ),
             None => (
                 Vec::new(),
-                self.mics.iter().map(|m| (m.clone(), Vec::new())).collect(),
+                self.sources
+                    .mics_of(kind)
+                    .iter()
+                    .map(|m| (m.clone(), Vec::new()))
+                    .collect(),
             ),
         };
         // Later trials start after this one ends: its samples are done with,
@@ -496,34 +546,52 @@ pub(crate) mod tests {
         }
     }
 
-    fn event(t_ns: i64, kind: EventKind, id: &str, action: Option<Action>) -> Sample<Event> {
+    /// Sources with playing microphones `play` and cutting ones `cut`.
+    pub(crate) fn sources(play: &[&str], cut: &[&str]) -> Sources {
+        let names = |mics: &[&str]| mics.iter().map(|m| m.to_string()).collect();
+        Sources {
+            arm: pwf_protocol::keys::AgentName::new("arm").unwrap(),
+            mics: names(play),
+            cut_mics: names(cut),
+        }
+    }
+
+    fn event(t_ns: i64, kind: EventKind, trial: &Trial, action: Option<Action>) -> Sample<Event> {
         Sample {
             seq: 0,
             t_ns,
             body: Event {
                 kind,
-                trial: Some(trial(id)),
+                trial: Some(trial.clone()),
                 action,
                 detail: None,
             },
         }
     }
 
-    /// Events of one trial starting at `t0`: every action 100 ms long.
-    fn trial_events(t0: i64, id: &str) -> Vec<Sample<Event>> {
-        let mut events = vec![event(t0, EventKind::TrialStart, id, None)];
-        for (i, action) in Action::PROTOCOL.into_iter().enumerate() {
+    /// Events of one trial of its kind's actions starting at `t0`: every
+    /// action 100 ms long.
+    fn events_of(t0: i64, trial: &Trial) -> Vec<Sample<Event>> {
+        let mut events = vec![event(t0, EventKind::TrialStart, trial, None)];
+        let actions = trial.kind.actions();
+        for (i, &action) in actions.iter().enumerate() {
             let start = t0 + i as i64 * 100 * MS;
-            events.push(event(start, EventKind::ActionStart, id, Some(action)));
+            events.push(event(start, EventKind::ActionStart, trial, Some(action)));
             events.push(event(
                 start + 100 * MS,
                 EventKind::ActionEnd,
-                id,
+                trial,
                 Some(action),
             ));
         }
-        events.push(event(t0 + 600 * MS, EventKind::TrialEnd, id, None));
+        let end = t0 + actions.len() as i64 * 100 * MS;
+        events.push(event(end, EventKind::TrialEnd, trial, None));
         events
+    }
+
+    /// Events of the playing trial `id` starting at `t0`.
+    fn trial_events(t0: i64, id: &str) -> Vec<Sample<Event>> {
+        events_of(t0, &trial(id))
     }
 
     fn arm(seq: u64) -> Sample<ArmState> {
@@ -559,7 +627,7 @@ pub(crate) mod tests {
 
     #[test]
     fn a_trial_is_handed_out_once_every_source_has_passed_its_windows() {
-        let mut c = Collector::new(vec!["mic".into()]);
+        let mut c = Collector::new(sources(&["mic"], &[]));
         for e in trial_events(0, "a") {
             c.event(&e);
         }
@@ -584,8 +652,66 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_cutting_trial_reads_the_cutting_mics_and_goes_out_before_its_slice_plays() {
+        let mut c = Collector::new(sources(
+            &["mic-board", "mic-hand"],
+            &["mic-board", "mic-knife"],
+        ));
+        let mut cut = trial("a/cut");
+        cut.kind = TrialKind::Cut;
+        let mut play = trial("a/0");
+        play.cut_trial = Some(cut.id.clone());
+        // The cut from 0 to 300 ms (its window 100..200 ms), the play from 300 ms.
+        for e in events_of(0, &cut).iter().chain(&events_of(300 * MS, &play)) {
+            c.event(e);
+        }
+        for seq in 0..=900 {
+            c.arm(arm(seq));
+        }
+        for n in 0..90 {
+            c.audio("mic-board", chunk(n));
+            c.audio("mic-hand", chunk(n));
+        }
+        // The play's sources are all in, but its slice's cut is not.
+        assert!(c.take_complete().is_empty());
+        for n in 0..20 {
+            c.audio("mic-knife", chunk(n));
+        }
+        let done = c.take_complete();
+        let ids: Vec<&str> = done.iter().map(|t| t.trial.id.as_str()).collect();
+        assert_eq!(ids, ["a/cut", "a/0"]);
+        let (cut, play) = (&done[0], &done[1]);
+        assert_eq!(cut.window(Action::Cut).unwrap().start_ns, 100 * MS);
+        assert!(cut.arm.is_empty(), "a cut's features read no arm");
+        let mics = |t: &TrialData| t.audio.iter().map(|(m, _)| m.clone()).collect::<Vec<_>>();
+        assert_eq!(mics(cut), ["mic-board", "mic-knife"]);
+        assert_eq!(cut.audio[1].1.len(), 20);
+        assert_eq!(mics(play), ["mic-board", "mic-hand"]);
+        assert_eq!(play.arm.len(), 601);
+    }
+
+    #[test]
+    fn a_rig_that_does_not_cut_is_not_held_up_by_cutting_mics() {
+        let mut c = Collector::new(sources(&["mic"], &["mic-knife"]));
+        let events = trial_events(0, "a");
+        let (end, before_end) = events.split_last().unwrap();
+        for e in before_end {
+            c.event(e);
+        }
+        for seq in 0..=600 {
+            c.arm(arm(seq));
+        }
+        for n in 0..60 {
+            c.audio("mic", chunk(n));
+        }
+        assert_eq!(c.take_complete_windows().len(), 3, "worked ahead on");
+        c.event(end);
+        assert_eq!(c.take_complete().len(), 1);
+    }
+
+    #[test]
     fn without_trials_a_source_keeps_only_its_recent_past() {
-        let mut c = Collector::new(Vec::new());
+        let mut c = Collector::new(sources(&[], &[]));
         // 200 s of arm state at 10 Hz, and no events.
         for seq in 0..2000 {
             let mut s = arm(seq);
@@ -602,7 +728,7 @@ pub(crate) mod tests {
 
     #[test]
     fn duplicates_change_nothing_and_lost_events_are_reported() {
-        let mut c = Collector::new(Vec::new());
+        let mut c = Collector::new(sources(&[], &[]));
         let events = trial_events(0, "a");
         for e in events.iter().chain(&events) {
             // The grasp's end is lost.
@@ -622,7 +748,7 @@ pub(crate) mod tests {
 
     #[test]
     fn a_trial_whose_end_is_lost_is_ended_by_the_next_one() {
-        let mut c = Collector::new(Vec::new());
+        let mut c = Collector::new(sources(&[], &[]));
         let first = trial_events(0, "a");
         for e in &first[..first.len() - 1] {
             c.event(e);

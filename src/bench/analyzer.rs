@@ -22,6 +22,7 @@ fn offline_seconds_per_trial(recording: &Path) -> Result<f64> {
     let sources = SourceArgs {
         arm: "arm".into(),
         mics: "mic-board,mic-hand".into(),
+        cut_mics: "mic-board,mic-knife,mic-tongs".into(),
     }
     .sources()?;
     let started = Instant::now();

@@ -12,14 +12,14 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use pwf_analyzer::audio_features::frame_span;
 use pwf_analyzer::offline::Trials;
-use pwf_analyzer::play_audio::frame_span;
 use pwf_analyzer::sources::{SourceArgs, Sources};
 use pwf_analyzer::trial::{action_name, TrialData};
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::keys::{AgentName, StreamKey};
 use pwf_protocol::messages::{
-    Action, ActionWindow, AudioChunk, Image, ImageEncoding, SampleFormat,
+    Action, ActionWindow, AudioChunk, Image, ImageEncoding, SampleFormat, TrialKind,
 };
 use pwf_protocol::Sample;
 
@@ -67,6 +67,8 @@ struct Export {
     waiting: Vec<TrialData>,
     latest_capture_ns: i64,
     written: usize,
+    /// Cutting trials seen: the layout has no place for them yet.
+    cuts_left_out: usize,
 }
 
 impl Export {
@@ -119,6 +121,10 @@ impl Export {
     }
 
     fn write_trial(&mut self, data: &TrialData) -> Result<()> {
+        if data.trial.kind == TrialKind::Cut {
+            self.cuts_left_out += 1;
+            return Ok(());
+        }
         let dir = layout::trial_dir(&self.root, &data.trial);
         if dir.exists() {
             bail!(
@@ -402,6 +408,7 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
         waiting: Vec::new(),
         latest_capture_ns: i64::MIN,
         written: 0,
+        cuts_left_out: 0,
     };
     let mut trials = Trials::whole(sources.clone());
     let mut failed: Result<()> = Ok(());
@@ -429,6 +436,12 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
     }
     export.waiting.extend(trials.finish());
     export.write_ready(true)?;
+    if export.cuts_left_out > 0 {
+        eprintln!(
+            "warning: {} cutting trials not exported: the dataset layout holds playing trials only",
+            export.cuts_left_out
+        );
+    }
     if export.written == 0 {
         bail!(
             "the recordings hold no trials (no conductor events for arm {} and microphones {})",

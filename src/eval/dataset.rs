@@ -5,7 +5,8 @@
 //! The image of a trial is the overhead camera's frame captured within the
 //! trial's `capture_before` action, bracketed by the conductor's events.
 //! Trials that lack the image, `P` or `A_play` are left out and counted, each
-//! with its reason.
+//! with its reason. `A_cut` is there when the recordings cut the slices
+//! (`pwf rig up --cutting`); cutting trials themselves are not samples.
 
 use std::path::PathBuf;
 
@@ -17,7 +18,7 @@ use pwf_analyzer::features::FeatureConfig;
 use pwf_analyzer::offline::Offline;
 use pwf_analyzer::sources::Sources;
 use pwf_protocol::codec::AnySample;
-use pwf_protocol::messages::{Image, TrialFeatures};
+use pwf_protocol::messages::{Image, TrialFeatures, TrialKind};
 
 /// One trial the evaluation can use.
 pub struct Sample {
@@ -40,6 +41,12 @@ impl Sample {
             .a_play
             .as_deref()
             .expect("complete samples have A_play")
+    }
+
+    /// The summarised MFCCs of the cut that made the slice, when it was cut
+    /// in the recordings.
+    pub fn a_cut(&self) -> Option<&[f64]> {
+        self.features.a_cut.as_deref()
     }
 
     /// The food item: `apple`, or `apple (boiled)`.
@@ -147,7 +154,12 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
         samples: Vec::new(),
         dropped: Vec::new(),
     };
-    for f in features {
+    // A cutting trial is not a sample: its A_cut is its slice's playing
+    // trials' too.
+    for f in features
+        .into_iter()
+        .filter(|f| f.trial.kind == TrialKind::Play)
+    {
         let id = f.trial.id.clone();
         let incomplete =
             f.z_f_m.is_none() || f.delta_z_m.is_none() || f.w_g_m.is_none() || f.a_play.is_none();

@@ -412,6 +412,12 @@ fn evaluate(
         "Classifier w/ A_play".into(),
         as_f32(&spaces::a_play_space(&table.samples)?),
     ));
+    if metrics.contains(&Metric::ACut) {
+        inputs.push((
+            "Classifier w/ A_cut".into(),
+            as_f32(&spaces::a_cut_space(&table.samples)?),
+        ));
+    }
     let rows = stages.time(&format!("classifiers ({})", table.name), || {
         Ok(score_rows(&inputs, tasks, table, fit))
     })?;
@@ -464,10 +470,27 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         |s| !s.features.trial.cooked,
         args.seed,
     );
+    let cut = table1
+        .samples
+        .iter()
+        .filter(|s| s.a_cut().is_some())
+        .count();
+    let without_a_cut = match (cut, table1.samples.len()) {
+        (0, _) => Some("no cutting data".to_owned()),
+        (cut, all) if cut < all => Some(format!("cutting data for {cut} of {all} trials")),
+        _ => None,
+    };
+    if let Some(why) = &without_a_cut {
+        eprintln!("A_cut left out of Table 1: {why} (record with pwf rig up --cutting)");
+    }
+    let metrics1: Vec<Metric> = Metric::TABLE1
+        .into_iter()
+        .filter(|&m| m != Metric::ACut || without_a_cut.is_none())
+        .collect();
     let (rows1, embedders1) = evaluate(
         &training,
         &table1,
-        &Metric::TABLE1,
+        &metrics1,
         &Task::TABLE1,
         true,
         &fit,
@@ -538,7 +561,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 &models_dir,
                 &training,
                 &table1,
-                &Metric::TABLE1,
+                &metrics1,
                 &embedders1,
                 &rows1,
                 &fit,
@@ -554,6 +577,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             dropped: &data.dropped,
             split: &table1.split,
             table1: &rows1,
+            without_a_cut: without_a_cut.as_deref(),
             table2: rows2.as_deref(),
             stages: &stages,
             training: &training.config,

@@ -34,6 +34,8 @@ pub struct Report<'a> {
     pub split: &'a Split,
     /// Table 1's rows.
     pub table1: &'a [Row],
+    /// Why Table 1 has no A_cut row, when it has none.
+    pub without_a_cut: Option<&'a str>,
     /// Table 2's rows, when the data has boiled foods.
     pub table2: Option<&'a [Row]>,
     /// Wall time of each stage.
@@ -145,7 +147,7 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "Table 1: embeddings by triplet metric, and baselines",
         &Task::TABLE1,
         report.table1,
-        Some(("Embedding, A_play", "no cutting data")),
+        report.without_a_cut.map(|why| ("Embedding, A_play", why)),
         &notes1,
     );
     write_file(dir, "table1.md", &table1)?;
@@ -172,7 +174,7 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "dropped": report.dropped,
         "split": { "train": report.split.train.len(), "test": report.split.test.len() },
         "table1": report.table1,
-        "a_cut": "no cutting data",
+        "a_cut": report.without_a_cut.unwrap_or("in table1"),
         "table2": report.table2,
         "stages_s": report.stages,
         "paper": null,

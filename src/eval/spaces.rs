@@ -2,6 +2,8 @@
 //! sample's positives, and the labels whose sharers are.
 //!
 //! - `A_play`: the PCA (10 components) of the summarised play MFCCs;
+//! - `A_cut`: the same of the summarised MFCCs of the cut that made the
+//!   slice (every playing trial of a slice shares its cut's);
 //! - `P`: the PCA of `[z_f, Δz, w_g]`, each standardised first (they are in
 //!   different ranges);
 //! - `A_play+P`: the PCA of both spaces side by side, each scaled to unit
@@ -20,14 +22,16 @@ use super::dataset::Sample;
 /// Positives per sample for the feature metrics, as in the paper.
 pub const NEAREST: usize = 10;
 
-/// Principal components kept of `A_play`.
-const A_PLAY_COMPONENTS: usize = 10;
+/// Principal components kept of `A_play` and of `A_cut`.
+const AUDIO_COMPONENTS: usize = 10;
 
 /// What makes two samples alike for the triplet loss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Metric {
     /// Play audio.
     APlay,
+    /// Cutting audio.
+    ACut,
     /// Proprioception.
     P,
     /// Both.
@@ -43,6 +47,7 @@ impl Metric {
     pub fn name(self) -> &'static str {
         match self {
             Metric::APlay => "A_play",
+            Metric::ACut => "A_cut",
             Metric::P => "P",
             Metric::APlayP => "A_play+P",
             Metric::Food => "F",
@@ -55,6 +60,7 @@ impl Metric {
     pub fn key(self) -> &'static str {
         match self {
             Metric::APlay => "a_play",
+            Metric::ACut => "a_cut",
             Metric::P => "p",
             Metric::APlayP => "a_play_p",
             Metric::Food => "f",
@@ -62,9 +68,11 @@ impl Metric {
         }
     }
 
-    /// The metrics Table 1 trains embeddings with (A_cut waits for cutting data).
-    pub const TABLE1: [Metric; 5] = [
+    /// The metrics Table 1 trains embeddings with, in its order (A_cut
+    /// only when the data has cutting audio for every trial).
+    pub const TABLE1: [Metric; 6] = [
         Metric::APlay,
+        Metric::ACut,
         Metric::P,
         Metric::APlayP,
         Metric::Food,
@@ -123,10 +131,16 @@ fn unit_total_variance(rows: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
 
 /// The rows projected on their first `components` principal components.
 pub fn pca_rows(rows: &[Vec<f64>], components: usize) -> Result<Vec<Vec<f64>>> {
+    pca_fitted_on(rows, rows, components)
+}
+
+/// `rows` projected on the first `components` principal components of
+/// `fit` (as many as `fit` has, at most).
+fn pca_fitted_on(fit: &[Vec<f64>], rows: &[Vec<f64>], components: usize) -> Result<Vec<Vec<f64>>> {
     let k = components
-        .min(rows.len())
-        .min(rows.first().map_or(0, Vec::len));
-    let pca = Pca::fit(rows, k)?;
+        .min(fit.len())
+        .min(fit.first().map_or(0, Vec::len));
+    let pca = Pca::fit(fit, k)?;
     Ok(rows
         .iter()
         .map(|r| pca.transform(r))
@@ -136,7 +150,29 @@ pub fn pca_rows(rows: &[Vec<f64>], components: usize) -> Result<Vec<Vec<f64>>> {
 /// The PCA space of `A_play`: what the figures and the audio baseline use.
 pub fn a_play_space(samples: &[&Sample]) -> Result<Vec<Vec<f64>>> {
     let rows: Vec<Vec<f64>> = samples.iter().map(|s| s.a_play().to_vec()).collect();
-    pca_rows(&rows, A_PLAY_COMPONENTS)
+    pca_rows(&rows, AUDIO_COMPONENTS)
+}
+
+/// The PCA space of `A_cut`, fitted on each cut once (playing trials of a
+/// slice repeat their cut's vector, which would weigh a slice by its trial
+/// count); an error if a sample's slice was not cut.
+pub fn a_cut_space(samples: &[&Sample]) -> Result<Vec<Vec<f64>>> {
+    let rows = samples
+        .iter()
+        .map(|s| {
+            s.a_cut()
+                .map(<[f64]>::to_vec)
+                .ok_or_else(|| anyhow::anyhow!("trial {} has no A_cut", s.features.trial.id))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut seen = std::collections::HashSet::new();
+    let cuts: Vec<Vec<f64>> = samples
+        .iter()
+        .zip(&rows)
+        .filter(|(s, _)| seen.insert(s.features.trial.cut_trial.clone()))
+        .map(|(_, row)| row.clone())
+        .collect();
+    pca_fitted_on(&cuts, &rows, AUDIO_COMPONENTS)
 }
 
 /// The space of a feature metric, one row per sample.
@@ -144,6 +180,7 @@ pub fn space(metric: Metric, samples: &[&Sample]) -> Result<Vec<Vec<f64>>> {
     let proprio = || -> Vec<Vec<f64>> { samples.iter().map(|s| s.proprio().to_vec()).collect() };
     match metric {
         Metric::APlay => a_play_space(samples),
+        Metric::ACut => a_cut_space(samples),
         Metric::P => pca_rows(&standardized(&proprio()), 3),
         Metric::APlayP => {
             let audio = unit_total_variance(a_play_space(samples)?);

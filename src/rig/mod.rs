@@ -64,6 +64,10 @@ pub struct UpArgs {
     /// `A_play` with.
     #[arg(long, value_name = "FILE")]
     pub pca: Option<PathBuf>,
+    /// A PCA model (from `pwf features` on a cutting run) for the analyzer
+    /// to project `A_cut` with.
+    #[arg(long, value_name = "FILE")]
+    pub cut_pca: Option<PathBuf>,
     /// Trained models (from `pwf eval`) for the analyzer to embed every
     /// overhead image with and predict each trial's food, hardness and
     /// juiciness.
@@ -72,7 +76,7 @@ pub struct UpArgs {
     /// A rig file (see `deploy/`): start the agents it puts on `--host`.
     #[arg(long, value_name = "FILE", conflicts_with_all = [
         "sim", "connect", "foods", "slices", "trials", "cooked", "cutting", "speed", "seed", "epoch_ns",
-        "side_fps", "side_size", "pca", "models",
+        "side_fps", "side_size", "pca", "cut_pca", "models",
     ])]
     pub rig_file: Option<PathBuf>,
     /// The rig file's host to start (default: this machine's host name).
@@ -379,7 +383,7 @@ pub async fn up(args: UpArgs) -> Result<()> {
         trials,
         rig.connect.join(", ")
     );
-    run_protocol(&session, &plan, rig.protocol()?.played()?, &logs)
+    run_protocol(&session, &plan, rig.protocol()?.trials()?.len(), &logs)
         .await
         .map(|_| ())
 }
@@ -405,7 +409,11 @@ fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig>
         height.to_string(),
     );
     let mut analyzer = AgentDef::new(Kind::Analyzer, &[]);
-    for (flag, path) in [("--pca", &args.pca), ("--models", &args.models)] {
+    for (flag, path) in [
+        ("--pca", &args.pca),
+        ("--cut-pca", &args.cut_pca),
+        ("--models", &args.models),
+    ] {
         if let Some(path) = path {
             let path = path
                 .to_str()
@@ -498,7 +506,7 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
         "rig {} up on {endpoint}: {trials} trials at speed {}",
         args.rig, args.protocol.speed
     );
-    run_protocol(&session, &plan, args.protocol.played()?, &logs).await
+    run_protocol(&session, &plan, args.protocol.trials()?.len(), &logs).await
 }
 
 /// Runs a host's agents that have no conductor until SIGINT or SIGTERM, or
@@ -578,7 +586,7 @@ async fn stop_all(agents: Vec<Running>) {
 async fn run_protocol(
     session: &zenoh::Session,
     plan: &Plan,
-    played: usize,
+    trials: usize,
     logs: &Path,
 ) -> Result<RigReport> {
     let started = Instant::now();
@@ -625,7 +633,7 @@ async fn run_protocol(
     let drained = match outcome {
         Ok(()) => {
             let features = if plan.has_analyzer {
-                await_features(session, &plan.rig, played).await
+                await_features(session, &plan.rig, trials).await
             } else {
                 Ok(())
             };

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec::{self, AnySample};
-use pwf_protocol::messages::{Command as PwfCommand, CommandReply};
+use pwf_protocol::messages::{Command as PwfCommand, CommandReply, TrialFeatures};
 use pwf_recorder::read::Recording;
 
 /// The `pwf` binary under test.
@@ -469,4 +469,43 @@ pub fn assert_one_clock(recording: &Recording) {
             assert!(m.offset_ns.abs() <= m.rtt_ns / 2 + 1, "{agent}: {m:?}");
         }
     }
+}
+
+/// The features the live analyzer published, as the recorder wrote them.
+pub fn live_features(recording: &Recording) -> Vec<TrialFeatures> {
+    decoded(recording)
+        .remove("pwf/lab1/analyzer/features")
+        .expect("the recording has the analyzer's features")
+        .into_iter()
+        .map(|s| match s {
+            AnySample::TrialFeatures(s) => s.body,
+            other => panic!("not features: {other:?}"),
+        })
+        .collect()
+}
+
+/// A `.npy` file's shape and float64 values.
+pub fn load_npy(path: &Path) -> (Vec<u64>, Vec<f64>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let npy = npyz::NpyFile::new(&bytes[..]).unwrap();
+    let shape = npy.shape().to_vec();
+    (shape, npy.into_vec::<f64>().unwrap())
+}
+
+/// `pwf features`' `trials.csv` in `dir` as trial id → column → text.
+pub fn trials_csv(dir: &Path) -> BTreeMap<String, BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|line| {
+            // The ids, foods and (empty) reasons of these runs hold no commas.
+            let row: BTreeMap<String, String> = header
+                .iter()
+                .zip(line.split(','))
+                .map(|(h, v)| (h.to_string(), v.to_owned()))
+                .collect();
+            (row["trial_id"].clone(), row)
+        })
+        .collect()
 }

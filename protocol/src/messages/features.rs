@@ -31,6 +31,21 @@ pub struct TrialFeatures {
     pub a_play: Option<Vec<f64>>,
     /// `a_play` projected by the analyzer's PCA model, when it has one.
     pub a_play_pca: Option<Vec<f64>>,
+    /// Microphones in `a_cut`, in order; empty when the slice was not cut
+    /// in this rig.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub a_cut_mics: Vec<String>,
+    /// Cutting audio: for each cutting microphone, the mean then the
+    /// standard deviation over the cut window's frames of each MFCC
+    /// coefficient. A cutting trial carries its own; a playing trial, its
+    /// slice's (the trial named by `trial.cut_trial`), so each playing
+    /// trial has all four of the paper's feature sets. `None` when the
+    /// slice was not cut here or a part is missing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_cut: Option<Vec<f64>>,
+    /// `a_cut` projected by the analyzer's cutting PCA model, when it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_cut_pca: Option<Vec<f64>>,
     /// What could not be computed, and why.
     pub missing: Vec<MissingFeature>,
 }

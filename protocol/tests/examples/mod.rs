@@ -99,6 +99,9 @@ pub fn trial_features() -> Sample<TrialFeatures> {
             n_mfcc: 1,
             a_play: Some(vec![-1.5, 0.25, 2.0, 0.5, -3.0, 0.75]),
             a_play_pca: None,
+            a_cut_mics: Vec::new(),
+            a_cut: None,
+            a_cut_pca: None,
             missing: vec![MissingFeature {
                 feature: "w_g".into(),
                 reason: "the grasp never reached 60 N".into(),

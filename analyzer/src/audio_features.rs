@@ -1,15 +1,17 @@
-//! Playing audio `A_play`: the MFCCs of each microphone over the push, grasp
-//! and release windows, made fixed-size.
+//! The audio features `A_play` and `A_cut`: the MFCCs of each microphone
+//! over a trial's feature windows (push, grasp and release of a playing
+//! trial; the cut of a cutting trial), made fixed-size.
 //!
 //! Windows last as long as the action, which depends on the food (a soft
-//! slice takes longer to push to 10 N), so a frame-by-frame matrix has no
-//! fixed shape. Each window is summarised instead by the **mean and the
-//! standard deviation over frames** (population, numpy's default `ddof=0`)
-//! of each coefficient: `2 × n_mfcc` values per microphone and action. The
-//! vector is laid out microphone by microphone, then push, grasp, release,
-//! then all means before all standard deviations; [`column_names`] spells
-//! it out. The mean carries the timbre of the contact; the spread carries
-//! how much it changes (crunch clicks, the drop's impact).
+//! slice takes longer to push to 10 N, a tough one longer to cut through),
+//! so a frame-by-frame matrix has no fixed shape. Each window is summarised
+//! instead by the **mean and the standard deviation over frames**
+//! (population, numpy's default `ddof=0`) of each coefficient: `2 × n_mfcc`
+//! values per microphone and window. The vector is laid out microphone by
+//! microphone, then window by window in protocol order, then all means
+//! before all standard deviations; [`column_names`] spells it out. The mean
+//! carries the timbre of the contact; the spread carries how much it
+//! changes (crunch clicks, the drop's impact, the board's knock).
 //!
 //! Multichannel audio is mixed to mono (mean of the channels) first.
 
@@ -17,7 +19,7 @@ use pwf_protocol::messages::{Action, AudioChunk};
 use pwf_protocol::Sample;
 
 use crate::dsp::mfcc::MfccPlan;
-use crate::trial::{action_name, FEATURE_ACTIONS};
+use crate::trial::action_name;
 
 /// A window's audio as mono samples, and its sample rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,11 +151,12 @@ pub fn mfcc_summary(audio: &WindowAudio, plan: &mut MfccPlan) -> Result<Vec<f64>
     Ok(out)
 }
 
-/// Names of the `A_play` columns for `mics`: `mic-board/push/mean/c0`, …
-pub fn column_names(mics: &[String], n_mfcc: usize) -> Vec<String> {
+/// Names of the columns of an audio feature over `mics` and the windows of
+/// `actions`: `mic-board/push/mean/c0`, …
+pub fn column_names(mics: &[String], actions: &[Action], n_mfcc: usize) -> Vec<String> {
     let mut names = Vec::new();
     for mic in mics {
-        for action in FEATURE_ACTIONS {
+        for &action in actions {
             for stat in ["mean", "std"] {
                 for c in 0..n_mfcc {
                     names.push(format!("{mic}/{}/{stat}/c{c}", action_name(action)));
@@ -164,9 +167,10 @@ pub fn column_names(mics: &[String], n_mfcc: usize) -> Vec<String> {
     names
 }
 
-/// The feature name of one microphone's window, as in missing-feature reports.
-pub fn block_name(mic: &str, action: Action) -> String {
-    format!("a_play/{mic}/{}", action_name(action))
+/// The name of one microphone's block of the audio feature `feature`
+/// (`a_play`, `a_cut`), as in missing-feature reports.
+pub fn block_name(feature: &str, mic: &str, action: Action) -> String {
+    format!("{feature}/{mic}/{}", action_name(action))
 }
 
 #[cfg(test)]
@@ -241,6 +245,9 @@ mod tests {
         let std = (c3.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m.frames as f64).sqrt();
         assert_eq!(summary[3], mean);
         assert!((summary[23] - std).abs() < 1e-12);
-        assert_eq!(column_names(&["m".into()], 20)[23], "m/push/std/c3");
+        assert_eq!(
+            column_names(&["m".into()], &crate::trial::FEATURE_ACTIONS, 20)[23],
+            "m/push/std/c3"
+        );
     }
 }
