@@ -15,7 +15,9 @@ use pwf_protocol::Sample;
 use pwf_recorder::read::Recording;
 
 /// The streams the cutting rig adds to the playing rig's.
-const CUTTING_TOPICS: [&str; 4] = [
+const CUTTING_TOPICS: [&str; 6] = [
+    "pwf/lab1/cam-knife/color",
+    "pwf/lab1/cam-tongs/color",
     "pwf/lab1/knife/state",
     "pwf/lab1/mic-knife/audio",
     "pwf/lab1/mic-tongs/audio",
@@ -91,6 +93,46 @@ fn every_stream_of_the_cutting_rig_is_recorded_and_nothing_missed() {
     for arm_topic in ["pwf/lab1/knife/state", "pwf/lab1/tongs/state"] {
         assert_eq!(streams[arm_topic].len(), arm, "{arm_topic}");
     }
+    // The wrist cameras stream at 5 fps, a frame per 200 arm samples.
+    for camera in ["pwf/lab1/cam-knife/color", "pwf/lab1/cam-tongs/color"] {
+        let frames = streams[camera].len();
+        assert!(
+            frames.abs_diff(arm / 200) <= 1,
+            "{camera}: {frames} frames for {arm} arm samples"
+        );
+    }
+}
+
+#[test]
+fn the_knife_wrist_camera_watches_the_food_come_apart() {
+    let (_, recording) = cutting_run();
+    let streams = decoded(recording);
+    let windows = cut_windows(&events(&streams));
+    let (start, end) = windows["carrot/s02/cut"];
+    // Mean brightness of the knife's frames as the cut goes on.
+    let frames: Vec<(i64, image::RgbImage)> = streams["pwf/lab1/cam-knife/color"]
+        .iter()
+        .filter_map(|s| match s {
+            AnySample::Image(i) if (start..end).contains(&i.t_ns) => Some((
+                i.t_ns,
+                image::load_from_memory(&i.body.data).unwrap().to_rgb8(),
+            )),
+            _ => None,
+        })
+        .collect();
+    assert!(frames.len() >= 10, "{} frames during the cut", frames.len());
+    assert!(frames.iter().all(|(_, f)| f.dimensions() == (320, 240)));
+    // The carrot's orange skin fills more of the view as the knife comes
+    // down onto it than while the knife waits at home.
+    let orange = |img: &image::RgbImage| {
+        img.pixels()
+            .filter(|p| p.0[0] > 180 && p.0[1] < 140 && p.0[2] < 90)
+            .count()
+    };
+    let first = orange(&frames[0].1);
+    let most = frames.iter().map(|(_, f)| orange(f)).max().unwrap();
+    println!("carrot skin in the knife's view: {first} px at the cut's start, at most {most} px");
+    assert!(most > 2 * first.max(1), "{first} → {most}");
 }
 
 #[test]

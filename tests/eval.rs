@@ -42,12 +42,22 @@ const HARDNESS_MARGIN: f64 = 0.20;
 #[test]
 fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardness() {
     let dir = scratch("eval-small");
-    // Eight foods (hard, medium and soft), three with boiled variants.
+    // Eight foods (hard, medium and soft), three with boiled variants, each
+    // slice cut before it is played.
     let foods = "apple,banana,carrot,tomato,cheddar,bread,potato,kiwi";
     rig_up(
         &dir.join("rec"),
         &[
-            "--foods", foods, "--slices", "1,2", "--trials", "3", "--cooked", "--speed", "max",
+            "--foods",
+            foods,
+            "--slices",
+            "1,2",
+            "--trials",
+            "3",
+            "--cooked",
+            "--cutting",
+            "--speed",
+            "max",
         ],
         None,
     );
@@ -79,22 +89,25 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
     );
     for row in [
         "Embedding, A_play",
+        "Embedding, A_cut",
         "Embedding, A_play+P",
         "Embedding, F",
         "Embedding, S",
         "Classifier w/ A_play",
+        "Classifier w/ A_cut",
     ] {
         let food = score(table1, row, "food");
         assert!((0.0..=1.0).contains(&food), "{row}: {food}");
         assert!(score(table1, row, "width") > 0.0);
     }
-    assert_eq!(results["a_cut"], "no cutting data");
+    assert_eq!(results["a_cut"], "in table1");
 
     let table1_md = std::fs::read_to_string(out.join("table1.md")).unwrap();
-    assert!(
-        table1_md.contains("| Embedding, A_cut | no cutting data |"),
-        "{table1_md}"
-    );
+    let a_cut_row = table1_md
+        .lines()
+        .find(|l| l.starts_with("| Embedding, A_cut | "))
+        .unwrap_or_else(|| panic!("no A_cut row: {table1_md}"));
+    assert!(a_cut_row.contains('%'), "{a_cut_row}");
     assert!(table1_md.contains("Slice width RMSE (mm)"));
     let table2_md = std::fs::read_to_string(out.join("table2.md")).unwrap();
     assert!(table2_md.contains("| Cooked |"), "{table2_md}");
@@ -131,7 +144,7 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
 }
 
 /// The heads `pwf eval` writes, by key.
-const HEAD_KEYS: [&str; 5] = ["a_play", "p", "a_play_p", "f", "s"];
+const HEAD_KEYS: [&str; 6] = ["a_play", "a_cut", "p", "a_play_p", "f", "s"];
 
 /// A second run with `--models`: every overhead image's embeddings are
 /// recorded under each head's key and equal what the models compute from

@@ -396,6 +396,30 @@ fn logs_dir(out: &Path) -> Result<PathBuf> {
 
 /// The simulated rig of `pwf rig up --sim` on one host, `local`, whose
 /// agents join `endpoint`.
+/// The wrist cameras of the cutting rig, knife and tongs: low-rate, small.
+const WRIST_CAMERA_ARGS: [[&str; 8]; 2] = [
+    [
+        "--role",
+        "knife-wrist",
+        "--fps",
+        "5",
+        "--width",
+        "320",
+        "--height",
+        "240",
+    ],
+    [
+        "--role",
+        "tongs-wrist",
+        "--fps",
+        "5",
+        "--width",
+        "320",
+        "--height",
+        "240",
+    ],
+];
+
 fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig> {
     let (width, height) = args
         .side_size
@@ -444,12 +468,21 @@ fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig>
     ]
     .into_iter()
     .chain(
-        // The cutting rig: knife and tongs, each with its microphone.
+        // The cutting rig: knife and tongs, each with its microphone and
+        // a low-rate wrist camera.
         [
             ("knife", AgentDef::new(Kind::Arm, &["--tool", "knife"])),
             ("tongs", AgentDef::new(Kind::Arm, &["--tool", "tongs"])),
             ("mic-knife", AgentDef::new(Kind::Mic, &["--mount", "knife"])),
             ("mic-tongs", AgentDef::new(Kind::Mic, &["--mount", "tongs"])),
+            (
+                "cam-knife",
+                AgentDef::new(Kind::Camera, &WRIST_CAMERA_ARGS[0]),
+            ),
+            (
+                "cam-tongs",
+                AgentDef::new(Kind::Camera, &WRIST_CAMERA_ARGS[1]),
+            ),
         ]
         .into_iter()
         .filter(|_| args.protocol.cutting),

@@ -132,7 +132,7 @@ pub(super) async fn serve(
         CameraRole::Overhead => {
             serve_free_running(agent, std::future::pending(), &mut camera).await
         }
-        CameraRole::Side => {
+        CameraRole::Side | CameraRole::KnifeWrist | CameraRole::TongsWrist => {
             serve_free_running(agent, camera.stream(args.fps), &mut StatusOnly).await
         }
     }

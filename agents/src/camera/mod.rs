@@ -1,6 +1,7 @@
 //! The camera agent: `color` and, for RGB-D cameras, 16-bit `depth`,
 //! either captured on the conductor's `Capture` command (the overhead
-//! role) or streamed at `--fps` (the side role), whatever the source:
+//! role) or streamed at `--fps` (the side and wrist roles), whatever the
+//! source:
 //!
 //! - the simulated render of the scene, on the rig clock ([`sim`]);
 //! - a folder of PNG or JPEG images, on the wall clock (`--folder`, [`folder`]);
@@ -37,6 +38,20 @@ pub enum CameraRole {
     Overhead,
     /// Side view: colour streamed at `--fps`.
     Side,
+    /// On the knife's wrist, looking down past the blade: colour streamed
+    /// at `--fps`.
+    KnifeWrist,
+    /// On the tongs' wrist, looking down past their tips: colour streamed
+    /// at `--fps`.
+    TongsWrist,
+}
+
+impl CameraRole {
+    /// Whether the camera streams at `--fps` (every role but the overhead
+    /// camera, which captures on command).
+    pub fn streams(self) -> bool {
+        self != CameraRole::Overhead
+    }
 }
 
 /// Colour encoding of a camera's `color` stream.
@@ -63,7 +78,7 @@ pub struct CameraArgs {
     /// Image height, px.
     #[arg(long, default_value_t = 480)]
     pub height: u32,
-    /// Frames per second (side camera).
+    /// Frames per second (streaming cameras).
     #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u32).range(1..))]
     pub fps: u32,
     /// Colour encoding of rendered frames.

@@ -1,6 +1,6 @@
 //! The simulated cameras, rendered from the scene on the rig clock: the
 //! overhead RGB-D camera captures colour and 16-bit depth on `@cmd`, the
-//! side camera streams colour at `--fps`.
+//! side and wrist cameras stream colour at `--fps`.
 
 use anyhow::{Context, Result};
 use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding};
@@ -11,42 +11,129 @@ use super::{
 };
 use crate::runtime::{Agent, OnCommand};
 use crate::sim::{self, Grid, SimAgent, SimState};
-use crate::world::render;
+use crate::world::cut;
+use crate::world::plan::Kinematics;
+use crate::world::render::{self, Kerf, Wrist, WristScene};
+
+/// How a streaming camera renders.
+enum Streamed {
+    /// The side view of the arm and slice.
+    Side(render::SideRenderer),
+    /// The view from a tool's wrist.
+    Wrist(render::WristRenderer),
+}
+
+/// What one streamed frame shows, worked out from the state before it is
+/// rendered (on any core).
+enum Shot<'a> {
+    Side(Kinematics),
+    Wrist(WristScene<'a>),
+}
+
+impl Streamed {
+    /// The renderer of a streaming `role`; `None` for the overhead camera.
+    fn of(role: CameraRole, seed: u64, width: u32, height: u32) -> Option<Self> {
+        let wrist = |tool| {
+            Some(Streamed::Wrist(render::WristRenderer::new(
+                seed, tool, width, height,
+            )))
+        };
+        match role {
+            CameraRole::Overhead => None,
+            CameraRole::Side => Some(Streamed::Side(render::SideRenderer::new(
+                seed, width, height,
+            ))),
+            CameraRole::KnifeWrist => wrist(Wrist::Knife),
+            CameraRole::TongsWrist => wrist(Wrist::Tongs),
+        }
+    }
+
+    /// What the camera sees at capture time `t_ns`.
+    fn shot<'a>(&self, state: &'a SimState, t_ns: i64) -> Shot<'a> {
+        let wrist = match self {
+            Streamed::Side(_) => return Shot::Side(state.kinematics_at(t_ns)),
+            Streamed::Wrist(renderer) => renderer.wrist(),
+        };
+        let trial = state.scene().map(|s| &s.trial);
+        let (tool, food) = match (state.cut_at(t_ns), trial) {
+            (Some((plan, t_s)), Some(trial)) => {
+                let knife = plan.at(t_s);
+                let kerf = if t_s >= plan.through_s() {
+                    Kerf::Through
+                } else if knife.depth_in_food_m > 0.0 {
+                    Kerf::Cutting
+                } else {
+                    Kerf::None
+                };
+                let tool = match wrist {
+                    Wrist::Knife => knife.as_arm(),
+                    Wrist::Tongs => plan.tongs_at(t_s),
+                };
+                (tool, Some((trial, plan.food_height_m(), kerf)))
+            }
+            _ => match wrist {
+                Wrist::Knife => (cut::knife_home(), None),
+                Wrist::Tongs => (cut::tongs_home(), None),
+            },
+        };
+        Shot::Wrist(WristScene {
+            tool_m: tool.ee_m,
+            opening_m: tool.gripper_width_m,
+            food,
+        })
+    }
+
+    /// Renders frame `frame` of `shot`.
+    fn render(&self, state: &SimState, frame: u64, shot: &Shot) -> image::RgbImage {
+        let seed = state.seed();
+        match (self, shot) {
+            (Streamed::Side(side), Shot::Side(arm)) => {
+                side.render(seed, frame, state.scene().map(|s| &s.trial), arm)
+            }
+            (Streamed::Wrist(wrist), Shot::Wrist(scene)) => wrist.render(seed, frame, scene),
+            _ => unreachable!("a shot is taken by its own renderer"),
+        }
+    }
+}
 
 struct SimCamera {
     args: CameraArgs,
-    side: render::SideRenderer,
+    streamed: Option<Streamed>,
     streams: Streams,
     grid: Grid,
     last_capture: LastCapture,
 }
 
 impl SimCamera {
-    /// Renders and encodes the side view at each `(frame, t_ns)`, the
+    /// Renders and encodes the streamed view at each `(frame, t_ns)`, the
     /// frames shared out over the cores: at `--speed max` a tick holds
     /// several frames, and the side camera is the rig's busiest agent.
-    fn side_frames(&self, state: &SimState, frames: &[(u64, i64)]) -> Result<Vec<Image>> {
-        let trial = state.scene().map(|s| &s.trial);
-        let poses: Vec<_> = frames
+    fn streamed_frames(
+        &self,
+        streamed: &Streamed,
+        state: &SimState,
+        frames: &[(u64, i64)],
+    ) -> Result<Vec<Image>> {
+        let shots: Vec<_> = frames
             .iter()
-            .map(|&(frame, t_ns)| (frame, state.kinematics_at(t_ns)))
+            .map(|&(frame, t_ns)| (frame, streamed.shot(state, t_ns)))
             .collect();
-        let (side, args, seed) = (&self.side, &self.args, state.seed());
-        let work = |part: &[(u64, _)]| -> Result<Vec<Image>> {
+        let args = &self.args;
+        let work = |part: &[(u64, Shot)]| -> Result<Vec<Image>> {
             part.iter()
-                .map(|(frame, arm)| color_image(args, side.render(seed, *frame, trial, arm)))
+                .map(|(frame, shot)| color_image(args, streamed.render(state, *frame, shot)))
                 .collect()
         };
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if poses.len() < 2 || cores < 2 {
-            return work(&poses);
+        if shots.len() < 2 || cores < 2 {
+            return work(&shots);
         }
         std::thread::scope(|scope| {
-            let parts: Vec<_> = poses
-                .chunks(poses.len().div_ceil(cores))
+            let parts: Vec<_> = shots
+                .chunks(shots.len().div_ceil(cores))
                 .map(|part| scope.spawn(move || work(part)))
                 .collect();
-            let mut images = Vec::with_capacity(poses.len());
+            let mut images = Vec::with_capacity(shots.len());
             for part in parts {
                 images.extend(part.join().expect("a side frame's thread panicked")?);
             }
@@ -57,8 +144,11 @@ impl SimCamera {
 
 impl SimAgent for SimCamera {
     async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+        let Some(streamed) = &self.streamed else {
+            return Ok(());
+        };
         let frames = self.grid.take_until(to_ns);
-        let images = self.side_frames(state, &frames)?;
+        let images = self.streamed_frames(streamed, state, &frames)?;
         for ((_, t_ns), image) in frames.into_iter().zip(images) {
             self.streams.color.publish(t_ns, &image).await?;
         }
@@ -115,7 +205,7 @@ pub(super) async fn serve(agent: &Agent, args: &CameraArgs, streams: Streams) ->
     agent.calibrate("width_px", args.width);
     agent.calibrate("height_px", args.height);
     let camera = SimCamera {
-        side: render::SideRenderer::new(args.sim.seed, args.width, args.height),
+        streamed: Streamed::of(args.role, args.sim.seed, args.width, args.height),
         grid: Grid::new(args.sim.epoch_ns, args.fps),
         args: args.clone(),
         streams,

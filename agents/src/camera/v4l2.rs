@@ -222,7 +222,7 @@ pub(super) async fn serve(
         bail!("the camera stopped delivering frames")
     };
     match args.role {
-        CameraRole::Side => {
+        CameraRole::Side | CameraRole::KnifeWrist | CameraRole::TongsWrist => {
             let publish = async {
                 let mut reported_lost = 0;
                 agent.calibrate("capture_lost_frames", reported_lost);

@@ -4,7 +4,10 @@
 //! [`OVERHEAD_HEIGHT_MM`]: colour shows the slice's cut face (colour, rim,
 //! outline, size, angle) on a wooden board; depth (mm, 16-bit) shows its
 //! thickness. The side camera looks along the board at the arm and slice,
-//! drawing the gripper at the plan's height and opening.
+//! drawing the gripper at the plan's height and opening. The wrist cameras
+//! of the cutting rig ride on the knife and the tongs, looking down past
+//! the tool at the food: it grows as the tool comes down, the blade's kerf
+//! opens across it, and the slice comes apart at cut-through.
 
 use image::{ImageBuffer, Luma, Rgb, RgbImage};
 use pwf_protocol::messages::Trial;
@@ -130,6 +133,39 @@ pub fn overhead(
     (color, depth)
 }
 
+/// Entries of the sensor-noise table (a power of two).
+const NOISE_TABLE: usize = 1 << 16;
+
+/// A streaming camera's sensor noise: a table of dithered values, read
+/// from an offset per frame, so noise costs an addition per channel.
+struct SensorNoise(Vec<i8>);
+
+impl SensorNoise {
+    /// The noise of one camera of a world with `seed`.
+    fn new(seed: u64, camera: u64) -> Self {
+        Self(
+            (0..NOISE_TABLE as u64)
+                .map(|n| {
+                    (2.0 * noise::dither(seed, camera, n))
+                        .round()
+                        .clamp(-8.0, 8.0) as i8
+                })
+                .collect(),
+        )
+    }
+
+    /// Adds frame `frame`'s noise to RGB `pixels`.
+    fn apply(&self, seed: u64, frame: u64, pixels: &mut [u8]) {
+        let offset = (noise::mix(seed ^ frame) as usize) & (NOISE_TABLE - 1);
+        for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
+            let n = self.0[(i + offset) & (NOISE_TABLE - 1)];
+            for channel in pixel {
+                *channel = channel.saturating_add_signed(n);
+            }
+        }
+    }
+}
+
 /// The side camera's renderer. The static scene (wall and board) is drawn
 /// once; each frame copies it, draws the slice and gripper in their boxes,
 /// and adds sensor noise from a table offset per frame, so a 1280×720 frame
@@ -138,11 +174,8 @@ pub struct SideRenderer {
     width: u32,
     height: u32,
     background: Vec<u8>,
-    noise: Vec<i8>,
+    noise: SensorNoise,
 }
-
-/// Entries of the sensor-noise table (a power of two).
-const NOISE_TABLE: usize = 1 << 16;
 
 impl SideRenderer {
     /// A renderer for `width`×`height` frames of a world with `seed`.
@@ -161,18 +194,11 @@ impl SideRenderer {
                 background.extend(rgb.map(|c| c as u8));
             }
         }
-        let noise = (0..NOISE_TABLE as u64)
-            .map(|n| {
-                (2.0 * noise::dither(seed, 0x51de, n))
-                    .round()
-                    .clamp(-8.0, 8.0) as i8
-            })
-            .collect();
         Self {
             width,
             height,
             background,
-            noise,
+            noise: SensorNoise::new(seed, 0x51de),
         }
     }
 
@@ -250,14 +276,187 @@ impl SideRenderer {
             hand_top,
             light,
         );
-        let offset = (noise::mix(seed ^ frame) as usize) & (NOISE_TABLE - 1);
-        for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
-            let n = self.noise[(i + offset) & (NOISE_TABLE - 1)];
-            for channel in pixel {
-                *channel = channel.saturating_add_signed(n);
+        self.noise.apply(seed, frame, &mut pixels);
+        RgbImage::from_raw(width, height, pixels).expect("buffer matches the frame size")
+    }
+}
+
+/// The tool a wrist camera rides on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wrist {
+    /// The knife: the camera sits behind and above the blade.
+    Knife,
+    /// The tongs: the camera sits above the tips.
+    Tongs,
+}
+
+impl Wrist {
+    /// Where the camera sits relative to the tool's point, m.
+    fn camera_offset_m(self) -> [f64; 3] {
+        match self {
+            Wrist::Knife => [0.0, -0.02, 0.12],
+            Wrist::Tongs => [0.0, 0.0, 0.10],
+        }
+    }
+}
+
+/// How far a cut has gone, as a wrist camera sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kerf {
+    /// The blade has not entered the food.
+    None,
+    /// The blade is in the food: a dark line across its top.
+    Cutting,
+    /// Cut through: the slice stands apart from the rest.
+    Through,
+}
+
+/// What a wrist camera sees at one instant.
+#[derive(Debug, Clone, Copy)]
+pub struct WristScene<'a> {
+    /// The tool's point (the knife's edge, the tongs' tips), m.
+    pub tool_m: [f64; 3],
+    /// The tongs' opening, m (0 for the knife).
+    pub opening_m: f64,
+    /// The food under the tool while a cut is under way: its trial, the
+    /// height of its top (m) and how far the cut has gone.
+    pub food: Option<(&'a Trial, f64, Kerf)>,
+}
+
+/// A wrist camera's renderer: a pinhole camera with a 60° field of view,
+/// fixed to its tool and looking straight down. Each pixel's ray meets the
+/// food's top or the board; the tool itself is drawn where it always is in
+/// the frame, as the camera moves with it.
+pub struct WristRenderer {
+    wrist: Wrist,
+    width: u32,
+    height: u32,
+    /// Focal length, px.
+    focal_px: f64,
+    noise: SensorNoise,
+}
+
+/// Brushed steel of the blade's spine.
+const STEEL_RGB: [u8; 3] = [192, 194, 200];
+/// The tongs' dark tips.
+const TONG_RGB: [u8; 3] = [58, 58, 64];
+
+impl WristRenderer {
+    /// A renderer for `width`×`height` frames of the camera on `wrist`.
+    pub fn new(seed: u64, wrist: Wrist, width: u32, height: u32) -> Self {
+        let half_fov = 30f64.to_radians();
+        Self {
+            wrist,
+            width,
+            height,
+            focal_px: f64::from(width) / 2.0 / half_fov.tan(),
+            noise: SensorNoise::new(seed, 0x3a15 + wrist as u64),
+        }
+    }
+
+    /// The tool the camera rides on.
+    pub fn wrist(&self) -> Wrist {
+        self.wrist
+    }
+
+    /// Renders frame `frame` of `scene`.
+    pub fn render(&self, seed: u64, frame: u64, scene: &WristScene) -> RgbImage {
+        let (width, height) = (self.width, self.height);
+        let offset = self.wrist.camera_offset_m();
+        let camera = [0, 1, 2].map(|d| scene.tool_m[d] + offset[d]);
+        // Pixel → the point its ray meets at height `z`, m.
+        let (cx, cy) = (f64::from(width) / 2.0, f64::from(height) / 2.0);
+        let ground = |px: f64, py: f64, z: f64| {
+            let range = camera[2] - z;
+            (
+                camera[0] + (px - cx) / self.focal_px * range,
+                camera[1] - (py - cy) / self.focal_px * range,
+            )
+        };
+        // The food's top, if the camera is above it.
+        let top = scene
+            .food
+            .filter(|(_, top_m, _)| camera[2] > *top_m)
+            .map(|(trial, top_m, kerf)| (FoodTop::new(seed, trial, kerf), top_m));
+        let mut pixels = Vec::with_capacity(width as usize * height as usize * 3);
+        for py in 0..height {
+            for px in 0..width {
+                let (fx, fy) = (f64::from(px), f64::from(py));
+                let food = top.as_ref().and_then(|(top, top_m)| {
+                    let (x, y) = ground(fx, fy, *top_m);
+                    top.rgb(seed, x, y)
+                });
+                let rgb = food.unwrap_or_else(|| {
+                    let (x, y) = ground(fx, fy, 0.0);
+                    let wood = 1.0 + 0.06 * (y * 1e3 * 0.4 + 3.0 * (x * 1e3 * 0.025).sin()).sin();
+                    BOARD_RGB.map(|c| (c * wood).clamp(0.0, 255.0) as u8)
+                });
+                pixels.extend(rgb);
             }
         }
+        // The tool, fixed in the frame: the blade's spine across it, or the
+        // two tips of the tongs either side of its centre.
+        let mut fill = |x: (f64, f64), y: (f64, f64), above_m: f64, rgb: [u8; 3]| {
+            let range = offset[2] - above_m;
+            let to_px = |dx: f64| cx + dx / range * self.focal_px;
+            let to_py = |dy: f64| cy - dy / range * self.focal_px;
+            let (x0, x1) = (to_px(x.0 - offset[0]), to_px(x.1 - offset[0]));
+            let (y0, y1) = (to_py(y.1 - offset[1]), to_py(y.0 - offset[1]));
+            let clip = |v: f64, max: u32| v.clamp(0.0, f64::from(max)).round() as u32;
+            for py in clip(y0, height)..clip(y1, height) {
+                for px in clip(x0, width)..clip(x1, width) {
+                    let i = (py * width + px) as usize * 3;
+                    pixels[i..i + 3].copy_from_slice(&rgb);
+                }
+            }
+        };
+        match self.wrist {
+            Wrist::Knife => fill((-0.06, 0.06), (-0.0015, 0.0015), 0.035, STEEL_RGB),
+            Wrist::Tongs => {
+                let half = scene.opening_m.max(0.01) / 2.0;
+                fill((-half - 0.005, -half), (-0.004, 0.004), 0.02, TONG_RGB);
+                fill((half, half + 0.005), (-0.004, 0.004), 0.02, TONG_RGB);
+            }
+        }
+        self.noise.apply(seed, frame, &mut pixels);
         RgbImage::from_raw(width, height, pixels).expect("buffer matches the frame size")
+    }
+}
+
+/// The top of the food being cut, looked up once a frame.
+struct FoodTop<'a> {
+    trial: &'a Trial,
+    food: Food,
+    /// Where the cut's plane crosses the food's middle, m: it runs along
+    /// x, `thickness` from the food's end.
+    centre_m: [f64; 2],
+    kerf: Kerf,
+}
+
+impl<'a> FoodTop<'a> {
+    fn new(seed: u64, trial: &'a Trial, kerf: Kerf) -> Self {
+        let [x0, y0] = slice_position_m(seed, trial);
+        Self {
+            trial,
+            food: food_of(trial),
+            centre_m: [x0, y0 + trial.thickness_mm * 1e-3],
+            kerf,
+        }
+    }
+
+    /// The colour at board point `(x, y)` m, if the food is there: its
+    /// skin, the dark kerf along the cut's plane, or (once cut through)
+    /// the board between slice and rest.
+    fn rgb(&self, seed: u64, x: f64, y: f64) -> Option<[u8; 3]> {
+        let (u, v) = ((x - self.centre_m[0]) * 1e3, (y - self.centre_m[1]) * 1e3);
+        if outline(&self.food, seed, self.trial, u, v) >= 1.0 {
+            return None;
+        }
+        match self.kerf {
+            Kerf::Through if v.abs() < 1.5 => None,
+            Kerf::Cutting if v.abs() < 0.75 => Some(self.food.face_rgb.map(|c| c / 2)),
+            _ => Some(self.food.rim_rgb),
+        }
     }
 }
 
@@ -295,6 +494,42 @@ mod tests {
                 .unwrap()
         };
         assert!(lowest_dark_row(&low) > lowest_dark_row(&high) + 50);
+    }
+
+    #[test]
+    fn the_knife_wrist_camera_sees_the_food_grow_the_kerf_open_and_the_slice_part() {
+        let t = trial(&food("carrot", false).unwrap(), 2, 0);
+        let carrot = food_of(&t);
+        let top_m = crate::world::cut::food_height_m(&carrot);
+        let [x0, y0] = slice_position_m(1, &t);
+        let renderer = WristRenderer::new(1, Wrist::Knife, 320, 240);
+        let view = |z_m: f64, kerf: Kerf| {
+            let scene = WristScene {
+                tool_m: [x0, y0 + t.thickness_mm * 1e-3, z_m],
+                opening_m: 0.0,
+                food: Some((&t, top_m, kerf)),
+            };
+            renderer.render(1, 0, &scene)
+        };
+        let near = |a: [u8; 3], b: [u8; 3]| a.iter().zip(b).all(|(x, y)| x.abs_diff(y) <= 12);
+        let count = |img: &RgbImage, rgb: [u8; 3]| img.pixels().filter(|p| near(p.0, rgb)).count();
+        let skin = carrot.rim_rgb;
+        let high = count(&view(0.2, Kerf::None), skin);
+        let low = count(&view(top_m + 0.01, Kerf::None), skin);
+        assert!(high > 100, "the carrot is in view from home: {high} px");
+        assert!(
+            low > 2 * high,
+            "it grows as the knife comes down: {high} → {low} px"
+        );
+        let kerf_rgb = carrot.face_rgb.map(|c| c / 2);
+        let cutting = view(top_m - 0.005, Kerf::Cutting);
+        assert_eq!(count(&view(top_m + 0.01, Kerf::None), kerf_rgb), 0);
+        assert!(count(&cutting, kerf_rgb) > 20, "the kerf shows");
+        let through = view(0.05, Kerf::Through);
+        assert_eq!(count(&through, kerf_rgb), 0, "no kerf once apart");
+        // The blade's spine sits in the same place of every frame.
+        let spine = |img: &RgbImage| img.get_pixel(160, 55).0;
+        assert!(near(spine(&cutting), STEEL_RGB) && near(spine(&through), STEEL_RGB));
     }
 
     #[test]
