@@ -65,13 +65,7 @@ fn live_and_offline_features_agree_and_the_fitted_pca_projects_live() {
     }
 
     let offline_dir = dir.join("features");
-    run_ok(
-        pwf()
-            .arg("features")
-            .arg(dir.join("a/lab1.mcap"))
-            .arg("--out")
-            .arg(&offline_dir),
-    );
+    pwf_features(&dir.join("a/lab1.mcap"), &offline_dir);
     let table = trials_csv(&offline_dir);
     let (shape, a_play) = load_npy(&offline_dir.join("a_play.npy"));
     assert_eq!(shape, [4, 240]);

@@ -30,8 +30,8 @@ const SOFT: [&str; 4] = ["banana", "bread", "kiwi", "tomato"];
 
 /// Slice type 2 of each food of [`HARD`] and [`SOFT`], cut and then played
 /// once, at `--speed max`: shared by the tests of this file.
-fn cutting_run() -> &'static (Scratch, Recording) {
-    static RUN: OnceLock<(Scratch, Recording)> = OnceLock::new();
+fn cutting_run() -> &'static CuttingRun {
+    static RUN: OnceLock<CuttingRun> = OnceLock::new();
     RUN.get_or_init(|| {
         let foods = HARD
             .iter()
@@ -50,8 +50,25 @@ fn cutting_run() -> &'static (Scratch, Recording) {
             "--speed",
             "max",
         ];
-        recorded_sim_run("cutting", &protocol)
+        let (dir, recording) = recorded_sim_run("cutting", &protocol);
+        let features = dir.join("features");
+        pwf_features(&dir.join("lab1.mcap"), &features);
+        CuttingRun {
+            streams: decoded(&recording),
+            recording,
+            features,
+            _dir: dir,
+        }
     })
+}
+
+/// The shared run: its recording, decoded, and `pwf features` of it.
+struct CuttingRun {
+    recording: Recording,
+    streams: BTreeMap<String, Vec<AnySample>>,
+    /// `pwf features`' output folder.
+    features: std::path::PathBuf,
+    _dir: Scratch,
 }
 
 fn events(streams: &BTreeMap<String, Vec<AnySample>>) -> Vec<Sample<Event>> {
@@ -81,13 +98,14 @@ fn cut_windows(events: &[Sample<Event>]) -> BTreeMap<String, (i64, i64)> {
 
 #[test]
 fn every_stream_of_the_cutting_rig_is_recorded_and_nothing_missed() {
-    let (_, recording) = cutting_run();
-    let streams = decoded(recording);
+    let CuttingRun {
+        recording, streams, ..
+    } = cutting_run();
     let mut expected: Vec<&str> = SIM_TOPICS.iter().chain(&CUTTING_TOPICS).copied().collect();
     expected.sort_unstable();
     let topics: Vec<&str> = streams.keys().map(String::as_str).collect();
     assert_eq!(topics, expected);
-    assert_complete(recording, &streams);
+    assert_complete(recording, streams);
     // The knife and tongs keep the arm's 1 kHz over the whole run.
     let arm = streams["pwf/lab1/arm/state"].len();
     for arm_topic in ["pwf/lab1/knife/state", "pwf/lab1/tongs/state"] {
@@ -105,9 +123,8 @@ fn every_stream_of_the_cutting_rig_is_recorded_and_nothing_missed() {
 
 #[test]
 fn the_knife_wrist_camera_watches_the_food_come_apart() {
-    let (_, recording) = cutting_run();
-    let streams = decoded(recording);
-    let windows = cut_windows(&events(&streams));
+    let streams = &cutting_run().streams;
+    let windows = cut_windows(&events(streams));
     let (start, end) = windows["carrot/s02/cut"];
     // Mean brightness of the knife's frames as the cut goes on.
     let frames: Vec<(i64, image::RgbImage)> = streams["pwf/lab1/cam-knife/color"]
@@ -137,9 +154,8 @@ fn the_knife_wrist_camera_watches_the_food_come_apart() {
 
 #[test]
 fn each_slice_is_cut_through_before_it_is_played_and_its_trials_name_the_cut() {
-    let (_, recording) = cutting_run();
-    let streams = decoded(recording);
-    let events = events(&streams);
+    let streams = &cutting_run().streams;
+    let events = events(streams);
     let started: Vec<(String, TrialKind, Option<String>)> = events
         .iter()
         .filter(|e| e.body.kind == EventKind::TrialStart)
@@ -215,9 +231,8 @@ fn each_slice_is_cut_through_before_it_is_played_and_its_trials_name_the_cut() {
 
 #[test]
 fn the_knife_microphone_hears_the_cut() {
-    let (_, recording) = cutting_run();
-    let streams = decoded(recording);
-    let windows = cut_windows(&events(&streams));
+    let streams = &cutting_run().streams;
+    let windows = cut_windows(&events(streams));
     let rms_over = |topic: &str, from: i64, to: i64| {
         let samples: Vec<f32> = streams[topic]
             .iter()
@@ -251,7 +266,11 @@ fn the_knife_microphone_hears_the_cut() {
 
 #[test]
 fn a_cut_is_computed_live_and_offline_and_each_played_slice_carries_its_cut() {
-    let (dir, recording) = cutting_run();
+    let CuttingRun {
+        recording,
+        features: offline_dir,
+        ..
+    } = cutting_run();
     let live = live_features(recording);
     assert_eq!(
         live.len(),
@@ -276,15 +295,7 @@ fn a_cut_is_computed_live_and_offline_and_each_played_slice_carries_its_cut() {
         }
     }
 
-    let offline_dir = dir.join("features");
-    run_ok(
-        pwf()
-            .arg("features")
-            .arg(dir.join("lab1.mcap"))
-            .arg("--out")
-            .arg(&offline_dir),
-    );
-    let table = trials_csv(&offline_dir);
+    let table = trials_csv(offline_dir);
     let (shape, offline) = load_npy(&offline_dir.join("a_cut.npy"));
     assert_eq!(shape, [live.len() as u64, 120]);
     for (row, f) in live.iter().enumerate() {
@@ -300,22 +311,14 @@ fn a_cut_is_computed_live_and_offline_and_each_played_slice_carries_its_cut() {
 
 #[test]
 fn a_cut_tells_hard_foods_from_soft_ones() {
-    let (dir, _) = cutting_run();
-    let offline_dir = dir.join("features-hardness");
-    run_ok(
-        pwf()
-            .arg("features")
-            .arg(dir.join("lab1.mcap"))
-            .arg("--out")
-            .arg(&offline_dir),
-    );
+    let offline_dir = &cutting_run().features;
     // The cuts in A_cut's PCA space (fitted on the cuts), with hardness.
-    let table = trials_csv(&offline_dir);
+    let table = trials_csv(offline_dir);
     let (shape, projected) = load_npy(&offline_dir.join("a_cut_pca.npy"));
     let k = shape[1] as usize;
     let cuts: Vec<(String, bool, &[f64])> = projected
         .chunks_exact(k)
-        .zip(trial_ids(&offline_dir))
+        .zip(trial_ids(offline_dir))
         .filter(|(_, id)| table[id]["kind"] == "cut")
         .map(|(row, id)| {
             let hardness = &table[&id]["hardness"];

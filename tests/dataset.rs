@@ -242,13 +242,7 @@ fn a_run_exported_in_the_paper_s_layout_imports_back_with_the_same_features() {
         (&original, "features-original"),
         (&imported, "features-imported"),
     ] {
-        run_ok(
-            pwf()
-                .arg("features")
-                .arg(recording)
-                .arg("--out")
-                .arg(dir.join(out)),
-        );
+        pwf_features(recording, &dir.join(out));
     }
     for file in [
         "trials.csv",

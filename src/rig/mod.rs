@@ -396,29 +396,16 @@ fn logs_dir(out: &Path) -> Result<PathBuf> {
 
 /// The simulated rig of `pwf rig up --sim` on one host, `local`, whose
 /// agents join `endpoint`.
-/// The wrist cameras of the cutting rig, knife and tongs: low-rate, small.
-const WRIST_CAMERA_ARGS: [[&str; 8]; 2] = [
-    [
-        "--role",
-        "knife-wrist",
-        "--fps",
-        "5",
-        "--width",
-        "320",
-        "--height",
-        "240",
-    ],
-    [
-        "--role",
-        "tongs-wrist",
-        "--fps",
-        "5",
-        "--width",
-        "320",
-        "--height",
-        "240",
-    ],
-];
+/// A wrist camera of the cutting rig (`role` knife-wrist or tongs-wrist):
+/// low-rate and small.
+fn wrist_camera(role: &str) -> AgentDef {
+    AgentDef::new(
+        Kind::Camera,
+        &[
+            "--role", role, "--fps", "5", "--width", "320", "--height", "240",
+        ],
+    )
+}
 
 fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig> {
     let (width, height) = args
@@ -475,14 +462,8 @@ fn simulated_rig(args: &UpArgs, endpoint: &str, recording: &Path) -> Result<Rig>
             ("tongs", AgentDef::new(Kind::Arm, &["--tool", "tongs"])),
             ("mic-knife", AgentDef::new(Kind::Mic, &["--mount", "knife"])),
             ("mic-tongs", AgentDef::new(Kind::Mic, &["--mount", "tongs"])),
-            (
-                "cam-knife",
-                AgentDef::new(Kind::Camera, &WRIST_CAMERA_ARGS[0]),
-            ),
-            (
-                "cam-tongs",
-                AgentDef::new(Kind::Camera, &WRIST_CAMERA_ARGS[1]),
-            ),
+            ("cam-knife", wrist_camera("knife-wrist")),
+            ("cam-tongs", wrist_camera("tongs-wrist")),
         ]
         .into_iter()
         .filter(|_| args.protocol.cutting),

@@ -509,3 +509,8 @@ pub fn trials_csv(dir: &Path) -> BTreeMap<String, BTreeMap<String, String>> {
         })
         .collect()
 }
+
+/// `pwf features RECORDING --out OUT`, which must succeed.
+pub fn pwf_features(recording: &Path, out: &Path) {
+    run_ok(pwf().arg("features").arg(recording).arg("--out").arg(out));
+}
