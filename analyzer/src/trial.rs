@@ -6,7 +6,8 @@
 //! source it reads (for a playing trial the arm and the playing
 //! microphones, for a cutting trial the cutting microphones) has delivered
 //! data past the trial's last feature window. A playing trial is handed out
-//! after the cutting trial it names, so its slice's `A_cut` is known. What a trial holds depends only on the samples'
+//! after the cutting trial it names, so its slice's `A_cut` is known.
+//! What a trial holds depends only on the samples'
 //! capture times, never on when they arrived, so the live analyzer and
 //! `pwf features` on the recording compute the same features.
 //!
@@ -374,6 +375,16 @@ impl Collector {
         !cut_pending && self.covered_ns(pending.trial.kind) >= until
     }
 
+    /// The arm states in `[from_ns, until_ns]` a trial of `kind` reads: none
+    /// for a cut (its features are audio only, and a long cut holds tens of
+    /// thousands of states).
+    fn arm_between(&self, kind: TrialKind, from_ns: i64, until_ns: i64) -> Vec<Sample<ArmState>> {
+        match kind {
+            TrialKind::Play => self.arm.between(from_ns, until_ns),
+            TrialKind::Cut => Vec::new(),
+        }
+    }
+
     /// The chunks of each microphone of a trial of `kind` that may overlap
     /// `[from_ns, until_ns]`.
     fn audio_between(
@@ -413,15 +424,13 @@ impl Collector {
                 .cloned()
                 .collect();
             for window in ready {
+                self.pending[i].ahead.push(window.action);
                 out.push(WindowData {
                     trial_id: self.pending[i].trial.id.clone(),
-                    arm: self.arm.between(window.start_ns, window.end_ns),
+                    arm: self.arm_between(kind, window.start_ns, window.end_ns),
                     audio: self.audio_between(kind, window.start_ns, window.end_ns),
                     window,
                 });
-                self.pending[i]
-                    .ahead
-                    .push(out.last().expect("just pushed").window.action);
             }
         }
         out
@@ -464,12 +473,8 @@ impl Collector {
         let end_ns = pending.end_ns.unwrap_or(i64::MIN);
         let kind = pending.trial.kind;
         let (arm, audio) = match pending.span() {
-            // A cutting trial's features read no arm.
             Some((from, until)) => (
-                match kind {
-                    TrialKind::Play => self.arm.between(from, until),
-                    TrialKind::Cut => Vec::new(),
-                },
+                self.arm_between(kind, from, until),
                 self.audio_between(kind, from, until),
             ),
             None => (
