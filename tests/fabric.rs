@@ -236,3 +236,61 @@ fn foxglove_views_decode_in_python_as_the_samples_they_show() {
     assert_eq!(examples["RawAudio"]["frames"], 480);
     eprintln!("Foxglove views decoded in Python: {examples}");
 }
+
+/// The processes whose parent is `pid`, read from `/proc`.
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|entry| entry.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|child| {
+            std::fs::read_to_string(format!("/proc/{child}/stat")).is_ok_and(|stat| {
+                stat.rsplit_once(')')
+                    .and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
+                    == Some(pid)
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn a_rig_sent_sigterm_stops_every_agent_and_closes_its_recording() {
+    let dir = scratch("interrupted");
+    let mut rig = pwf()
+        .args([
+            "rig", "up", "--sim", "--foods", "apple", "--trials", "50", "--speed", "1",
+        ])
+        .arg("--out")
+        .arg(&*dir)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let conductor_log = dir.join("logs/conductor.log");
+    wait_until("the second trial", || {
+        std::fs::read_to_string(&conductor_log).is_ok_and(|log| log.contains("apple/s01/t1"))
+    });
+    let agents = children_of(rig.id());
+    assert!(agents.len() >= 6, "the rig runs {} processes", agents.len());
+
+    let status = terminate(&mut rig);
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut rig.stderr.take().unwrap(), &mut stderr).unwrap();
+    assert!(!status.success(), "an interrupted rig exits non-zero");
+    assert!(
+        stderr.contains("interrupted by a signal: every agent stopped"),
+        "{stderr}"
+    );
+    let left: Vec<u32> = agents
+        .into_iter()
+        .filter(|pid| std::path::Path::new(&format!("/proc/{pid}")).exists())
+        .collect();
+    assert!(left.is_empty(), "agents left running: {left:?}");
+
+    // The recorder closed the file after every source stopped: it reads
+    // back whole, and what it holds has no gap.
+    let recording = read(&dir.join("lab1.mcap"));
+    let streams = decoded(&recording);
+    assert!(streams["pwf/lab1/arm/state"].len() > 1000);
+    assert_complete(&recording, &streams);
+}

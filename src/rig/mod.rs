@@ -585,7 +585,7 @@ fn failure(name: &str, what: &str, status: std::process::ExitStatus, logs: &Path
 }
 
 /// Stops agents, logging those that do not stop cleanly.
-async fn stop_all(agents: Vec<Running>) {
+async fn stop_all(agents: impl IntoIterator<Item = Running>) {
     for agent in agents {
         if let Err(e) = stop(agent).await {
             tracing::warn!("{e:#}");
@@ -627,9 +627,17 @@ async fn run_protocol(
         .and_then(|r| option_value(&r.args, "out"))
         .map(PathBuf::from);
 
-    // Run the protocol, failing fast if any agent dies meanwhile.
+    // Run the protocol, failing fast if any agent dies meanwhile, and
+    // stopping every process in order if we are asked to stop.
+    let shutdown = pwf_agents::runtime::shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut interrupted = false;
     let outcome: Result<()> = loop {
         tokio::select! {
+            _ = &mut shutdown => {
+                interrupted = true;
+                break Err(anyhow!("interrupted by a signal before the protocol ended"));
+            }
             status = conductor.child.wait() => {
                 let status = status?;
                 break if status.success() { Ok(()) } else {
@@ -645,23 +653,13 @@ async fn run_protocol(
     };
     let protocol_s = started.elapsed().as_secs_f64();
     let drained = match outcome {
-        Ok(()) => {
-            let features = if plan.has_analyzer {
-                await_features(session, &plan.rig, trials).await
-            } else {
-                Ok(())
-            };
-            match features {
-                Ok(()) => {
-                    let recorder = plan
-                        .recorder
-                        .as_deref()
-                        .context("the rig has no recorder")?;
-                    drain(session, &plan.rig, recorder, &plan.sources).await
-                }
-                Err(e) => Err(e),
+        Ok(()) => tokio::select! {
+            drained = settle(session, plan, trials) => drained,
+            _ = &mut shutdown => {
+                interrupted = true;
+                Err(anyhow!("interrupted by a signal while waiting for the recorder"))
             }
-        }
+        },
         Err(e) => Err(e),
     };
     let analyzer_latency_ms = latency.finish();
@@ -670,11 +668,26 @@ async fn run_protocol(
         .chain(recorder.as_ref())
         .filter_map(|p| Some((p.name.clone(), cpu_seconds(p)?)))
         .collect();
+    if interrupted {
+        // The conductor first, so that no new trial starts; the recorder
+        // last, so that it closes its file after every sample it was sent.
+        stop_all([conductor]).await;
+    }
+    stop_all(agents).await;
     let recorder_stopped = match recorder {
         Some(recorder) => stop(recorder).await,
         None => Ok(()),
     };
-    stop_all(agents).await;
+    if interrupted {
+        let kept = recording.as_ref().map_or(String::new(), |path| {
+            format!(
+                "; {} is closed, with what was recorded until then",
+                path.display()
+            )
+        });
+        recorder_stopped.context("stopping the recorder")?;
+        bail!("interrupted by a signal: every agent stopped{kept}");
+    }
     let published = drained?;
     recorder_stopped.context("stopping the recorder")?;
 
@@ -739,6 +752,24 @@ async fn run_protocol(
         stats,
         analyzer_latency_ms,
     })
+}
+
+/// After the protocol: waits for the analyzer's features of every trial
+/// (when the rig has an analyzer), then until the recorder holds every
+/// sample the sources published, which it returns per stream.
+async fn settle(
+    session: &zenoh::Session,
+    plan: &Plan,
+    trials: usize,
+) -> Result<BTreeMap<String, u64>> {
+    if plan.has_analyzer {
+        await_features(session, &plan.rig, trials).await?;
+    }
+    let recorder = plan
+        .recorder
+        .as_deref()
+        .context("the rig has no recorder")?;
+    drain(session, &plan.rig, recorder, &plan.sources).await
 }
 
 /// The value after `--name` in a command line, if there is one.
