@@ -358,3 +358,135 @@ fn trial_ids(dir: &std::path::Path) -> Vec<String> {
         .map(|line| line.split(',').next().unwrap().to_owned())
         .collect()
 }
+
+#[test]
+fn cuts_export_with_their_tools_mics_and_wrist_frames_and_import_back_with_the_same_a_cut() {
+    let CuttingRun {
+        streams,
+        features,
+        _dir: dir,
+        ..
+    } = cutting_run();
+    let dataset = dir.join("dataset");
+    let exported = run_ok(
+        pwf()
+            .arg("export")
+            .arg(dir.join("lab1.mcap"))
+            .arg("--out")
+            .arg(&dataset),
+    );
+    let trials = 2 * (HARD.len() + SOFT.len());
+    let stdout = String::from_utf8_lossy(&exported.stdout);
+    assert!(
+        stdout.contains(&format!("exported {trials} trials")),
+        "{stdout}"
+    );
+
+    // Each cut's folder holds the tools' states over the cut, each cutting
+    // microphone over each of its actions, and every wrist frame exactly
+    // as recorded.
+    let windows = cut_windows(&events(streams));
+    for (id, (cut_start, cut_end)) in &windows {
+        // One slice per food here, in the folder of its slice type.
+        let food = id.split('/').next().unwrap();
+        let slice = std::fs::read_dir(dataset.join(food))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap();
+        let cut_dir = slice.path().join("cut");
+        let labels: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cut_dir.join("labels.json")).unwrap())
+                .unwrap();
+        assert_eq!(labels["format"], "pwf-dataset/2");
+        assert_eq!(labels["trial"]["kind"], "cut");
+        let arms: Vec<&str> = labels["arms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["agent"].as_str().unwrap())
+            .collect();
+        assert_eq!(arms, ["knife", "tongs"], "{id}");
+        let knife_rows = std::fs::read_to_string(cut_dir.join("knife_state.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .filter(|row| {
+                let t: i64 = row.split(',').next().unwrap().parse().unwrap();
+                (*cut_start..=*cut_end).contains(&t)
+            })
+            .count() as i64;
+        // 1 kHz over the cut window.
+        assert!(
+            (knife_rows - (cut_end - cut_start) / 1_000_000).abs() <= 1,
+            "{id}: {knife_rows} knife states over the cut"
+        );
+        let wavs: Vec<String> = labels["microphones"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|m| m["wavs"].as_array().unwrap().iter())
+            .map(|w| w["file"].as_str().unwrap().to_owned())
+            .collect();
+        for mic in ["mic-board", "mic-knife", "mic-tongs"] {
+            let file = format!("audio/{mic}_cut.wav");
+            assert!(
+                wavs.contains(&file) && cut_dir.join(&file).exists(),
+                "{id}: {file}"
+            );
+        }
+        let wrist: Vec<&serde_json::Value> = labels["images"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|i| i["agent"] == "cam-knife")
+            .collect();
+        assert!(wrist.len() > 10, "{id}: {} knife wrist frames", wrist.len());
+        for image in wrist {
+            let t_ns = image["t_ns"].as_i64().unwrap();
+            let recorded = streams["pwf/lab1/cam-knife/color"]
+                .iter()
+                .find_map(|s| match s {
+                    AnySample::Image(i) if i.t_ns == t_ns => Some(i.body.data.clone()),
+                    _ => None,
+                })
+                .expect("the frame was recorded");
+            let file = cut_dir.join(image["file"].as_str().unwrap());
+            assert!(
+                std::fs::read(&file).unwrap() == recorded,
+                "{}",
+                file.display()
+            );
+        }
+    }
+    assert_eq!(windows.len(), HARD.len() + SOFT.len());
+
+    // Back into a recording: the same A_cut, to the last bit, and the
+    // tools and wrist cameras again.
+    let imported = dir.join("imported.mcap");
+    let output = run_ok(
+        pwf()
+            .arg("import")
+            .arg(&dataset)
+            .arg("--out")
+            .arg(&imported),
+    );
+    assert!(String::from_utf8_lossy(&output.stdout).contains(&format!("imported {trials} trials")));
+    let again = decoded(&read(&imported));
+    for topic in CUTTING_TOPICS {
+        assert!(!again[topic].is_empty(), "{topic} imported");
+    }
+    let features_again = dir.join("features-imported");
+    pwf_features(&imported, &features_again);
+    for file in [
+        "trials.csv",
+        "a_cut.npy",
+        "a_cut_pca.json",
+        "a_cut_pca.npy",
+        "a_play.npy",
+    ] {
+        let a = std::fs::read(features.join(file)).unwrap();
+        let b = std::fs::read(features_again.join(file)).unwrap();
+        assert!(a == b, "{file} differs after the round trip");
+    }
+}

@@ -438,7 +438,8 @@ fn assert_accounted(
 
 #[test]
 fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
-    // A 1 s lease: the 3 s cut closes the cameras' sessions, which must
+    // A 1 s lease: the cut (3 s, or up to 6 s if the router is slow to
+    // see the lease run out) closes the cameras' sessions, which must
     // come back by themselves. (With zenoh's default 10 s lease, TCP holds
     // a 3 s cut and nothing needs recovering.)
     let mut during_cut = BTreeMap::new();
@@ -446,10 +447,19 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     let (mut cut_ns, mut restored_ns) = (0, 0);
     let (recording, report, published) = disturbed_run("partition", Some(1000), |lab, zenohd| {
         lab.set_link("cameras", false).unwrap();
+        let cut = Instant::now();
         cut_ns = pwf_protocol::time::now_ns() as u64;
-        std::thread::sleep(Duration::from_millis(2500));
-        during_cut = listed_on_laptop(lab, &zenohd.endpoint);
-        std::thread::sleep(Duration::from_millis(500));
+        // The router drops the cameras once their lease has run out, which
+        // under load may take past the first look: look again until it
+        // has, keeping the link down for at least 3 s and at most 6 s.
+        std::thread::sleep(Duration::from_millis(1500));
+        loop {
+            during_cut = listed_on_laptop(lab, &zenohd.endpoint);
+            if !during_cut.contains_key("cam-side") || cut.elapsed() > Duration::from_secs(6) {
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_secs(3).saturating_sub(cut.elapsed()));
         restored_ns = pwf_protocol::time::now_ns() as u64;
         lab.set_link("cameras", true).unwrap();
         // The cut cameras, not the whole rig: the protocol may end meanwhile.
@@ -493,7 +503,7 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
         .collect();
     assert!(
         wrist_in_cut.len() >= 25,
-        "{} wrist frames captured during the 3 s cut",
+        "{} wrist frames captured during the cut",
         wrist_in_cut.len()
     );
     assert!(
@@ -503,9 +513,10 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
         "a frame captured during the cut arrived before the link was back"
     );
     eprintln!(
-        "partition: cameras back {back_after:?} after the link, side frames silent for {:.2} s; \
+        "partition: link down {:.2} s, cameras back {back_after:?} after it, side frames silent for {:.2} s; \
          {} wrist frames captured during the cut recovered from history, {missed} samples missed \
          (recorder's gap-fill count {recovered})",
+        (restored_ns - cut_ns) as f64 * 1e-9,
         longest_silence as f64 * 1e-9,
         wrist_in_cut.len()
     );

@@ -48,8 +48,8 @@ pub struct Sources {
     pub cut_mics: Vec<String>,
 }
 
-/// Agent names from a comma-separated list, validated.
-fn agent_list(list: &str) -> Result<Vec<String>> {
+/// Agent names from a comma-separated list (a command-line option), validated.
+pub fn agent_list(list: &str) -> Result<Vec<String>> {
     list.split(',')
         .filter(|m| !m.trim().is_empty())
         .map(|m| Ok(AgentName::new(m.trim())?.to_string()))

@@ -3,23 +3,25 @@
 //!
 //! Trials are cut out of the recordings by the analyzer's own offline
 //! pipeline ([`Trials`]), so a trial's files hold exactly the samples its
-//! features are computed from, and `pwf import` gives them back. The
-//! overhead camera's frames are kept beside it until the trial is written:
-//! a frame may reach the recorder after the events that end its trial.
+//! features are computed from, and `pwf import` gives them back. What
+//! else a trial's folder holds (the cameras' frames, and for a cutting
+//! trial the knife's and the tongs' states) is kept beside it until the
+//! trial is written: a frame may reach the recorder after the events that
+//! end its trial.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use pwf_analyzer::audio_features::frame_span;
 use pwf_analyzer::offline::Trials;
-use pwf_analyzer::sources::{SourceArgs, Sources};
+use pwf_analyzer::sources::{agent_list, SourceArgs, Sources};
 use pwf_analyzer::trial::{action_name, TrialData};
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::keys::{AgentName, StreamKey};
 use pwf_protocol::messages::{
-    Action, ActionWindow, AudioChunk, Image, ImageEncoding, SampleFormat, TrialKind,
+    Action, ActionWindow, ArmState, AudioChunk, Image, ImageEncoding, SampleFormat, TrialKind,
 };
 use pwf_protocol::Sample;
 
@@ -39,17 +41,27 @@ pub struct ExportArgs {
     /// The overhead camera whose colour and depth frames are exported.
     #[arg(long, default_value = "cam-overhead")]
     pub overhead: String,
+    /// The cutting rig's tool arms, comma-separated: a cutting trial's
+    /// folder holds each one's state.
+    #[arg(long, default_value = "knife,tongs")]
+    pub tools: String,
+    /// The cutting rig's wrist cameras, comma-separated: a cutting trial's
+    /// folder holds every frame of each.
+    #[arg(long, default_value = "cam-knife,cam-tongs")]
+    pub wrist_cameras: String,
 }
 
 /// How far, in capture time, the recording must have gone past a trial's
 /// end before it is written: its overhead frames have arrived by then.
 const FRAME_GRACE_NS: i64 = 5_000_000_000;
 
-/// Longest span of overhead frames kept while no trial needs them, ns.
-const FRAMES_KEPT_NS: i64 = 120_000_000_000;
+/// Longest span of frames and tool states kept while no trial needs them,
+/// ns: as long as the longest trial the trial cutter keeps samples for.
+const KEPT_NS: i64 = pwf_analyzer::trial::MAX_BUFFER_NS;
 
-/// One frame of the overhead camera.
+/// One frame of the overhead camera or of a wrist camera.
 struct Frame {
+    agent: String,
     stream: String,
     t_ns: i64,
     image: Image,
@@ -60,40 +72,53 @@ struct Export {
     root: PathBuf,
     sources: Sources,
     overhead: AgentName,
+    tools: Vec<String>,
+    wrist_cameras: Vec<String>,
     source: Vec<String>,
     rig: Option<String>,
+    /// The overhead and wrist cameras' frames, by arrival.
     frames: VecDeque<Frame>,
+    /// Each tool's states, by arrival.
+    tool_states: BTreeMap<String, VecDeque<Sample<ArmState>>>,
     /// Trials complete but perhaps still waiting for their frames.
     waiting: Vec<TrialData>,
     latest_capture_ns: i64,
     written: usize,
-    /// Cutting trials seen: the layout has no place for them yet.
-    cuts_left_out: usize,
 }
 
 impl Export {
     /// Takes a recorded message the trial cutter does not: the rig's name,
-    /// the overhead frames, the progress of capture time (on the sources'
-    /// clock: other agents', the recorder's own, may be far off).
+    /// the cameras' frames, the tools' states, the progress of capture
+    /// time (on the sources' clock: other agents', the recorder's own, may
+    /// be far off).
     fn message(&mut self, topic: &str, schema: &str, data: &[u8], t_ns: i64) {
         let Ok(key) = StreamKey::parse(topic) else {
             return;
         };
         self.rig.get_or_insert_with(|| key.rig.to_string());
-        let frame =
-            key.agent == self.overhead.as_str() && matches!(key.stream.as_str(), "color" | "depth");
-        if frame || self.sources.route(topic).is_some() {
+        let agent = key.agent.as_str();
+        let frame = match key.stream.as_str() {
+            "color" | "depth" if agent == self.overhead.as_str() => true,
+            "color" => self.wrist_cameras.iter().any(|c| c == agent),
+            _ => false,
+        };
+        let tool = key.stream == "state" && self.tools.iter().any(|t| t == agent);
+        if frame || tool || self.sources.route(topic).is_some() {
             self.latest_capture_ns = self.latest_capture_ns.max(t_ns);
         }
-        if !frame {
-            return;
-        }
-        if let Ok(AnySample::Image(sample)) = AnySample::decode(schema, data) {
-            self.frames.push_back(Frame {
+        match AnySample::decode(schema, data) {
+            Ok(AnySample::Image(sample)) if frame => self.frames.push_back(Frame {
+                agent: agent.to_owned(),
                 stream: key.stream.clone(),
                 t_ns: sample.t_ns,
                 image: sample.body,
-            });
+            }),
+            Ok(AnySample::ArmState(sample)) if tool => self
+                .tool_states
+                .entry(agent.to_owned())
+                .or_default()
+                .push_back(sample),
+            _ => {}
         }
     }
 
@@ -113,18 +138,19 @@ impl Export {
             .iter()
             .filter_map(|t| t.windows.first().map(|w| w.start_ns))
             .min()
-            .unwrap_or(self.latest_capture_ns.saturating_sub(FRAMES_KEPT_NS));
+            .unwrap_or(self.latest_capture_ns.saturating_sub(KEPT_NS));
         while self.frames.front().is_some_and(|f| f.t_ns < oldest_needed) {
             self.frames.pop_front();
+        }
+        for states in self.tool_states.values_mut() {
+            while states.front().is_some_and(|s| s.t_ns < oldest_needed) {
+                states.pop_front();
+            }
         }
         Ok(())
     }
 
     fn write_trial(&mut self, data: &TrialData) -> Result<()> {
-        if data.trial.kind == TrialKind::Cut {
-            self.cuts_left_out += 1;
-            return Ok(());
-        }
         let dir = layout::trial_dir(&self.root, &data.trial);
         if dir.exists() {
             bail!(
@@ -134,48 +160,65 @@ impl Export {
         }
         std::fs::create_dir_all(dir.join("audio"))
             .with_context(|| format!("creating {}", dir.display()))?;
-        let mut arm_csv = layout::arm_header();
-        for sample in &data.arm {
-            arm_csv.push('\n');
-            arm_csv.push_str(&layout::arm_row(sample.t_ns, &sample.body));
+        let mut labels = Labels::new(
+            data.trial.clone(),
+            data.windows.clone(),
+            data.end_ns,
+            data.problems.clone(),
+        );
+        labels.rig = self.rig.clone().unwrap_or_default();
+        labels.source = self.source.clone();
+        let span = trial_span(data);
+        match data.trial.kind {
+            TrialKind::Play => labels.arms.push(write_arm(
+                &dir,
+                self.sources.arm.as_str(),
+                layout::ARM_FILE,
+                &data.arm,
+            )?),
+            TrialKind::Cut => {
+                for tool in &self.tools {
+                    let states: Vec<_> = self
+                        .tool_states
+                        .get(tool)
+                        .into_iter()
+                        .flatten()
+                        .filter(|s| span.contains(&s.t_ns))
+                        .cloned()
+                        .collect();
+                    if !states.is_empty() {
+                        let file = layout::tool_file(tool);
+                        labels.arms.push(write_arm(&dir, tool, &file, &states)?);
+                    }
+                }
+            }
         }
-        arm_csv.push('\n');
-        write(&dir.join(layout::ARM_FILE), arm_csv.as_bytes())?;
 
         let mut chunks_csv = format!("{}\n", layout::CHUNKS_HEADER);
-        let mut microphones = Vec::new();
         for (mic, chunks) in &data.audio {
             if let Some(files) = write_mic_audio(&dir, mic, chunks, &data.windows, &mut chunks_csv)
                 .with_context(|| format!("trial {}, microphone {mic}", data.trial.id))?
             {
-                microphones.push(files);
+                labels.microphones.push(files);
             }
         }
         write(&dir.join(layout::CHUNKS_FILE), chunks_csv.as_bytes())?;
 
-        let mut images = Vec::new();
         for window in &data.windows {
             if matches!(window.action, Action::CaptureBefore | Action::CaptureAfter) {
-                images.extend(self.write_frames(&dir, window)?);
+                labels
+                    .images
+                    .extend(self.write_overhead_frames(&dir, window)?);
+            }
+        }
+        if data.trial.kind == TrialKind::Cut {
+            for camera in &self.wrist_cameras {
+                labels
+                    .images
+                    .extend(self.write_wrist_frames(&dir, camera, data)?);
             }
         }
 
-        let labels = Labels {
-            format: layout::FORMAT.to_owned(),
-            trial: data.trial.clone(),
-            rig: self.rig.clone().unwrap_or_default(),
-            source: self.source.clone(),
-            actions: data.windows.clone(),
-            end_ns: data.end_ns,
-            problems: data.problems.clone(),
-            arm: ArmFile {
-                agent: self.sources.arm.to_string(),
-                file: layout::ARM_FILE.to_owned(),
-                samples: data.arm.len(),
-            },
-            microphones,
-            images,
-        };
         let json = serde_json::to_string_pretty(&labels).expect("labels serialise");
         write(&dir.join(layout::LABELS_FILE), json.as_bytes())?;
         self.written += 1;
@@ -183,28 +226,98 @@ impl Export {
     }
 
     /// Writes the overhead frames captured within `window` as PNG.
-    fn write_frames(&self, dir: &Path, window: &ActionWindow) -> Result<Vec<ImageFile>> {
+    fn write_overhead_frames(&self, dir: &Path, window: &ActionWindow) -> Result<Vec<ImageFile>> {
         let mut files = Vec::new();
         for stream in ["color", "depth"] {
             let within = self.frames.iter().filter(|f| {
-                f.stream == stream && (window.start_ns..=window.end_ns).contains(&f.t_ns)
+                f.agent == self.overhead.as_str()
+                    && f.stream == stream
+                    && (window.start_ns..=window.end_ns).contains(&f.t_ns)
             });
             for (index, frame) in within.enumerate() {
                 let file = layout::image_file(stream, window.action, index);
                 write(&dir.join(&file), &png_of(&frame.image)?)?;
-                files.push(ImageFile {
-                    action: window.action,
-                    agent: self.overhead.to_string(),
-                    stream: stream.to_owned(),
-                    file,
-                    t_ns: frame.t_ns,
-                    frame_id: frame.image.frame_id.clone(),
-                    recorded_as: format!("{:?}", frame.image.encoding).to_lowercase(),
-                });
+                files.push(image_file(frame, window.action, file));
             }
         }
         Ok(files)
     }
+
+    /// Writes every frame of wrist camera `camera` over a cutting trial:
+    /// JPEG frames as recorded, others as PNG.
+    fn write_wrist_frames(
+        &self,
+        dir: &Path,
+        camera: &str,
+        data: &TrialData,
+    ) -> Result<Vec<ImageFile>> {
+        let span = trial_span(data);
+        let within = self
+            .frames
+            .iter()
+            .filter(|f| f.agent == camera && span.contains(&f.t_ns));
+        let mut files = Vec::new();
+        for (index, frame) in within.enumerate() {
+            let jpeg = frame.image.encoding == ImageEncoding::Jpeg;
+            let file = layout::wrist_frame_file(camera, index, jpeg);
+            if index == 0 {
+                let folder = dir.join(camera);
+                std::fs::create_dir_all(&folder)
+                    .with_context(|| format!("creating {}", folder.display()))?;
+            }
+            let bytes = if jpeg {
+                frame.image.data.clone()
+            } else {
+                png_of(&frame.image)?
+            };
+            write(&dir.join(&file), &bytes)?;
+            // The action under way when the frame was captured.
+            let action = data
+                .windows
+                .iter()
+                .rev()
+                .find(|w| w.start_ns <= frame.t_ns)
+                .map_or(Action::CaptureBefore, |w| w.action);
+            files.push(image_file(frame, action, file));
+        }
+        Ok(files)
+    }
+}
+
+/// Capture times from a trial's first action's start to its last's end.
+fn trial_span(data: &TrialData) -> std::ops::RangeInclusive<i64> {
+    let start = data.windows.first().map_or(data.end_ns, |w| w.start_ns);
+    let end = data.windows.last().map_or(data.end_ns, |w| w.end_ns);
+    start..=end
+}
+
+/// The labels' entry of a frame written into `file`.
+fn image_file(frame: &Frame, action: Action, file: String) -> ImageFile {
+    ImageFile {
+        action,
+        agent: frame.agent.clone(),
+        stream: frame.stream.clone(),
+        file,
+        t_ns: frame.t_ns,
+        frame_id: frame.image.frame_id.clone(),
+        recorded_as: format!("{:?}", frame.image.encoding).to_lowercase(),
+    }
+}
+
+/// Writes an arm's states as `file` (see [`layout::arm_header`]).
+fn write_arm(dir: &Path, agent: &str, file: &str, states: &[Sample<ArmState>]) -> Result<ArmFile> {
+    let mut csv = layout::arm_header();
+    for sample in states {
+        csv.push('\n');
+        csv.push_str(&layout::arm_row(sample.t_ns, &sample.body));
+    }
+    csv.push('\n');
+    write(&dir.join(file), csv.as_bytes())?;
+    Ok(ArmFile {
+        agent: agent.to_owned(),
+        file: file.to_owned(),
+        samples: states.len(),
+    })
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -393,6 +506,8 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
         root: args.out.clone(),
         sources: sources.clone(),
         overhead,
+        tools: agent_list(&args.tools)?,
+        wrist_cameras: agent_list(&args.wrist_cameras)?,
         source: args
             .files
             .iter()
@@ -405,10 +520,10 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
             .collect(),
         rig: None,
         frames: VecDeque::new(),
+        tool_states: BTreeMap::new(),
         waiting: Vec::new(),
         latest_capture_ns: i64::MIN,
         written: 0,
-        cuts_left_out: 0,
     };
     let mut trials = Trials::whole(sources.clone());
     let mut failed: Result<()> = Ok(());
@@ -436,12 +551,6 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
     }
     export.waiting.extend(trials.finish());
     export.write_ready(true)?;
-    if export.cuts_left_out > 0 {
-        eprintln!(
-            "warning: {} cutting trials not exported: the dataset layout holds playing trials only",
-            export.cuts_left_out
-        );
-    }
     if export.written == 0 {
         bail!(
             "the recordings hold no trials (no conductor events for arm {} and microphones {})",

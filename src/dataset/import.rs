@@ -2,10 +2,11 @@
 //! `pwf export` writes it, back into a recording.
 //!
 //! Every trial folder under DIR becomes its samples again on the keys of
-//! the rig it was recorded on: the conductor's events, the arm's state,
-//! each microphone's chunks as recorded (from `audio_chunks.csv` and the
-//! WAV files) and the overhead frames, written as the recorder writes
-//! them, with their Foxglove views. Trials go in order of capture time.
+//! the rig it was recorded on: the conductor's events, the arms' states
+//! (the playing arm's, or a cut's knife and tongs), each microphone's
+//! chunks as recorded (from `audio_chunks.csv` and the WAV files) and the
+//! camera frames (overhead, and a cut's wrist cameras), written as the
+//! recorder writes them, with their Foxglove views. Trials go in order of capture time.
 //! Sequence numbers count the dataset's samples per stream, so the file
 //! shows nothing missed; log times are the capture times, as there was no
 //! receive.
@@ -118,23 +119,25 @@ impl Writer {
         }
         samples.push(event(labels.end_ns, EventKind::TrialEnd, None));
 
-        let arm_key = self.key(&labels.arm.agent, "state");
-        let arm_path = dir.join(&labels.arm.file);
-        let arm_csv = std::fs::read_to_string(&arm_path)
-            .with_context(|| format!("reading {}", arm_path.display()))?;
-        for (line, row) in arm_csv.lines().enumerate().skip(1) {
-            let (t_ns, state) = layout::parse_arm_row(row)
-                .with_context(|| format!("{} line {}", arm_path.display(), line + 1))?;
-            samples.push((
-                t_ns,
-                arm_key.clone(),
-                Sample {
-                    seq: 0,
+        for arm in &labels.arms {
+            let arm_key = self.key(&arm.agent, "state");
+            let arm_path = dir.join(&arm.file);
+            let arm_csv = std::fs::read_to_string(&arm_path)
+                .with_context(|| format!("reading {}", arm_path.display()))?;
+            for (line, row) in arm_csv.lines().enumerate().skip(1) {
+                let (t_ns, state) = layout::parse_arm_row(row)
+                    .with_context(|| format!("{} line {}", arm_path.display(), line + 1))?;
+                samples.push((
                     t_ns,
-                    body: state,
-                }
-                .into(),
-            ));
+                    arm_key.clone(),
+                    Sample {
+                        seq: 0,
+                        t_ns,
+                        body: state,
+                    }
+                    .into(),
+                ));
+            }
         }
 
         let rows = chunk_rows(&dir.join(layout::CHUNKS_FILE))?;
@@ -162,14 +165,20 @@ impl Writer {
             let path = dir.join(&image.file);
             let data =
                 std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-            let (width, height) = image::ImageReader::new(std::io::Cursor::new(&data))
-                .with_guessed_format()?
+            let reader =
+                image::ImageReader::new(std::io::Cursor::new(&data)).with_guessed_format()?;
+            let encoding = match reader.format() {
+                Some(image::ImageFormat::Png) => ImageEncoding::Png,
+                Some(image::ImageFormat::Jpeg) => ImageEncoding::Jpeg,
+                _ => bail!("{} is neither a PNG nor a JPEG image", path.display()),
+            };
+            let (width, height) = reader
                 .into_dimensions()
-                .with_context(|| format!("{} is not a PNG image", path.display()))?;
+                .with_context(|| format!("{} is not a whole image", path.display()))?;
             let body = Image {
                 width,
                 height,
-                encoding: ImageEncoding::Png,
+                encoding,
                 frame_id: image.frame_id.clone(),
                 data,
             };

@@ -7,19 +7,23 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use pwf_protocol::messages::{
-    Action, ActionWindow, ArmState, MissingFeature, SampleFormat, Trial, JOINTS,
+    Action, ActionWindow, ArmState, MissingFeature, SampleFormat, Trial, TrialKind, JOINTS,
 };
 use serde::{Deserialize, Serialize};
 
 /// The README written at the top of every exported dataset.
 pub const README: &str = include_str!("README.md");
 
-/// `format` of the labels this version writes and reads.
-pub const FORMAT: &str = "pwf-dataset/1";
+/// `format` of the labels this version writes.
+pub const FORMAT: &str = "pwf-dataset/2";
+
+/// The first format, which this version still reads: playing trials only,
+/// with one `arm` where format 2 lists `arms`.
+const FORMAT_1: &str = "pwf-dataset/1";
 
 /// Each trial's index file.
 pub const LABELS_FILE: &str = "labels.json";
-/// The arm's state over the trial.
+/// The playing arm's state over a playing trial.
 pub const ARM_FILE: &str = "arm_state.csv";
 /// Which recorded audio chunks each WAV file is made of.
 pub const CHUNKS_FILE: &str = "audio_chunks.csv";
@@ -27,16 +31,36 @@ pub const CHUNKS_FILE: &str = "audio_chunks.csv";
 /// Header of [`CHUNKS_FILE`].
 pub const CHUNKS_HEADER: &str = "file,first_frame,frames,t_ns";
 
-/// The folder of one trial: `<food>[_boiled]/slice_<NN>/trial_<k>`, with
+/// The folder of one trial: `<food>[_boiled]/slice_<NN>/trial_<k>` for a
+/// playing trial, `…/slice_<NN>/cut` for the cut that made the slice, with
 /// spaces in food names as underscores.
 pub fn trial_dir(root: &Path, trial: &Trial) -> PathBuf {
     let mut food = trial.food.replace(' ', "_");
     if trial.cooked {
         food.push_str("_boiled");
     }
-    root.join(food)
-        .join(format!("slice_{:02}", trial.slice_type))
-        .join(format!("trial_{}", trial.trial))
+    let slice = root
+        .join(food)
+        .join(format!("slice_{:02}", trial.slice_type));
+    match trial.kind {
+        TrialKind::Play => slice.join(format!("trial_{}", trial.trial)),
+        TrialKind::Cut => slice.join("cut"),
+    }
+}
+
+/// The state file of arm agent `agent` in a cutting trial's folder
+/// (`knife_state.csv`, `tongs_state.csv`); a playing trial's arm has
+/// [`ARM_FILE`].
+pub fn tool_file(agent: &str) -> String {
+    format!("{agent}_state.csv")
+}
+
+/// The file of frame `index` of a wrist camera `agent` in a cutting
+/// trial's folder: `<agent>/<index>.jpg` (`.png` for frames not recorded
+/// as JPEG).
+pub fn wrist_frame_file(agent: &str, index: usize, jpeg: bool) -> String {
+    let extension = if jpeg { "jpg" } else { "png" };
+    format!("{agent}/{index:05}.{extension}")
 }
 
 /// The name of an overhead frame's file: `overhead_before.png`,
@@ -82,15 +106,21 @@ pub struct Labels {
     pub end_ns: i64,
     /// What the recording lacked for this trial, with reasons.
     pub problems: Vec<MissingFeature>,
-    /// The arm's state file.
-    pub arm: ArmFile,
+    /// The arms' state files: the playing arm's in a playing trial, the
+    /// knife's and the tongs' in a cutting one.
+    #[serde(default)]
+    pub arms: Vec<ArmFile>,
+    /// Format 1's single arm, moved into `arms` on reading.
+    #[serde(default, skip_serializing)]
+    arm: Option<ArmFile>,
     /// Each microphone's WAV files.
     pub microphones: Vec<MicFiles>,
-    /// The overhead camera's frames.
+    /// The camera frames: the overhead camera's captures, and in a cutting
+    /// trial every frame of the wrist cameras.
     pub images: Vec<ImageFile>,
 }
 
-/// The arm's state over the trial.
+/// One arm's state over the trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmFile {
     /// The arm agent.
@@ -132,7 +162,7 @@ pub struct WavFile {
     pub missing_frames: u64,
 }
 
-/// One overhead frame.
+/// One camera frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImageFile {
     /// The capture it belongs to.
@@ -141,30 +171,55 @@ pub struct ImageFile {
     pub agent: String,
     /// `color` or `depth` (16-bit grey, millimetres).
     pub stream: String,
-    /// The PNG file, relative to the trial folder.
+    /// The file, relative to the trial folder: PNG, or for a wrist
+    /// camera's JPEG frame the JPEG as recorded.
     pub file: String,
     /// Capture time, ns.
     pub t_ns: i64,
     /// The optical frame it was taken in.
     pub frame_id: String,
-    /// How the camera encoded it (`jpeg` frames are decoded into the PNG).
+    /// How the camera encoded it (the overhead camera's `jpeg` frames are
+    /// decoded into the PNG).
     pub recorded_as: String,
 }
 
 impl Labels {
+    /// The labels of a trial, with its files still to be listed.
+    pub fn new(
+        trial: Trial,
+        actions: Vec<ActionWindow>,
+        end_ns: i64,
+        problems: Vec<MissingFeature>,
+    ) -> Self {
+        Self {
+            format: FORMAT.to_owned(),
+            trial,
+            rig: String::new(),
+            source: Vec::new(),
+            actions,
+            end_ns,
+            problems,
+            arms: Vec::new(),
+            arm: None,
+            microphones: Vec::new(),
+            images: Vec::new(),
+        }
+    }
+
     /// Reads and checks a trial's `labels.json`.
     pub fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let labels: Labels = serde_json::from_str(&text)
+        let mut labels: Labels = serde_json::from_str(&text)
             .with_context(|| format!("{} is not a pwf labels file", path.display()))?;
-        if labels.format != FORMAT {
+        if labels.format != FORMAT && labels.format != FORMAT_1 {
             bail!(
-                "{} is in format {:?}; this pwf reads {FORMAT:?}",
+                "{} is in format {:?}; this pwf reads {FORMAT:?} and {FORMAT_1:?}",
                 path.display(),
                 labels.format
             );
         }
+        labels.arms.extend(labels.arm.take());
         Ok(labels)
     }
 }

@@ -142,6 +142,14 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         report.split.train.len(),
         foods.len()
     )];
+    if report.without_a_cut.is_none() {
+        notes1.push(
+            "A slice's trials share its cut, so they share one A_cut, and the split tests one trial of a slice whose \
+             other trials are in training: the A_cut classifier's food, slice type and width scores are recall of a \
+             cut it was trained on, not generalisation. Its hardness and juiciness (leave one food out) are not."
+                .into(),
+        );
+    }
     notes1.extend(common.iter().cloned());
     let table1 = table(
         "Table 1: embeddings by triplet metric, and baselines",

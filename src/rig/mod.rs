@@ -32,8 +32,37 @@ use pwf_protocol::keys::{AgentName, RigName};
 use pwf_protocol::messages::Command;
 use tokio::process::{Child, Command as Process};
 
-/// How long to wait for the recorder to catch up after the protocol.
-const DRAIN_TIMEOUT: Duration = Duration::from_secs(120);
+/// How long the recorder (or the analyzer) may make no progress at all
+/// after the protocol before `rig up` gives up on it. A slow one that is
+/// still catching up is waited for however long it takes: stopping it
+/// early would lose what it has not written yet.
+const STALL_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Tells a slow process from a stuck one: the count it watches (samples
+/// recorded, trials analysed) must grow at least once every
+/// `STALL_TIMEOUT`.
+struct StallWatch {
+    count: u64,
+    since: Instant,
+}
+
+impl StallWatch {
+    fn new() -> Self {
+        Self {
+            count: 0,
+            since: Instant::now(),
+        }
+    }
+
+    /// Whether `count` has not grown for `STALL_TIMEOUT`.
+    fn stalled(&mut self, count: u64) -> bool {
+        if count > self.count {
+            self.count = count;
+            self.since = Instant::now();
+        }
+        self.since.elapsed() > STALL_TIMEOUT
+    }
+}
 
 /// Options of `pwf rig up`.
 #[derive(Debug, clap::Args)]
@@ -201,7 +230,7 @@ async fn drain(
     for agent in agents {
         published.extend(status(session, rig, agent).await?);
     }
-    let deadline = Instant::now() + DRAIN_TIMEOUT;
+    let mut watch = StallWatch::new();
     loop {
         let received = status(session, rig, recorder).await?;
         let behind: Vec<String> = published
@@ -212,9 +241,9 @@ async fn drain(
         if behind.is_empty() {
             return Ok(published);
         }
-        if Instant::now() > deadline {
+        if watch.stalled(received.values().sum()) {
             bail!(
-                "the recorder is still missing samples after {DRAIN_TIMEOUT:?}: {}",
+                "the recorder has recorded nothing for {STALL_TIMEOUT:?} and still misses samples: {}",
                 behind.join(", ")
             );
         }
@@ -225,7 +254,7 @@ async fn drain(
 /// Waits until the analyzer has published the features of `trials` trials.
 async fn await_features(session: &zenoh::Session, rig: &RigName, trials: usize) -> Result<()> {
     let key = format!("pwf/{rig}/analyzer/features");
-    let deadline = Instant::now() + DRAIN_TIMEOUT;
+    let mut watch = StallWatch::new();
     loop {
         let published = status(session, rig, "analyzer")
             .await?
@@ -235,8 +264,11 @@ async fn await_features(session: &zenoh::Session, rig: &RigName, trials: usize) 
         if published as usize >= trials {
             return Ok(());
         }
-        if Instant::now() > deadline {
-            bail!("the analyzer published features for {published} of {trials} trials");
+        if watch.stalled(published) {
+            bail!(
+                "the analyzer published features for {published} of {trials} trials, \
+                 and none for {STALL_TIMEOUT:?}"
+            );
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
