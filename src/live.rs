@@ -51,6 +51,37 @@ async fn open(connect: &ConnectArgs) -> Result<zenoh::Session> {
         .map_err(|e| anyhow!("opening Zenoh session: {e}"))
 }
 
+/// How long `pwf ls` waits for the agents' manifests: one wait for all of
+/// them, so agents that cannot answer (a host cut off, whose token the
+/// router has not dropped yet) cost it once, not once each.
+const MANIFEST_WAIT: Duration = Duration::from_secs(3);
+
+/// Every live agent's manifest that arrives within [`MANIFEST_WAIT`], by
+/// agent name: one query to all of them.
+async fn manifests(session: &zenoh::Session, rig: &str) -> Result<BTreeMap<String, AgentInfo>> {
+    let replies = session
+        .get(format!("pwf/{rig}/*/@info"))
+        .target(zenoh::query::QueryTarget::All)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(MANIFEST_WAIT)
+        .await
+        .map_err(|e| anyhow!("querying the agents' @info: {e}"))?;
+    let mut found = BTreeMap::new();
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let name = sample
+            .key_expr()
+            .as_str()
+            .split('/')
+            .nth(2)
+            .unwrap_or_default();
+        if let Ok(info) = codec::decode::<AgentInfo>(&sample.payload().to_bytes()) {
+            found.insert(name.to_owned(), info.body);
+        }
+    }
+    Ok(found)
+}
+
 /// Lists live agents (liveliness tokens) with their manifests.
 pub async fn ls(args: LsArgs) -> Result<()> {
     let session = open(&args.connect).await?;
@@ -59,24 +90,11 @@ pub async fn ls(args: LsArgs) -> Result<()> {
     if names.is_empty() {
         println!("no live agents on rig {rig}");
     }
+    let mut infos = manifests(&session, rig.as_str()).await?;
     for name in names {
-        let replies = session
-            .get(format!("pwf/{rig}/{name}/@info"))
-            .timeout(Duration::from_secs(3))
-            .await
-            .map_err(|e| anyhow!("querying {name}/@info: {e}"))?;
-        let info = match replies
-            .recv_async()
-            .await
-            .ok()
-            .and_then(|r| r.result().ok().cloned())
-        {
-            Some(sample) => codec::decode::<AgentInfo>(&sample.payload().to_bytes()).ok(),
-            None => None,
-        };
+        let info = infos.remove(name.as_str());
         match info {
-            Some(info) => {
-                let i = info.body;
+            Some(i) => {
                 println!(
                     "{} ({} {}) on {} pid {}",
                     i.name, i.kind, i.backend, i.host, i.pid

@@ -136,6 +136,7 @@ impl Agent {
         });
         let info_manifest = manifest.clone();
         let info_key = ControlKey::Info.key(&rig, &name);
+        let reply_key = info_key.clone();
         session
             .declare_queryable(&info_key)
             .callback(move |query| {
@@ -145,7 +146,12 @@ impl Agent {
                     t_ns: pwf_protocol::time::now_ns(),
                     body: info,
                 });
-                reply_in_background(query, payload, encoding_of::<AgentInfo>());
+                reply_in_background(
+                    query,
+                    reply_key.clone(),
+                    payload,
+                    encoding_of::<AgentInfo>(),
+                );
             })
             .background()
             .await
@@ -382,9 +388,10 @@ pub async fn serve_free_running(
     }
 }
 
-/// Replies to a query with a CBOR payload, from a task, so callbacks never block.
-pub fn reply_in_background(query: Query, payload: Vec<u8>, encoding: Encoding) {
-    let key = query.key_expr().clone().into_owned();
+/// Replies to a query with a CBOR payload on `key` (the queryable's own
+/// key, so a query to `pwf/<rig>/*/@info` learns who answered), from a
+/// task, so callbacks never block.
+pub fn reply_in_background(query: Query, key: String, payload: Vec<u8>, encoding: Encoding) {
     let send = async move {
         if let Err(e) = query.reply(key, payload).encoding(encoding).await {
             tracing::warn!("reply failed: {e}");
