@@ -368,19 +368,8 @@ fn cuts_export_with_their_tools_mics_and_wrist_frames_and_import_back_with_the_s
         ..
     } = cutting_run();
     let dataset = dir.join("dataset");
-    let exported = run_ok(
-        pwf()
-            .arg("export")
-            .arg(dir.join("lab1.mcap"))
-            .arg("--out")
-            .arg(&dataset),
-    );
     let trials = 2 * (HARD.len() + SOFT.len());
-    let stdout = String::from_utf8_lossy(&exported.stdout);
-    assert!(
-        stdout.contains(&format!("exported {trials} trials")),
-        "{stdout}"
-    );
+    pwf_export(&dir.join("lab1.mcap"), &dataset, trials);
 
     // Each cut's folder holds the tools' states over the cut, each cutting
     // microphone over each of its actions, and every wrist frame exactly
@@ -464,14 +453,7 @@ fn cuts_export_with_their_tools_mics_and_wrist_frames_and_import_back_with_the_s
     // Back into a recording: the same A_cut, to the last bit, and the
     // tools and wrist cameras again.
     let imported = dir.join("imported.mcap");
-    let output = run_ok(
-        pwf()
-            .arg("import")
-            .arg(&dataset)
-            .arg("--out")
-            .arg(&imported),
-    );
-    assert!(String::from_utf8_lossy(&output.stdout).contains(&format!("imported {trials} trials")));
+    pwf_import(&dataset, &imported, trials);
     let again = decoded(&read(&imported));
     for topic in CUTTING_TOPICS {
         assert!(!again[topic].is_empty(), "{topic} imported");

@@ -83,18 +83,7 @@ fn a_run_exported_in_the_paper_s_layout_imports_back_with_the_same_features() {
     rig_up(&dir.join("run"), &protocol, None);
     let original = dir.join("run/lab1.mcap");
     let dataset = dir.join("dataset");
-    let exported = run_ok(
-        pwf()
-            .arg("export")
-            .arg(&original)
-            .arg("--out")
-            .arg(&dataset),
-    );
-    assert!(
-        String::from_utf8_lossy(&exported.stdout).contains("exported 4 trials"),
-        "{}",
-        String::from_utf8_lossy(&exported.stdout)
-    );
+    pwf_export(&original, &dataset, 4);
     assert!(read_text(&dataset.join("README.md")).contains("labels.json"));
 
     // Every trial's folder holds its samples exactly as recorded.
@@ -223,14 +212,7 @@ fn a_run_exported_in_the_paper_s_layout_imports_back_with_the_same_features() {
     // Back into a recording: complete, viewable, and with the features of
     // the original, to the last bit.
     let imported = dir.join("imported.mcap");
-    let output = run_ok(
-        pwf()
-            .arg("import")
-            .arg(&dataset)
-            .arg("--out")
-            .arg(&imported),
-    );
-    assert!(String::from_utf8_lossy(&output.stdout).contains("imported 4 trials"));
+    pwf_import(&dataset, &imported, 4);
     let summary = pwf_recorder::read::summarize(&imported).unwrap();
     assert!(summary.stats().values().all(|s| s.missed == 0));
     assert!(summary

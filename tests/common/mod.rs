@@ -514,3 +514,25 @@ pub fn trials_csv(dir: &Path) -> BTreeMap<String, BTreeMap<String, String>> {
 pub fn pwf_features(recording: &Path, out: &Path) {
     run_ok(pwf().arg("features").arg(recording).arg("--out").arg(out));
 }
+
+/// `pwf export RECORDING --out DATASET`, which must succeed and say it
+/// wrote `trials` trials.
+pub fn pwf_export(recording: &Path, dataset: &Path, trials: usize) {
+    let output = run_ok(pwf().arg("export").arg(recording).arg("--out").arg(dataset));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!("exported {trials} trials")),
+        "{stdout}"
+    );
+}
+
+/// `pwf import DATASET --out RECORDING`, which must succeed and say it
+/// wrote `trials` trials.
+pub fn pwf_import(dataset: &Path, recording: &Path, trials: usize) {
+    let output = run_ok(pwf().arg("import").arg(dataset).arg("--out").arg(recording));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!("imported {trials} trials")),
+        "{stdout}"
+    );
+}
