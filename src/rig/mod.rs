@@ -15,6 +15,7 @@
 
 mod file;
 
+use file::Planned;
 pub use file::{AgentDef, Kind, Plan, Rig};
 
 use std::collections::BTreeMap;
@@ -117,6 +118,8 @@ pub struct UpArgs {
 struct Running {
     name: String,
     child: Child,
+    /// How long it may take to stop after SIGTERM.
+    grace: Duration,
 }
 
 fn free_local_port() -> Result<u16> {
@@ -125,13 +128,14 @@ fn free_local_port() -> Result<u16> {
     Ok(listener.local_addr()?.port())
 }
 
-fn spawn(name: &str, args: Vec<String>, logs: &Path) -> Result<Running> {
+fn spawn(planned: &Planned, logs: &Path) -> Result<Running> {
+    let name = planned.name.as_str();
     let exe = std::env::current_exe().context("locating the pwf binary")?;
     let log_path = logs.join(format!("{name}.log"));
     let log = std::fs::File::create(&log_path)
         .with_context(|| format!("creating {}", log_path.display()))?;
     let child = Process::new(exe)
-        .args(&args)
+        .args(&planned.args)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
@@ -141,6 +145,10 @@ fn spawn(name: &str, args: Vec<String>, logs: &Path) -> Result<Running> {
     Ok(Running {
         name: name.to_owned(),
         child,
+        grace: match planned.kind {
+            Kind::Recorder => RECORDER_GRACE,
+            _ => AGENT_GRACE,
+        },
     })
 }
 
@@ -185,9 +193,18 @@ fn terminate(process: &Running) {
     }
 }
 
+/// How long an agent may take to stop after SIGTERM before it is killed.
+const AGENT_GRACE: Duration = Duration::from_secs(15);
+
+/// How long the recorder may take: it writes everything it has queued
+/// before it closes the file, which after an interrupt can be minutes of
+/// samples, and killing it would leave the file without its index.
+const RECORDER_GRACE: Duration = Duration::from_secs(600);
+
 async fn stop(mut process: Running) -> Result<()> {
     terminate(&process);
-    match tokio::time::timeout(Duration::from_secs(15), process.child.wait()).await {
+    let grace = process.grace;
+    match tokio::time::timeout(grace, process.child.wait()).await {
         Ok(status) => {
             let status = status?;
             if !status.success() {
@@ -197,7 +214,7 @@ async fn stop(mut process: Running) -> Result<()> {
         }
         Err(_) => {
             process.child.kill().await?;
-            bail!("{} did not stop within 15 s of SIGTERM", process.name)
+            bail!("{} did not stop within {grace:?} of SIGTERM", process.name)
         }
     }
 }
@@ -561,7 +578,7 @@ async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
     let mut agents = plan
         .local
         .iter()
-        .map(|p| spawn(&p.name, p.args.clone(), logs))
+        .map(|p| spawn(p, logs))
         .collect::<Result<Vec<_>>>()?;
     let names: Vec<&str> = plan.local.iter().map(|p| p.name.as_str()).collect();
     println!(
@@ -645,7 +662,7 @@ async fn run_protocol(
             // Watch before the first trial can end.
             latency = Some(AnalyzerLatency::watch(session, &plan.rig).await?);
         }
-        let process = spawn(&planned.name, planned.args.clone(), logs)?;
+        let process = spawn(planned, logs)?;
         match planned.kind {
             Kind::Recorder => recorder = Some(process),
             Kind::Conductor => conductor = Some(process),
