@@ -106,6 +106,10 @@ impl Export {
         if frame || tool || self.sources.route(topic).is_some() {
             self.latest_capture_ns = self.latest_capture_ns.max(t_ns);
         }
+        if !(frame || tool) {
+            // Decoded by the trial cutter if it needs it; nothing kept here.
+            return;
+        }
         match AnySample::decode(schema, data) {
             Ok(AnySample::Image(sample)) if frame => self.frames.push_back(Frame {
                 agent: agent.to_owned(),
