@@ -371,37 +371,49 @@ pub struct Dmp {
 /// is about 0.3 of that unit, so this resolves it to ~1e-9 of the stroke.
 const STEPS_PER_UNIT: f64 = 2000.0;
 
-/// One dimension's second-order system in normalised time.
-struct Spring<'a> {
-    dmp: &'a Dmp,
-    y0: f64,
-    goal: f64,
-    /// Forcing weights, or none for the unforced response.
-    forcing: Forcing<'a>,
+/// The points at which RK4 evaluates the forcing term on its way through a
+/// list of normalised times, with every basis function's activation there.
+/// The activations are most of the work of integrating a DMP, and they do
+/// not depend on the start, the goal or the weights: worked out once, they
+/// serve every dimension of a rollout and every basis function of a fit.
+struct PhaseGrid {
+    /// The normalised times it reaches.
+    times: Vec<f64>,
+    /// For each requested time, the RK4 steps that reach it and their length.
+    segments: Vec<(usize, f64)>,
+    /// The canonical phase `x` at each point. A segment of `n` steps from `s`
+    /// holds `s`, then `s + h/2` and `s + h` for each step.
+    x: Vec<f64>,
+    /// `ψᵢ(x)` at each point, a row of `basis` values per point.
+    psi: Vec<f64>,
+    /// `Σᵢ ψᵢ(x)` at each point.
+    total: Vec<f64>,
+    basis: usize,
 }
 
-enum Forcing<'a> {
-    Weights(&'a [f64]),
-    Basis(usize),
-}
-
-impl Spring<'_> {
-    fn acceleration(&self, s: f64, y: f64, v: f64) -> f64 {
-        let c = &self.dmp.config;
-        let x = (-c.alpha * s).exp();
-        let f = match &self.forcing {
-            Forcing::Weights(w) => self.dmp.forcing(x, w),
-            Forcing::Basis(i) => self.dmp.basis_term(x, *i),
+impl PhaseGrid {
+    fn new(dmp: &Dmp, times: &[f64]) -> Self {
+        let alpha = dmp.config.alpha;
+        let mut grid = Self {
+            times: times.to_vec(),
+            segments: Vec::with_capacity(times.len()),
+            x: Vec::new(),
+            psi: Vec::new(),
+            total: Vec::new(),
+            basis: dmp.config.basis,
         };
-        c.stiffness * (self.goal - y) - c.damping() * v - c.stiffness * (self.goal - self.y0) * x
-            + c.stiffness * f
-    }
-
-    /// Integrates from `(y, v)` at `s = 0` and returns `(y, v)` at each of
-    /// the increasing normalised `times`.
-    fn integrate(&self, mut y: f64, mut v: f64, times: &[f64]) -> Vec<(f64, f64)> {
+        let add = |grid: &mut Self, s: f64| {
+            let x = (-alpha * s).exp();
+            let mut total = 0.0;
+            for i in 0..grid.basis {
+                let psi = dmp.psi(x, i);
+                grid.psi.push(psi);
+                total += psi;
+            }
+            grid.x.push(x);
+            grid.total.push(total);
+        };
         let mut s = 0.0;
-        let mut out = Vec::with_capacity(times.len());
         for &target in times {
             let steps = ((target - s) * STEPS_PER_UNIT).ceil().max(0.0) as usize;
             let h = if steps > 0 {
@@ -409,23 +421,96 @@ impl Spring<'_> {
             } else {
                 0.0
             };
+            if steps > 0 {
+                add(&mut grid, s);
+            }
             for _ in 0..steps {
-                let a = |s: f64, y: f64, v: f64| self.acceleration(s, y, v);
-                let (k1y, k1v) = (v, a(s, y, v));
-                let (k2y, k2v) = (
-                    v + 0.5 * h * k1v,
-                    a(s + 0.5 * h, y + 0.5 * h * k1y, v + 0.5 * h * k1v),
-                );
-                let (k3y, k3v) = (
-                    v + 0.5 * h * k2v,
-                    a(s + 0.5 * h, y + 0.5 * h * k2y, v + 0.5 * h * k2v),
-                );
-                let (k4y, k4v) = (v + h * k3v, a(s + h, y + h * k3y, v + h * k3v));
-                y += h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y);
-                v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+                add(&mut grid, s + 0.5 * h);
+                add(&mut grid, s + h);
                 s += h;
             }
             s = target;
+            grid.segments.push((steps, h));
+        }
+        grid
+    }
+
+    /// The forcing term `Σᵢ wᵢ ψᵢ(x) x / Σᵢ ψᵢ(x)` at each point (zero
+    /// without weights).
+    fn forcing(&self, weights: &[f64]) -> Vec<f64> {
+        if weights.is_empty() {
+            return vec![0.0; self.x.len()];
+        }
+        (0..self.x.len())
+            .map(|p| {
+                let psi = &self.psi[p * self.basis..(p + 1) * self.basis];
+                let weighted: f64 = weights
+                    .iter()
+                    .zip(psi)
+                    .fold(0.0, |sum, (w, psi)| sum + w * psi);
+                weighted * self.x[p] / self.total[p].max(1e-300)
+            })
+            .collect()
+    }
+
+    /// Basis function `i`'s share of the forcing term at each point, as if
+    /// its weight were 1 and every other weight 0.
+    fn basis_term(&self, i: usize) -> Vec<f64> {
+        (0..self.x.len())
+            .map(|p| self.psi[p * self.basis + i] * self.x[p] / self.total[p].max(1e-300))
+            .collect()
+    }
+}
+
+/// One dimension's second-order system in normalised time.
+struct Spring<'a> {
+    dmp: &'a Dmp,
+    y0: f64,
+    goal: f64,
+}
+
+impl Spring<'_> {
+    /// The acceleration at point `p` of `grid`, given the forcing there.
+    fn acceleration(&self, grid: &PhaseGrid, forcing: &[f64], p: usize, y: f64, v: f64) -> f64 {
+        let c = &self.dmp.config;
+        c.stiffness * (self.goal - y)
+            - c.damping() * v
+            - c.stiffness * (self.goal - self.y0) * grid.x[p]
+            + c.stiffness * forcing[p]
+    }
+
+    /// Integrates from `(y, v)` at `s = 0` through `grid`, with `forcing`
+    /// at its points, and returns `(y, v)` at each of its times.
+    fn integrate(
+        &self,
+        grid: &PhaseGrid,
+        forcing: &[f64],
+        mut y: f64,
+        mut v: f64,
+    ) -> Vec<(f64, f64)> {
+        let a = |p: usize, y: f64, v: f64| self.acceleration(grid, forcing, p, y, v);
+        let mut out = Vec::with_capacity(grid.segments.len());
+        let mut p = 0;
+        for &(steps, h) in &grid.segments {
+            for _ in 0..steps {
+                let (k1y, k1v) = (v, a(p, y, v));
+                let (k2y, k2v) = (
+                    v + 0.5 * h * k1v,
+                    a(p + 1, y + 0.5 * h * k1y, v + 0.5 * h * k1v),
+                );
+                let (k3y, k3v) = (
+                    v + 0.5 * h * k2v,
+                    a(p + 1, y + 0.5 * h * k2y, v + 0.5 * h * k2v),
+                );
+                let (k4y, k4v) = (v + h * k3v, a(p + 2, y + h * k3y, v + h * k3v));
+                y += h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y);
+                v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+                p += 2;
+            }
+            if steps > 0 {
+                // The segment's last point; the next one starts afresh.
+                p += 1;
+            }
             out.push((y, v));
         }
         out
@@ -459,18 +544,21 @@ impl Dmp {
                 d.times_s.iter().map(|t| (t - t0) / tau).collect()
             })
             .collect();
+        let grids: Vec<PhaseGrid> = normalised
+            .iter()
+            .map(|times| PhaseGrid::new(&dmp, times))
+            .collect();
         let rows: usize = demos.iter().map(Demonstration::len).sum();
         let mut design = DMatrix::zeros(rows, n);
         for i in 0..n {
             let mut row = 0;
-            for times in &normalised {
+            for grid in &grids {
                 let spring = Spring {
                     dmp: &dmp,
                     y0: 0.0,
                     goal: 0.0,
-                    forcing: Forcing::Basis(i),
                 };
-                for (y, _) in spring.integrate(0.0, 0.0, times) {
+                for (y, _) in spring.integrate(grid, &grid.basis_term(i), 0.0, 0.0) {
                     design[(row, i)] = y;
                     row += 1;
                 }
@@ -488,16 +576,20 @@ impl Dmp {
             // What the weights must add to the unforced response.
             let mut residual = DVector::zeros(rows);
             let mut row = 0;
-            for (demo, times) in demos.iter().zip(&normalised) {
+            for (demo, grid) in demos.iter().zip(&grids) {
                 let column = demo.positions.column(dim);
                 let (y0, goal) = (column[0], column[demo.len() - 1]);
                 let spring = Spring {
                     dmp: &dmp,
                     y0,
                     goal,
-                    forcing: Forcing::Weights(&[]),
                 };
-                for (k, (y, _)) in spring.integrate(y0, 0.0, times).into_iter().enumerate() {
+                let unforced = grid.forcing(&[]);
+                for (k, (y, _)) in spring
+                    .integrate(grid, &unforced, y0, 0.0)
+                    .into_iter()
+                    .enumerate()
+                {
                     residual[row] = column[k] - y;
                     row += 1;
                 }
@@ -517,27 +609,20 @@ impl Dmp {
         (-self.widths[i] * (x - self.centres[i]).powi(2)).exp()
     }
 
-    fn basis_term(&self, x: f64, i: usize) -> f64 {
-        let total: f64 = (0..self.config.basis).map(|j| self.psi(x, j)).sum();
-        self.psi(x, i) * x / total.max(1e-300)
-    }
-
-    fn forcing(&self, x: f64, weights: &[f64]) -> f64 {
-        if weights.is_empty() {
-            return 0.0;
-        }
-        let (mut weighted, mut total) = (0.0, 0.0);
-        for (i, w) in weights.iter().enumerate() {
-            let psi = self.psi(x, i);
-            weighted += w * psi;
-            total += psi;
-        }
-        weighted * x / total.max(1e-300)
-    }
-
     /// Rolls the skill out from a new start to a new goal over a new
     /// duration, sampled at `rate_hz` from 0 to `until_s` inclusive.
     pub fn rollout(&self, rollout: &Rollout) -> Result<Trajectory, DmpError> {
+        self.rollout_on(rollout, &mut None)
+    }
+
+    /// [`Dmp::rollout`] on `grid` if this DMP built it for the same sample
+    /// times (a chain's strokes of one skill and duration share one), else
+    /// on a new grid, left in `grid` for the next.
+    fn rollout_on(
+        &self,
+        rollout: &Rollout,
+        grid: &mut Option<PhaseGrid>,
+    ) -> Result<Trajectory, DmpError> {
         let dims = self.dims();
         for (what, found) in [
             ("the start position", rollout.start.position.len()),
@@ -568,6 +653,10 @@ impl Dmp {
         let normalised: Vec<f64> = times_s.iter().map(|t| t / tau).collect();
         let mut positions = DMatrix::zeros(samples, dims);
         let mut velocities = DMatrix::zeros(samples, dims);
+        if grid.as_ref().is_none_or(|grid| grid.times != normalised) {
+            *grid = Some(PhaseGrid::new(self, &normalised));
+        }
+        let grid = grid.as_ref().expect("a grid was just made");
         for dim in 0..dims {
             let weights: Vec<f64> = self.weights.row(dim).iter().copied().collect();
             let y0 = rollout.start.position[dim];
@@ -575,12 +664,12 @@ impl Dmp {
                 dmp: self,
                 y0,
                 goal: rollout.goal[dim],
-                forcing: Forcing::Weights(&weights),
             };
             // Velocity per unit of normalised time is τ times that per second.
             let v0 = rollout.start.velocity[dim] * tau;
+            let forcing = grid.forcing(&weights);
             for (k, (y, v)) in spring
-                .integrate(y0, v0, &normalised)
+                .integrate(grid, &forcing, y0, v0)
                 .into_iter()
                 .enumerate()
             {
@@ -617,14 +706,21 @@ pub fn chain(start: State, links: &[Link<'_>], rate_hz: f64) -> Result<Trajector
     let mut rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
     let mut state = start;
     let mut offset_s = 0.0;
+    // The phase grid serves every link of the same skill and duration.
+    let (mut grid, mut grid_of) = (None, None);
     for (i, link) in links.iter().enumerate() {
-        let part = link.dmp.rollout(&Rollout {
+        if !grid_of.is_some_and(|dmp| std::ptr::eq(dmp, link.dmp)) {
+            grid = None;
+        }
+        grid_of = Some(link.dmp);
+        let rollout = Rollout {
             start: state,
             goal: link.goal.to_vec(),
             duration_s: link.duration_s,
             until_s: link.duration_s,
             rate_hz,
-        })?;
+        };
+        let part = link.dmp.rollout_on(&rollout, &mut grid)?;
         let skip = usize::from(i > 0);
         for k in skip..part.times_s.len() {
             times_s.push(offset_s + part.times_s[k]);
