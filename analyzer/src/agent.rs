@@ -5,7 +5,9 @@
 //! publishers' history when it joins late and recovers what it missed),
 //! feeds them to a [`Collector`], and publishes each trial's
 //! [`TrialFeatures`] on `pwf/<rig>/analyzer/features` as soon as the trial
-//! has ended and its data is in. A trial whose data is still incomplete
+//! has ended and its data is in. The features are computed on a
+//! [`Worker`] thread (a long cut's MFCC takes seconds), so the loop keeps
+//! taking samples and commands meanwhile. A trial whose data is still incomplete
 //! `--settle-ms` after its end is published anyway, the missing parts
 //! marked. Malformed samples are counted and logged, never fatal.
 //!
@@ -34,11 +36,12 @@ use tokio::sync::mpsc;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
 use crate::captures::{Paired, Pairing};
-use crate::embedding::{Embedded, EncodedImage, Worker};
+use crate::embedding::{self, Embedded, EncodedImage};
 use crate::features::{Extractor, FeatureConfig};
 use crate::pca::Pca;
 use crate::sources::{Source, SourceArgs};
-use crate::trial::{Collector, TrialData};
+use crate::trial::{Collector, TrialData, WindowData};
+use crate::worker::Worker;
 
 /// Options of `pwf agent analyzer`.
 #[derive(Debug, Clone, clap::Args)]
@@ -182,11 +185,71 @@ impl LiveOutputs {
     }
 }
 
+/// What the features' worker is given.
+enum FeatureJob {
+    /// An ended window of a trial still under way, to work out ahead.
+    Ahead(WindowData),
+    /// A trial to compute the features of.
+    Trial(TrialData),
+}
+
+/// One trial's features, as the worker computed them.
+struct Computed {
+    trial_id: String,
+    end_ns: i64,
+    features: TrialFeatures,
+    compute_ms: f64,
+}
+
+/// The features' worker: an [`Extractor`] on a thread of its own.
+fn feature_worker(
+    config: FeatureConfig,
+    results: mpsc::UnboundedSender<Computed>,
+) -> Worker<FeatureJob> {
+    Worker::spawn("features", results, move || {
+        let mut extractor = Extractor::new(config);
+        move |job| match job {
+            FeatureJob::Ahead(window) => {
+                extractor.work_ahead(&window);
+                None
+            }
+            FeatureJob::Trial(data) => {
+                let started = Instant::now();
+                let features = extractor.compute(&data);
+                Some(Computed {
+                    trial_id: data.trial.id,
+                    end_ns: data.end_ns,
+                    features,
+                    compute_ms: started.elapsed().as_secs_f64() * 1e3,
+                })
+            }
+        }
+    })
+}
+
+/// Publishes a trial's features, with a warning per missing part.
+async fn publish_features(stream: &Stream<TrialFeatures>, done: Computed) -> Result<()> {
+    tracing::info!(
+        "trial {}: features in {:.1} ms",
+        done.trial_id,
+        done.compute_ms
+    );
+    for gap in &done.features.missing {
+        tracing::warn!(
+            "trial {}: {} missing: {}",
+            done.trial_id,
+            gap.feature,
+            gap.reason
+        );
+    }
+    stream.publish(done.end_ns, &done.features).await
+}
+
 /// The analyzer's state between samples.
 struct Analyzer {
     collector: Collector,
     live: Option<LiveOutputs>,
-    extractor: Extractor,
+    worker: Worker<FeatureJob>,
     features: Stream<TrialFeatures>,
     /// When each waiting trial was first seen ended, for `--settle-ms`.
     ended_at: HashMap<String, Instant>,
@@ -220,14 +283,15 @@ impl Analyzer {
         }
     }
 
-    /// Publishes every trial that is complete, or has waited long enough.
-    async fn publish_ready(&mut self) -> Result<()> {
+    /// Hands the worker every trial that is complete, or has waited long
+    /// enough, and publishes the predictions paired since.
+    async fn hand_out_ready(&mut self) -> Result<()> {
         let now = Instant::now();
         for id in self.collector.waiting() {
             self.ended_at.entry(id).or_insert(now);
         }
         for window in self.collector.take_complete_windows() {
-            self.extractor.work_ahead(&window);
+            self.worker.send(FeatureJob::Ahead(window));
         }
         let mut ready: Vec<TrialData> = self.collector.take_complete();
         // Oldest first, so features go out in the order the trials ran.
@@ -245,22 +309,7 @@ impl Analyzer {
         }
         for data in ready {
             self.ended_at.remove(&data.trial.id);
-            let started = Instant::now();
-            let features = self.extractor.compute(&data);
-            tracing::info!(
-                "trial {}: features in {:.1} ms",
-                data.trial.id,
-                started.elapsed().as_secs_f64() * 1e3
-            );
-            for gap in &features.missing {
-                tracing::warn!(
-                    "trial {}: {} missing: {}",
-                    data.trial.id,
-                    gap.feature,
-                    gap.reason
-                );
-            }
-            self.features.publish(data.end_ns, &features).await?;
+            self.worker.send(FeatureJob::Trial(data));
         }
         if let Some(live) = &mut self.live {
             live.publish_paired().await?;
@@ -345,7 +394,11 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
         (Some(models), Some(dir)) => {
             agent.calibrate("models", dir.display());
             let live = LiveOutputs::declare(&agent, models.card(), &args.camera).await?;
-            (Some(live), Some(Worker::spawn(models, embedded_tx)))
+            let worker = Worker::spawn("embedding", embedded_tx, move || {
+                models.warm_up();
+                move |image: EncodedImage| Some(embedding::embed(&models, &image))
+            });
+            (Some(live), Some(worker))
         }
         _ => (None, None),
     };
@@ -383,14 +436,16 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
     let commands = agent.control(ControlKey::Cmd).await?;
     agent.announce().await?;
 
+    let (computed_tx, mut computed_rx) = mpsc::unbounded_channel();
+    let config = FeatureConfig {
+        pca,
+        cut_pca,
+        ..FeatureConfig::default()
+    };
     let mut analyzer = Analyzer {
         collector: Collector::new(sources.clone()),
         live,
-        extractor: Extractor::new(FeatureConfig {
-            pca,
-            cut_pca,
-            ..FeatureConfig::default()
-        }),
+        worker: feature_worker(config, computed_tx),
         features,
         ended_at: HashMap::new(),
         settle: Duration::from_millis(args.settle_ms),
@@ -410,9 +465,10 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
                 while let Ok(more) = rx.try_recv() {
                     analyzer.take(more);
                 }
-                analyzer.publish_ready().await?;
+                analyzer.hand_out_ready().await?;
             }
-            _ = deadline_check.tick() => analyzer.publish_ready().await?,
+            _ = deadline_check.tick() => analyzer.hand_out_ready().await?,
+            Some(done) = computed_rx.recv() => publish_features(&analyzer.features, done).await?,
             Some(result) = embedded_rx.recv() => analyzer.embedded(result).await?,
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
@@ -437,9 +493,20 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
             }
         }
     }
+    // What the workers have queued still goes out before the session closes.
     drop(subscribers);
     if let Some(worker) = worker {
         worker.finish();
+        while let Ok(result) = embedded_rx.try_recv() {
+            analyzer.embedded(result).await?;
+        }
+    }
+    let Analyzer {
+        worker, features, ..
+    } = analyzer;
+    worker.finish();
+    while let Ok(done) = computed_rx.try_recv() {
+        publish_features(&features, done).await?;
     }
     agent.close().await.context("closing the analyzer")
 }

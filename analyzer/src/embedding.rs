@@ -1,14 +1,13 @@
 //! Live embeddings: every overhead image through the trained models of
-//! `pwf eval` ([`LiveModels`]), on a worker thread of its own so that the
-//! features' loop never waits on a forward pass.
+//! `pwf eval` ([`LiveModels`]), on a [`Worker`](crate::worker::Worker)
+//! thread of its own so that the analyzer's loop never waits on a forward
+//! pass.
 //!
 //! The worker decodes the sample and its JPEG, runs the trunk once and every
 //! head on its features, and asks every classifier for its answer; the
 //! analyzer publishes the embeddings at once and the answers when the image
 //! is paired with its trial (see [`crate::captures`]).
 
-use std::sync::mpsc;
-use std::thread::JoinHandle;
 use std::time::Instant;
 
 use image::RgbImage;
@@ -51,48 +50,10 @@ pub struct EncodedImage {
     pub payload: Vec<u8>,
 }
 
-/// The embedding worker: images go in, [`Embedded`] (or why an image could
-/// not be embedded) comes out on the channel given to [`Worker::spawn`].
-pub struct Worker {
-    images: mpsc::Sender<EncodedImage>,
-    thread: JoinHandle<()>,
-}
-
-impl Worker {
-    /// Starts the worker thread with its models.
-    pub fn spawn(
-        models: LiveModels,
-        results: tokio::sync::mpsc::UnboundedSender<Result<Embedded, String>>,
-    ) -> Self {
-        let (images, inbox) = mpsc::channel::<EncodedImage>();
-        let thread = std::thread::Builder::new()
-            .name("embedding".into())
-            .spawn(move || {
-                models.warm_up();
-                for image in inbox {
-                    if results.send(embed(&models, &image)).is_err() {
-                        break;
-                    }
-                }
-            })
-            .expect("spawning the embedding thread");
-        Self { images, thread }
-    }
-
-    /// Where images are queued (from a subscriber's callback): nothing is
-    /// dropped, however far behind the worker is.
-    pub fn inbox(&self) -> mpsc::Sender<EncodedImage> {
-        self.images.clone()
-    }
-
-    /// Stops the worker once its queue is done; every inbox must be gone.
-    pub fn finish(self) {
-        drop(self.images);
-        let _ = self.thread.join();
-    }
-}
-
-fn embed(models: &LiveModels, image: &EncodedImage) -> Result<Embedded, String> {
+/// Decodes one received image and runs every model on it: the embedding
+/// worker's job, which gives each embedding with every classifier's answer,
+/// or why the image could not be embedded.
+pub fn embed(models: &LiveModels, image: &EncodedImage) -> Result<Embedded, String> {
     let started = Instant::now();
     let sample = codec::schema_of_encoding(&image.encoding)
         .and_then(|schema| AnySample::decode(schema, &image.payload))

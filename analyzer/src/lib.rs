@@ -18,6 +18,7 @@
 //! - [`agent`]: the live analyzer, publishing them as each trial ends (and,
 //!   given trained models, every overhead image's embeddings and each
 //!   trial's predictions);
+//! - [`worker`]: a thread for the live analyzer's long computations;
 //! - [`offline`]: the same features from recordings.
 //!
 //! Like the recorder, the crate builds on the agent runtime of
@@ -43,3 +44,4 @@ pub mod proprio;
 pub mod sources;
 pub mod trial;
 pub mod wav;
+pub mod worker;
