@@ -236,7 +236,30 @@ async fn status(
     Ok(body.counts)
 }
 
-/// Waits until the recorder has every sample the agents published.
+/// The streams the recorder holds fewer samples of than were published,
+/// each as `key received/published`, and how many of the published samples
+/// it holds: that grows only while it catches up, whatever else it records.
+fn shortfall(
+    published: &BTreeMap<String, u64>,
+    received: &BTreeMap<String, u64>,
+) -> (Vec<String>, u64) {
+    let mut behind = Vec::new();
+    let mut held = 0;
+    for (key, &n) in published {
+        let got = received.get(key).copied().unwrap_or(0);
+        if got < n {
+            behind.push(format!("{key} {got}/{n}"));
+        }
+        held += got.min(n);
+    }
+    (behind, held)
+}
+
+/// Waits until the recorder has every sample the agents published, and
+/// returns the published counts. Progress is watched on the published
+/// samples only (the recorder's own streams grow for ever): once none has
+/// come for `STALL_TIMEOUT`, what is still short was lost in flight, and
+/// the report that follows says so.
 async fn drain(
     session: &zenoh::Session,
     rig: &RigName,
@@ -250,19 +273,16 @@ async fn drain(
     let mut watch = StallWatch::new();
     loop {
         let received = status(session, rig, recorder).await?;
-        let behind: Vec<String> = published
-            .iter()
-            .filter(|(key, &n)| received.get(*key).copied().unwrap_or(0) < n)
-            .map(|(key, n)| format!("{key} {}/{n}", received.get(key).copied().unwrap_or(0)))
-            .collect();
+        let (behind, held) = shortfall(&published, &received);
         if behind.is_empty() {
             return Ok(published);
         }
-        if watch.stalled(received.values().sum()) {
-            bail!(
-                "the recorder has recorded nothing for {STALL_TIMEOUT:?} and still misses samples: {}",
+        if watch.stalled(held) {
+            tracing::warn!(
+                "the recorder has received nothing more of these for {STALL_TIMEOUT:?}: {}",
                 behind.join(", ")
             );
+            return Ok(published);
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -826,4 +846,36 @@ fn option_value<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
     let flag = format!("--{name}");
     let at = args.iter().position(|a| *a == flag)?;
     args.get(at + 1).map(String::as_str)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(pairs: &[(&str, u64)]) -> BTreeMap<String, u64> {
+        pairs.iter().map(|&(k, n)| (k.to_owned(), n)).collect()
+    }
+
+    #[test]
+    fn only_published_samples_count_as_catching_up() {
+        let published = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)]);
+        let first = counts(&[
+            ("pwf/lab1/arm/state", 10),
+            ("pwf/lab1/cam-side/color", 4),
+            ("pwf/lab1/recorder/clock_offsets", 3),
+        ]);
+        let (behind, held) = shortfall(&published, &first);
+        assert_eq!(behind, ["pwf/lab1/cam-side/color 4/5"]);
+        assert_eq!(held, 14);
+        // The recorder's own stream and samples past the published count
+        // grow, but the frame lost in flight never comes: no progress.
+        let later = counts(&[
+            ("pwf/lab1/arm/state", 12),
+            ("pwf/lab1/cam-side/color", 4),
+            ("pwf/lab1/recorder/clock_offsets", 30),
+        ]);
+        assert_eq!(shortfall(&published, &later), (behind, held));
+        let done = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)]);
+        assert_eq!(shortfall(&published, &done), (vec![], 15));
+    }
 }
