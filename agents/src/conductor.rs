@@ -22,7 +22,10 @@ use pwf_protocol::messages::{
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
 use crate::connect::ConnectArgs;
-use crate::runtime::{encoding_of, send_command, Agent, Stream, StreamSpec};
+use crate::runtime::{
+    attempt_timeout, encoding_of, send_command_until_answered, Agent, Stream, StreamSpec,
+    ANSWER_TIMEOUT, RETRY_EVERY,
+};
 use crate::sim::SimArgs;
 use crate::world::catalog::{self, Food};
 
@@ -35,24 +38,6 @@ pub const TICK_NS: i64 = 10_000_000;
 pub const MAX_SPEED_TICK_NS: i64 = 500_000_000;
 /// Rig-clock pause between trials, ns.
 pub const BETWEEN_TRIALS_NS: i64 = 200_000_000;
-/// How long an agent may take to answer a tick or command, retries
-/// included.
-const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
-/// Pause before asking again an agent that did not answer: its link or the
-/// router may be coming back (a partition, a router restart). Ticks and
-/// commands are idempotent, so asking twice is safe.
-const RETRY_EVERY: Duration = Duration::from_millis(100);
-/// Longest wait for one attempt's answer before asking again: an answer
-/// lost on a link that stayed up is not waited for until the deadline.
-const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// How long the next attempt may wait, given the overall deadline.
-fn attempt_timeout(deadline: Instant) -> Duration {
-    deadline
-        .saturating_duration_since(Instant::now())
-        .min(ATTEMPT_TIMEOUT)
-}
-
 /// How fast the rig clock runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Speed {
@@ -349,18 +334,7 @@ impl RigClock<'_> {
 /// Sends a command to one agent's `@cmd` and returns when its action ends;
 /// an agent that does not answer is asked again until [`ANSWER_TIMEOUT`].
 async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
-    let deadline = Instant::now() + ANSWER_TIMEOUT;
-    let body = loop {
-        let timeout = attempt_timeout(deadline);
-        match send_command(agent.session(), agent.rig(), target, command, timeout).await {
-            Ok(body) => break body,
-            Err(e) if Instant::now() + RETRY_EVERY < deadline => {
-                tracing::info!("asking {target} again: {e:#}");
-                tokio::time::sleep(RETRY_EVERY).await;
-            }
-            Err(e) => return Err(e),
-        }
-    };
+    let body = send_command_until_answered(agent.session(), agent.rig(), target, command).await?;
     match (body.ok, body.end_ns) {
         (true, Some(end)) => Ok(end),
         _ => bail!(

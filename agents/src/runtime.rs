@@ -18,7 +18,7 @@
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use pwf_protocol::codec;
@@ -466,6 +466,46 @@ impl RawStream {
     /// Payloads published so far.
     pub fn published(&self) -> u64 {
         self.published.load(Ordering::Relaxed)
+    }
+}
+
+/// How long an agent may take to answer a tick or command, retries
+/// included.
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+/// Pause before asking again an agent that did not answer: its link or the
+/// router may be coming back (a partition, a router restart). Ticks and
+/// commands are idempotent, so asking twice is safe.
+pub const RETRY_EVERY: Duration = Duration::from_millis(100);
+/// Longest wait for one attempt's answer before asking again: an answer
+/// lost on a link that stayed up is not waited for until the deadline.
+const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// How long the next attempt may wait, given the overall deadline.
+pub fn attempt_timeout(deadline: Instant) -> Duration {
+    deadline
+        .saturating_duration_since(Instant::now())
+        .min(ATTEMPT_TIMEOUT)
+}
+
+/// Like [`send_command`], but one lost query or answer is not the end: the
+/// agent is asked again until [`ANSWER_TIMEOUT`], so that a run survives a
+/// link that drops for a moment.
+pub async fn send_command_until_answered(
+    session: &Session,
+    rig: &RigName,
+    agent: &AgentName,
+    command: &Command,
+) -> Result<CommandReply> {
+    let deadline = Instant::now() + ANSWER_TIMEOUT;
+    loop {
+        match send_command(session, rig, agent, command, attempt_timeout(deadline)).await {
+            Ok(body) => return Ok(body),
+            Err(e) if Instant::now() + RETRY_EVERY < deadline => {
+                tracing::info!("asking {agent} again: {e:#}");
+                tokio::time::sleep(RETRY_EVERY).await;
+            }
+            Err(e) => return Err(e),
+        }
     }
 }
 

@@ -24,7 +24,7 @@ use pwf_agents::clock;
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
 use pwf_protocol::codec::{self, AnySample};
-use pwf_protocol::keys::{ControlKey, StreamKey};
+use pwf_protocol::keys::{ControlKey, RigName, StreamKey};
 use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
 use pwf_protocol::time;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
@@ -163,10 +163,9 @@ impl Drop for AbortOnDrop {
 }
 
 /// Fetches an agent's manifest as JSON for the rig metadata.
-async fn manifest(agent: &Agent, name: &str) -> Option<String> {
-    let key = format!("pwf/{}/{name}/@info", agent.rig());
-    let replies = agent
-        .session()
+async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option<String> {
+    let key = format!("pwf/{rig}/{name}/@info");
+    let replies = session
         .get(&key)
         .timeout(Duration::from_secs(5))
         .await
@@ -276,6 +275,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
 
     let shutdown = runtime::shutdown_signal();
     tokio::pin!(shutdown);
+    let mut manifests = tokio::task::JoinSet::new();
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
@@ -285,9 +285,16 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                     continue;
                 }
                 let name = token.key_expr().as_str().rsplit('/').next().unwrap_or_default().to_owned();
-                if let Some(json) = manifest(&agent, &name).await {
-                    tx.send(Incoming::Metadata(format!("pwf.agent.{name}"), [("manifest".to_owned(), json)].into()))?;
-                }
+                // Fetched aside: an agent slow to answer must not hold up
+                // the commands (a `rig up` asking for the counts).
+                let (session, rig, tx) = (agent.session().clone(), rig.clone(), tx.clone());
+                manifests.spawn(async move {
+                    if let Some(json) = manifest(&session, &rig, &name).await {
+                        let manifest = [("manifest".to_owned(), json)].into();
+                        // A writer gone has failed, and says so when joined.
+                        let _ = tx.send(Incoming::Metadata(format!("pwf.agent.{name}"), manifest));
+                    }
+                });
             }
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
@@ -313,6 +320,8 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .undeclare()
         .await
         .map_err(|e| anyhow!("undeclaring subscriber: {e}"))?;
+    // Every manifest asked for is written (each query times out).
+    while manifests.join_next().await.is_some() {}
     drop(tx);
     let files = writer
         .join()

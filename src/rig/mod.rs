@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use pwf_agents::conductor::ProtocolArgs;
 use pwf_agents::connect::{ConnectArgs, Mode};
-use pwf_agents::runtime::send_command;
+use pwf_agents::runtime::send_command_until_answered;
 use pwf_agents::sim::SimArgs;
 
 use pwf_protocol::keys::{AgentName, RigName};
@@ -225,14 +225,7 @@ async fn status(
     agent: &str,
 ) -> Result<BTreeMap<String, u64>> {
     let agent = AgentName::lookup(agent)?;
-    let body = send_command(
-        session,
-        rig,
-        &agent,
-        &Command::Status,
-        Duration::from_secs(10),
-    )
-    .await?;
+    let body = send_command_until_answered(session, rig, &agent, &Command::Status).await?;
     Ok(body.counts)
 }
 
