@@ -496,10 +496,31 @@ pub async fn send_command_until_answered(
     agent: &AgentName,
     command: &Command,
 ) -> Result<CommandReply> {
+    let key = ControlKey::Cmd.key(rig, agent);
+    let request = (codec::encode(command), encoding_of::<Command>());
+    let sample = ask_until_answered(session, agent, &key, Some(request)).await?;
+    Ok(codec::decode_message(&sample.payload().to_bytes())?)
+}
+
+/// Like [`ask`], asking again every [`RETRY_EVERY`] until [`ANSWER_TIMEOUT`].
+pub async fn ask_until_answered(
+    session: &Session,
+    agent: &AgentName,
+    key: &str,
+    request: Option<(Vec<u8>, Encoding)>,
+) -> Result<zenoh::sample::Sample> {
     let deadline = Instant::now() + ANSWER_TIMEOUT;
     loop {
-        match send_command(session, rig, agent, command, attempt_timeout(deadline)).await {
-            Ok(body) => return Ok(body),
+        match ask(
+            session,
+            agent,
+            key,
+            request.clone(),
+            attempt_timeout(deadline),
+        )
+        .await
+        {
+            Ok(sample) => return Ok(sample),
             Err(e) if Instant::now() + RETRY_EVERY < deadline => {
                 tracing::info!("asking {agent} again: {e:#}");
                 tokio::time::sleep(RETRY_EVERY).await;

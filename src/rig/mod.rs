@@ -14,9 +14,11 @@
 //! without one runs its agents until SIGINT or SIGTERM, as a service would.
 
 mod file;
+mod losses;
 
 use file::Planned;
 pub use file::{AgentDef, Kind, Plan, Rig};
+use losses::{Losses, Published};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,11 +28,12 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use pwf_agents::conductor::ProtocolArgs;
 use pwf_agents::connect::{ConnectArgs, Mode};
-use pwf_agents::runtime::send_command_until_answered;
+use pwf_agents::runtime::{ask_until_answered, send_command_until_answered};
 use pwf_agents::sim::SimArgs;
 
-use pwf_protocol::keys::{AgentName, RigName};
-use pwf_protocol::messages::Command;
+use pwf_protocol::codec;
+use pwf_protocol::keys::{AgentName, ControlKey, RigName};
+use pwf_protocol::messages::{AgentInfo, Command};
 use tokio::process::{Child, Command as Process};
 
 /// How long the recorder (or the analyzer) may make no progress at all
@@ -229,17 +232,40 @@ async fn status(
     Ok(body.counts)
 }
 
+/// What `agent` has published so far, per stream, from its manifest.
+async fn published_by(
+    session: &zenoh::Session,
+    rig: &RigName,
+    agent: &str,
+) -> Result<BTreeMap<String, Published>> {
+    let agent = AgentName::lookup(agent)?;
+    let key = ControlKey::Info.key(rig, &agent);
+    let sample = ask_until_answered(session, &agent, &key, None).await?;
+    let info = codec::decode::<AgentInfo>(&sample.payload().to_bytes())?.body;
+    Ok(info
+        .streams
+        .into_iter()
+        .map(|s| {
+            let published = Published {
+                count: s.published,
+                lossless: s.lossless,
+            };
+            (s.key, published)
+        })
+        .collect())
+}
+
 /// The streams the recorder holds fewer samples of than were published,
 /// each as `key received/published`, and how many of the published samples
 /// it holds: that grows only while it catches up, whatever else it records.
 fn shortfall(
-    published: &BTreeMap<String, u64>,
+    published: &BTreeMap<String, Published>,
     received: &BTreeMap<String, u64>,
 ) -> (Vec<String>, u64) {
     let mut behind = Vec::new();
     let mut held = 0;
-    for (key, &n) in published {
-        let got = received.get(key).copied().unwrap_or(0);
+    for (key, published) in published {
+        let (got, n) = (received.get(key).copied().unwrap_or(0), published.count);
         if got < n {
             behind.push(format!("{key} {got}/{n}"));
         }
@@ -249,36 +275,54 @@ fn shortfall(
 }
 
 /// Waits until the recorder has every sample the agents published, and
-/// returns the published counts. Progress is watched on the published
-/// samples only (the recorder's own streams grow for ever): once none has
-/// come for `STALL_TIMEOUT`, what is still short was lost in flight, and
-/// the report that follows says so.
+/// returns what they published and what it received. Progress is watched
+/// on the published samples only (the recorder's own streams grow for
+/// ever): once none has come for `STALL_TIMEOUT`, what is still short was
+/// lost in flight, and the report that follows says so.
 async fn drain(
     session: &zenoh::Session,
     rig: &RigName,
     recorder: &str,
     agents: &[String],
-) -> Result<BTreeMap<String, u64>> {
+) -> Result<(BTreeMap<String, Published>, BTreeMap<String, u64>)> {
     let mut published = BTreeMap::new();
     for agent in agents {
-        published.extend(status(session, rig, agent).await?);
+        published.extend(published_by(session, rig, agent).await?);
     }
     let mut watch = StallWatch::new();
     loop {
         let received = status(session, rig, recorder).await?;
         let (behind, held) = shortfall(&published, &received);
         if behind.is_empty() {
-            return Ok(published);
+            return Ok((published, received));
         }
         if watch.stalled(held) {
             tracing::warn!(
                 "the recorder has received nothing more of these for {STALL_TIMEOUT:?}: {}",
                 behind.join(", ")
             );
-            return Ok(published);
+            return Ok((published, received));
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+}
+
+/// Prints that the run is complete, naming what lossy streams dropped, or
+/// fails if it lost what must not be lost; `held` says where the samples
+/// are ("in the recording").
+fn judge(losses: &Losses, held: &str) -> Result<()> {
+    if !losses.lost.is_empty() {
+        bail!("the recording is incomplete: {}", losses.lost.join("; "));
+    }
+    if losses.dropped.is_empty() {
+        println!("complete: every published sample is {held}");
+    } else {
+        println!(
+            "complete: every lossless sample is {held}; streamed frames dropped under load (lossy streams, by design): {}",
+            losses.dropped.join("; ")
+        );
+    }
+    Ok(())
 }
 
 /// Waits until the analyzer has published the features of `trials` trials.
@@ -750,7 +794,7 @@ async fn run_protocol(
         recorder_stopped.context("stopping the recorder")?;
         bail!("interrupted by a signal: every agent stopped{kept}");
     }
-    let published = drained?;
+    let (published, received) = drained?;
     recorder_stopped.context("stopping the recorder")?;
 
     let cpu_line: Vec<String> = cpu_s
@@ -758,19 +802,34 @@ async fn run_protocol(
         .map(|(name, s)| format!("{name} {s:.1} s ({:.0}%)", 100.0 * s / protocol_s.max(1e-9)))
         .collect();
     let Some(recording) = recording else {
-        // The recorder is another host's: the drain saw it hold every
-        // sample the agents published, which is the report.
+        // The recorder is another host's: what the drain saw it receive
+        // of what the agents published is the report.
         println!("protocol done in {protocol_s:.1} s; the recorder is on another host");
         let width = published.keys().map(String::len).max().unwrap_or(0).max(6);
-        println!("{:<width$} {:>10}", "stream", "recorded");
-        for (key, n) in &published {
-            println!("{key:<width$} {n:>10}");
+        println!(
+            "{:<width$} {:>10} {:>10}",
+            "stream", "published", "recorded"
+        );
+        for (key, p) in &published {
+            let got = received.get(key).copied().unwrap_or(0);
+            println!("{key:<width$} {:>10} {got:>10}", p.count);
         }
         println!(
             "CPU here (share of one core over the run): {}",
             cpu_line.join(", ")
         );
-        println!("complete: the recorder holds every sample the rig's agents published");
+        let held: pwf_recorder::stats::Stats = received
+            .into_iter()
+            .map(|(key, received)| {
+                let mut stats = pwf_recorder::stats::StreamStats::default();
+                stats.received = received;
+                (key, stats)
+            })
+            .collect();
+        judge(
+            &Losses::of(&published, &held),
+            "held by the recorder on another host",
+        )?;
         return Ok(RigReport {
             protocol_s,
             rig_time_s: 0.0,
@@ -794,16 +853,7 @@ async fn run_protocol(
         "rig time {rig_time_s:.1} s; CPU (share of one core over the run): {}",
         cpu_line.join(", ")
     );
-    let lost: u64 = stats.values().map(|s| s.missed + s.malformed).sum();
-    let short: Vec<&String> = published
-        .iter()
-        .filter(|(k, &n)| stats.get(*k).map_or(0, |s| s.received) < n)
-        .map(|(k, _)| k)
-        .collect();
-    if lost > 0 || !short.is_empty() {
-        bail!("the recording is incomplete: {lost} samples missed or malformed, short streams: {short:?}");
-    }
-    println!("complete: every published sample is in the recording");
+    judge(&Losses::of(&published, &stats), "in the recording")?;
     if let Some(line) = latency_line(&analyzer_latency_ms) {
         println!("analyzer: {line}");
     }
@@ -818,12 +868,13 @@ async fn run_protocol(
 
 /// After the protocol: waits for the analyzer's features of every trial
 /// (when the rig has an analyzer), then until the recorder holds every
-/// sample the sources published, which it returns per stream.
+/// sample the sources published; returns what they published and what it
+/// received, per stream.
 async fn settle(
     session: &zenoh::Session,
     plan: &Plan,
     trials: usize,
-) -> Result<BTreeMap<String, u64>> {
+) -> Result<(BTreeMap<String, Published>, BTreeMap<String, u64>)> {
     if plan.has_analyzer {
         await_features(session, &plan.rig, trials).await?;
     }
@@ -851,7 +902,13 @@ mod tests {
 
     #[test]
     fn only_published_samples_count_as_catching_up() {
-        let published = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)]);
+        let published = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)])
+            .into_iter()
+            .map(|(key, count)| {
+                let lossless = key.ends_with("state");
+                (key, Published { count, lossless })
+            })
+            .collect();
         let first = counts(&[
             ("pwf/lab1/arm/state", 10),
             ("pwf/lab1/cam-side/color", 4),
