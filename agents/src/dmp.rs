@@ -462,6 +462,27 @@ impl PhaseGrid {
     }
 }
 
+/// A phase grid with the forcing term of each of one DMP's dimensions on
+/// it: all that a chain's strokes of one skill and duration share, so that
+/// each stroke only integrates its springs.
+struct ForcedGrid {
+    grid: PhaseGrid,
+    /// One forcing term per dimension, at each of the grid's points.
+    forcing: Vec<Vec<f64>>,
+}
+
+impl ForcedGrid {
+    fn new(dmp: &Dmp, times: &[f64]) -> Self {
+        let grid = PhaseGrid::new(dmp, times);
+        let forcing = dmp
+            .weights
+            .row_iter()
+            .map(|row| grid.forcing(&row.iter().copied().collect::<Vec<f64>>()))
+            .collect();
+        Self { grid, forcing }
+    }
+}
+
 /// One dimension's second-order system in normalised time.
 struct Spring<'a> {
     dmp: &'a Dmp,
@@ -621,7 +642,7 @@ impl Dmp {
     fn rollout_on(
         &self,
         rollout: &Rollout,
-        grid: &mut Option<PhaseGrid>,
+        grid: &mut Option<ForcedGrid>,
     ) -> Result<Trajectory, DmpError> {
         let dims = self.dims();
         for (what, found) in [
@@ -653,12 +674,14 @@ impl Dmp {
         let normalised: Vec<f64> = times_s.iter().map(|t| t / tau).collect();
         let mut positions = DMatrix::zeros(samples, dims);
         let mut velocities = DMatrix::zeros(samples, dims);
-        if grid.as_ref().is_none_or(|grid| grid.times != normalised) {
-            *grid = Some(PhaseGrid::new(self, &normalised));
+        if grid
+            .as_ref()
+            .is_none_or(|shared| shared.grid.times != normalised)
+        {
+            *grid = Some(ForcedGrid::new(self, &normalised));
         }
-        let grid = grid.as_ref().expect("a grid was just made");
-        for dim in 0..dims {
-            let weights: Vec<f64> = self.weights.row(dim).iter().copied().collect();
+        let ForcedGrid { grid, forcing } = grid.as_ref().expect("a grid was just made");
+        for (dim, forcing) in forcing.iter().enumerate() {
             let y0 = rollout.start.position[dim];
             let spring = Spring {
                 dmp: self,
@@ -667,9 +690,8 @@ impl Dmp {
             };
             // Velocity per unit of normalised time is τ times that per second.
             let v0 = rollout.start.velocity[dim] * tau;
-            let forcing = grid.forcing(&weights);
             for (k, (y, v)) in spring
-                .integrate(grid, &forcing, y0, v0)
+                .integrate(grid, forcing, y0, v0)
                 .into_iter()
                 .enumerate()
             {
@@ -706,7 +728,8 @@ pub fn chain(start: State, links: &[Link<'_>], rate_hz: f64) -> Result<Trajector
     let mut rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
     let mut state = start;
     let mut offset_s = 0.0;
-    // The phase grid serves every link of the same skill and duration.
+    // The forced phase grid serves every link of the same skill and
+    // duration.
     let (mut grid, mut grid_of) = (None, None);
     for (i, link) in links.iter().enumerate() {
         if !grid_of.is_some_and(|dmp| std::ptr::eq(dmp, link.dmp)) {
