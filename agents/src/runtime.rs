@@ -487,9 +487,10 @@ pub fn attempt_timeout(deadline: Instant) -> Duration {
         .min(ATTEMPT_TIMEOUT)
 }
 
-/// Like [`send_command`], but one lost query or answer is not the end: the
-/// agent is asked again until [`ANSWER_TIMEOUT`], so that a run survives a
-/// link that drops for a moment.
+/// Sends `command` to `agent`'s `@cmd` queryable and returns its reply. One
+/// lost query or answer is not the end: the agent is asked again until
+/// [`ANSWER_TIMEOUT`], so that a run survives a link that drops for a
+/// moment; no answer by then is an error that names the agent.
 pub async fn send_command_until_answered(
     session: &Session,
     rig: &RigName,
@@ -528,21 +529,6 @@ pub async fn ask_until_answered(
             Err(e) => return Err(e),
         }
     }
-}
-
-/// Sends `command` to `agent`'s `@cmd` queryable and returns its reply.
-/// No answer within `timeout` is an error that names the agent.
-pub async fn send_command(
-    session: &Session,
-    rig: &RigName,
-    agent: &AgentName,
-    command: &Command,
-    timeout: Duration,
-) -> Result<CommandReply> {
-    let key = ControlKey::Cmd.key(rig, agent);
-    let request = (codec::encode(command), encoding_of::<Command>());
-    let sample = ask(session, agent, &key, Some(request), timeout).await?;
-    Ok(codec::decode_message(&sample.payload().to_bytes())?)
 }
 
 /// Queries `agent`'s queryable `key` (with a payload and its encoding, if
