@@ -58,6 +58,12 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
             "--cutting",
             "--speed",
             "max",
+            // The side camera feeds no metric: at its full rate it was most
+            // of this recording's bytes and time.
+            "--side-fps",
+            "5",
+            "--side-size",
+            "320x240",
         ],
         None,
     );
