@@ -150,16 +150,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Info(args) => info::run(&args),
         Commands::Recover { input, output } => {
             let recovered = pwf_recorder::recover::recover(&input, &output)?;
-            println!(
-                "recovered {} messages into {}{}",
-                recovered.messages,
-                output.display(),
-                if recovered.truncated {
-                    " (the input ended in a torn record)"
-                } else {
-                    ""
-                }
-            );
+            print!("{}", recovery_report(&recovered, &output));
             Ok(())
         }
         Commands::Ls(args) => live::ls(args).await,
@@ -185,12 +176,72 @@ async fn dispatch(cli: Cli) -> Result<()> {
     }
 }
 
+/// What `pwf recover` salvaged and lost, a line each.
+fn recovery_report(r: &pwf_recorder::recover::Recovered, output: &std::path::Path) -> String {
+    let mut out = format!(
+        "recovered {} messages into {}\n",
+        r.messages,
+        output.display()
+    );
+    if r.truncated {
+        out += &format!(
+            "the input was cut off: {} bytes at its end held no whole record\n",
+            r.torn_tail
+        );
+    }
+    if !r.damaged.is_empty() {
+        let at: Vec<String> = r
+            .damaged
+            .iter()
+            .map(|(offset, len)| format!("{len} bytes at offset {offset}"))
+            .collect();
+        out += &format!(
+            "skipped {} damaged stretches, {} bytes: {}\n",
+            r.damaged.len(),
+            r.damaged_bytes(),
+            at.join(", ")
+        );
+    }
+    if r.orphans > 0 {
+        out += &format!(
+            "left out {} messages whose channel was defined in a damaged stretch\n",
+            r.orphans
+        );
+    }
+    out += &format!(
+        "samples missing by seq in the recovered streams: {}\n",
+        r.missed
+    );
+    out
+}
+
+/// The exit status for error `e`: [`EXIT_EXISTS`] when it refused to
+/// overwrite a recording, 1 otherwise.
+fn exit_code(e: &anyhow::Error) -> i32 {
+    let exists = e.chain().any(|cause| {
+        matches!(
+            cause.downcast_ref::<pwf_recorder::Error>(),
+            Some(pwf_recorder::Error::Exists { .. })
+        )
+    });
+    if exists {
+        EXIT_EXISTS
+    } else {
+        1
+    }
+}
+
+/// Exit status of a run that refused to overwrite an existing recording,
+/// so that a service manager can tell it from a crash and not restart
+/// into it (`RestartPreventExitStatus=3` in `deploy/systemd`).
+const EXIT_EXISTS: i32 = 3;
+
 #[tokio::main]
 async fn main() {
     init_logging();
     let cli = Cli::parse();
     if let Err(e) = dispatch(cli).await {
         eprintln!("pwf: {e:#}");
-        std::process::exit(1);
+        std::process::exit(exit_code(&e));
     }
 }

@@ -3,11 +3,9 @@
 //! pandas and numpy, and a live run projecting with the fitted PCA; missing
 //! data and malformed samples marked, never fatal.
 
-mod common;
-
 use std::process::{Command, Stdio};
 
-use common::*;
+use crate::common::*;
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::Event;

@@ -1,12 +1,10 @@
 //! The CLI as a user meets it: listing live agents, inspecting files, and
 //! one clear error line for bad input.
 
-mod common;
-
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn pwf_ls_lists_live_agents_with_their_streams() {

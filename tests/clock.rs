@@ -3,11 +3,9 @@
 //! `pwf info` show them. Agents are given a known skew with the test-only
 //! `--clock-skew-ms`, which the measurements must find.
 
-mod common;
-
 use std::process::Stdio;
 
-use common::*;
+use crate::common::*;
 use pwf_protocol::codec::AnySample;
 
 /// A simulated agent's rig clock at the start (the default `--epoch-ns`).

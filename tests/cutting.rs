@@ -3,12 +3,10 @@
 //! zenohd, every slice cut off before it is played; then the recording
 //! checked.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
-use common::*;
+use crate::common::*;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::{Action, Event, EventKind, TrialFeatures, TrialKind};
 use pwf_protocol::Sample;

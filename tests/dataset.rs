@@ -2,12 +2,10 @@
 //! food, slice and trial, checked file by file against the recording, then
 //! imported back into a recording whose features are the original's.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::*;
+use crate::common::*;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::{Action, AudioChunk, Event, EventKind, Image, ImageEncoding};
 use pwf_protocol::Sample;

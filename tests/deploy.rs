@@ -1,11 +1,9 @@
 //! Rig files: one rig split over hosts, each started by its own
 //! `pwf rig up --rig-file FILE --host NAME`, through a real zenohd.
 
-mod common;
-
 use std::process::Stdio;
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn a_rig_split_over_two_hosts_records_completely() {

@@ -1,8 +1,6 @@
 //! The same seed gives the same data at any rig-clock speed.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn same_seed_gives_identical_bodies_at_real_time_and_at_max_speed() {

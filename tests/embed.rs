@@ -1,8 +1,6 @@
 //! The embedding network: pretrained weights load for real, and
 //! torchvision-named weights set every trunk tensor.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -66,7 +64,7 @@ fn top5(logits: &[f32]) -> Vec<usize> {
 
 #[test]
 fn pretrained_efficientnet_lite0_agrees_with_an_independent_numpy_forward_pass() {
-    let python = common::python();
+    let python = crate::common::python();
     let weights_file = weights::packaged_efficientnet_lite0(&python).unwrap();
     let device = Device::flex();
     let kind = TrunkKind::EfficientnetLite0;
@@ -93,7 +91,7 @@ fn pretrained_efficientnet_lite0_agrees_with_an_independent_numpy_forward_pass()
     );
     let (features_npy, logits_npy) = (dir.path().join("f.npy"), dir.path().join("l.npy"));
     let status = Command::new(&python)
-        .arg(common::python_script("efficientnet_reference.py"))
+        .arg(crate::common::python_script("efficientnet_reference.py"))
         .args([&input_npy, &features_npy, &logits_npy])
         .status()
         .unwrap();
@@ -200,7 +198,7 @@ for k, item in enumerate(sys.argv[2:]):
     tensors[name] = (k + 1e-4 * np.arange(count)).astype(dtype).reshape(shape)
 save_file(tensors, sys.argv[1])
 "#;
-    let status = Command::new(common::python())
+    let status = Command::new(crate::common::python())
         .args(["-c", script])
         .arg(&path)
         .args(&spec)

@@ -2,11 +2,9 @@
 //! tables and both figures come out, and triplet training buys something;
 //! then the live analyzer runs the models it wrote on a new run.
 
-mod common;
-
 use std::path::Path;
 
-use common::*;
+use crate::common::*;
 use pwf_embed::live::LiveModels;
 use pwf_protocol::codec::AnySample;
 use serde_json::Value;

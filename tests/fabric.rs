@@ -1,12 +1,10 @@
 //! The fabric end to end: every agent, the recorder and the conductor as
 //! separate processes through a real zenohd, then the recording checked.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 
-use common::*;
+use crate::common::*;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::{Action, EventKind};
 use pwf_recorder::read::Recording;

@@ -3,12 +3,10 @@
 //! and audio channels and decodes what it receives with Foxglove's own
 //! protobuf classes.
 
-mod common;
-
 use std::io::{BufRead, BufReader};
 use std::process::Stdio;
 
-use common::*;
+use crate::common::*;
 
 /// A child killed when dropped: a failing test leaves no bridge behind.
 struct KillOnDrop(std::process::Child);

@@ -1,12 +1,10 @@
 //! A researcher's laptop taps the live rig: the Python eclipse-zenoh client
 //! and `pwf tap`, both through zenohd.
 
-mod common;
-
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn python_zenoh_subscriber_decodes_live_samples_with_cbor2() {

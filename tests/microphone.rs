@@ -4,13 +4,11 @@
 //! microphone agent captures the sink's monitor through cpal, publishing
 //! to a recorder behind zenohd. What was recorded must be what was played.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::AudioChunk;
 

@@ -4,16 +4,14 @@
 //! router host with deploy/'s LAN config, and each agent host started from
 //! one rig file by `pwf rig up --rig-file FILE --host NAME`.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use common::netns::Lab;
-use common::*;
+use crate::common::netns::Lab;
+use crate::common::*;
 use pwf_recorder::read::Recording;
 
 /// The lab's hosts; the first is the router.

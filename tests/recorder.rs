@@ -1,13 +1,11 @@
 //! The recorder under stress: malformed payloads, kill -9 and recovery,
 //! and replay into a second recorder.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use pwf_agents::runtime::encoding_of;
 use pwf_protocol::codec;
 use pwf_protocol::messages::{ArmState, Message};
@@ -301,4 +299,395 @@ fn a_late_recorder_gets_what_was_published_before_it_joined_from_the_publishers_
     let seqs: Vec<u64> = decoded(&recording)[key].iter().map(|s| s.seq()).collect();
     assert_eq!(seqs, (0..50).collect::<Vec<_>>());
     assert_eq!(recording.stats()[key].missed, 0);
+}
+
+/// `pwf ARGS` as run by hand: its exit code and its stderr.
+fn run_status(command: &mut std::process::Command) -> (Option<i32>, String) {
+    let output = command.stdin(Stdio::null()).output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (output.status.code(), stderr)
+}
+
+#[test]
+fn no_command_overwrites_a_recording_and_rerunning_rig_up_leaves_the_first_byte_for_byte() {
+    let dir = scratch("no-overwrite");
+    let protocol = [
+        "--foods", "apple", "--slices", "1", "--trials", "1", "--speed", "max",
+    ];
+    rig_up(&dir, &protocol, None);
+    let recording = dir.join("lab1.mcap");
+    let log = dir.join("logs/recorder.log");
+    let (first, first_log) = (
+        std::fs::read(&recording).unwrap(),
+        std::fs::read(&log).unwrap(),
+    );
+
+    let (code, stderr) = run_status(
+        pwf()
+            .args(["rig", "up", "--sim", "--out"])
+            .arg(&*dir)
+            .args(protocol),
+    );
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(stderr.contains("lab1.mcap exists already"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        std::fs::read(&recording).unwrap() == first,
+        "the first recording changed"
+    );
+    assert!(
+        std::fs::read(&log).unwrap() == first_log,
+        "its logs changed"
+    );
+
+    // Nor does record, recover or import, nor a split beside the output.
+    let zenohd = Zenohd::start();
+    let (code, stderr) = run_status(
+        pwf()
+            .args(["record", "--out"])
+            .arg(&recording)
+            .args(on_router(&zenohd.endpoint)),
+    );
+    assert_eq!(code, Some(3), "{stderr}");
+    let split = dir.join("split.mcap");
+    std::fs::write(dir.join("split-001.mcap"), b"an older split").unwrap();
+    let (code, stderr) = run_status(
+        pwf()
+            .args(["record", "--out"])
+            .arg(&split)
+            .args(on_router(&zenohd.endpoint)),
+    );
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(stderr.contains("split-001.mcap exists already"), "{stderr}");
+    assert!(!split.exists());
+    let (code, stderr) = run_status(pwf().arg("recover").arg(&recording).arg(&recording));
+    assert_eq!(code, Some(3), "{stderr}");
+    let dataset = dir.join("dataset");
+    pwf_export(&recording, &dataset, 1);
+    let (code, stderr) = run_status(
+        pwf()
+            .arg("import")
+            .arg(&dataset)
+            .arg("--out")
+            .arg(&recording),
+    );
+    assert_eq!(code, Some(3), "{stderr}");
+    assert!(
+        std::fs::read(&recording).unwrap() == first,
+        "the first recording changed"
+    );
+}
+
+/// A recording of `n` arm states of one publisher, several chunks long:
+/// the joint values are noise, so that chunks do not compress to nothing.
+fn arm_recording(path: &std::path::Path, n: u64) {
+    use pwf_agents::world::noise::mix;
+    use pwf_recorder::sink::{ChunkCompression, McapSink, SinkOptions};
+    let mut sink = McapSink::create(path, SinkOptions::new(ChunkCompression::Zstd)).unwrap();
+    let schema = pwf_protocol::schema::json_schema_by_name(&ArmState::wire_schema()).unwrap();
+    let noise = |seq: u64, j: u64| (mix(seq * 32 + j) % 1_000_000) as f64 * 1e-6;
+    for seq in 0..n {
+        let mut sample = codec::decode::<ArmState>(&arm_sample(seq)).unwrap();
+        for j in 0..7 {
+            sample.body.joint_position_rad[j] = noise(seq, j as u64);
+            sample.body.joint_torque_nm[j] = noise(seq, 7 + j as u64);
+        }
+        sink.write(
+            "pwf/lab1/arm/state",
+            "arm-instance",
+            &ArmState::wire_schema(),
+            &schema,
+            seq,
+            seq as i64,
+            seq as i64,
+            &codec::encode(&sample),
+        )
+        .unwrap();
+    }
+    sink.finish(&Default::default()).unwrap();
+}
+
+#[test]
+fn recover_skips_damage_in_the_middle_and_says_what_it_lost_and_refuses_non_recordings() {
+    let dir = scratch("recover-damage");
+    let whole = dir.join("whole.mcap");
+    let n = 60_000;
+    arm_recording(&whole, n);
+    let mut bytes = std::fs::read(&whole).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle..middle + 64].fill(0xAA);
+    let damaged = dir.join("damaged.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+
+    let fixed = dir.join("fixed.mcap");
+    let output = run_ok(pwf().arg("recover").arg(&damaged).arg(&fixed));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("skipped 1 damaged stretches"), "{stdout}");
+    let recovered = read(&fixed);
+    let seqs: Vec<u64> = decoded(&recovered)["pwf/lab1/arm/state"]
+        .iter()
+        .map(|s| s.seq())
+        .collect();
+    let kept = seqs.len() as u64;
+    assert!(kept < n && kept > n / 2, "{kept} of {n} kept");
+    assert_eq!(seqs.first(), Some(&0));
+    assert_eq!(
+        seqs.last(),
+        Some(&(n - 1)),
+        "reading resumed after the damage"
+    );
+    let lost = n - kept;
+    assert!(
+        stdout.contains(&format!(
+            "samples missing by seq in the recovered streams: {lost}"
+        )),
+        "{stdout}"
+    );
+    assert_eq!(recovered.stats()["pwf/lab1/arm/state"].missed, lost);
+
+    // Not recordings at all: one clear line each, never a panic.
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    let random = dir.join("random.mcap");
+    let noise: Vec<u8> = (0..100_000u64)
+        .map(|i| pwf_agents::world::noise::mix(i) as u8)
+        .collect();
+    std::fs::write(&random, &noise).unwrap();
+    for (input, why) in [
+        (&empty, "the file is empty"),
+        (&random, "it does not start with MCAP's magic bytes"),
+    ] {
+        let (code, stderr) = run_status(pwf().arg("recover").arg(input).arg(dir.join("out.mcap")));
+        assert_eq!(code, Some(1), "{stderr}");
+        assert!(stderr.contains(why), "{stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    }
+    // The magic, then noise: nothing to salvage, and it says so.
+    let mut garbage = mcap::MAGIC.to_vec();
+    garbage.extend(&noise);
+    let garbled = dir.join("garbled.mcap");
+    std::fs::write(&garbled, &garbage).unwrap();
+    let output = run_ok(
+        pwf()
+            .arg("recover")
+            .arg(&garbled)
+            .arg(dir.join("nothing.mcap")),
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("recovered 0 messages"), "{stdout}");
+}
+
+#[test]
+fn an_agent_restarted_mid_run_is_recorded_and_counted_as_a_second_instance() {
+    let dir = scratch("restart");
+    let zenohd = Zenohd::start();
+    let session = zenoh_client(&zenohd.endpoint);
+    let out = dir.join("restart.mcap");
+    let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
+    wait_until("the recorder", || status(&session, "recorder").is_some());
+    let key = "pwf/lab1/mic-board/audio";
+    let epoch = 1_767_225_600_000_000_000i64;
+    let mic = || {
+        spawn_pwf(
+            &["agent", "mic", "--name", "mic-board"],
+            &zenohd.endpoint,
+            Stdio::null(),
+        )
+    };
+    let recorded = || status(&session, "recorder").and_then(|c| c.get(key).copied());
+
+    let mut first = mic();
+    wait_until("the first microphone", || {
+        status(&session, "mic-board").is_some()
+    });
+    for k in 1..=20 {
+        tick(&session, "mic-board", epoch + k * 10_000_000);
+    }
+    wait_until("the first instance's chunks", || recorded() == Some(20));
+    assert_eq!(terminate(&mut first).code(), Some(0));
+
+    let mut second = mic();
+    wait_until("the second microphone", || {
+        status(&session, "mic-board").is_some()
+    });
+    for k in 21..=50 {
+        tick(&session, "mic-board", epoch + k * 10_000_000);
+    }
+    let published = status(&session, "mic-board").unwrap()[key];
+    assert!(published > 0);
+    wait_until("the second instance's chunks", || {
+        recorded() == Some(20 + published)
+    });
+    assert_eq!(terminate(&mut second).code(), Some(0));
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+
+    let recording = read(&out);
+    let stats = &recording.stats()[key];
+    assert_eq!(
+        (
+            stats.received,
+            stats.duplicates,
+            stats.missed,
+            stats.publishers,
+            stats.conflicts
+        ),
+        (20 + published, 0, 0, 2, 0),
+        "{stats:?}"
+    );
+    let seqs: Vec<u64> = decoded(&recording)[key].iter().map(|s| s.seq()).collect();
+    let expected: Vec<u64> = (0..20).chain(0..published).collect();
+    assert_eq!(seqs, expected, "both instances' chunks, each from seq 0");
+}
+
+/// A small tmpfs mounted for one test: a disk that fills up. Unmounted
+/// when dropped.
+struct SmallDisk(std::path::PathBuf);
+
+impl SmallDisk {
+    fn mount(at: &std::path::Path, size: &str) -> Self {
+        std::fs::create_dir_all(at).unwrap();
+        run_ok(
+            std::process::Command::new("mount")
+                .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+                .arg(at),
+        );
+        Self(at.to_owned())
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(&self.0)
+            .status();
+    }
+}
+
+#[test]
+fn a_full_disk_fails_the_run_at_once_with_the_cause_and_leaves_a_recoverable_file() {
+    let dir = scratch("full-disk");
+    let disk = SmallDisk::mount(&dir.join("disk"), "6m");
+    let out = disk.0.join("run");
+    let (code, stderr) = run_status(pwf().args(["rig", "up", "--sim", "--out"]).arg(&out).args([
+        "--foods",
+        "apple,carrot",
+        "--slices",
+        "1,2",
+        "--trials",
+        "2",
+        "--speed",
+        "max",
+    ]));
+    assert_eq!(code, Some(1), "{stderr}");
+    let line = stderr.trim().lines().last().unwrap_or_default().to_owned();
+    // The recorder stopped mid-run, saying why: not an incomplete run
+    // found at the end.
+    assert!(line.contains("recorder exited early"), "{stderr}");
+    assert!(line.contains("No space left on device"), "{stderr}");
+
+    let recovered = dir.join("recovered.mcap");
+    let output = run_ok(
+        pwf()
+            .arg("recover")
+            .arg(out.join("lab1.mcap"))
+            .arg(&recovered),
+    );
+    let recording = read(&recovered);
+    assert!(
+        recording.messages.len() > 1000,
+        "{} messages recovered: {}",
+        recording.messages.len(),
+        String::from_utf8_lossy(&output.stdout)
+    );
+    drop(disk);
+}
+
+#[test]
+fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses_nothing() {
+    let dir = scratch("slow-writer");
+    let zenohd = Zenohd::start();
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let all: &[&str] = &[
+        "recorder",
+        "arm",
+        "cam-overhead",
+        "cam-side",
+        "mic-board",
+        "mic-hand",
+        "analyzer",
+        "conductor",
+    ];
+    let queue_mb = 1;
+    let rig = sim_rig_file(
+        &zenohd.endpoint,
+        None,
+        &recording,
+        &protocol_toml("apple", "1", 2, "max"),
+        &[("control", all)],
+    )
+    .replace(
+        r#"kind = "recorder","#,
+        &format!(r#"kind = "recorder", queue-mb = {queue_mb}, queue-delay-ms = 1000,"#),
+    );
+    std::fs::write(&rig_file, rig).unwrap();
+    let output = run_ok(
+        pwf()
+            .args(["rig", "up", "--rig-file"])
+            .arg(&rig_file)
+            .args(["--host", "control", "--out"])
+            .arg(dir.join("control"))
+            // A writer that takes 1 ms a sample: a fraction of the rate the
+            // rig publishes at.
+            .env(pwf_recorder::record::SLOW_WRITER_ENV, "1000"),
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let protocol_s: f64 = stdout
+        .split("protocol done in ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no protocol time in {stdout}"));
+
+    let summary = pwf_recorder::read::summarize(&recording).unwrap();
+    let intake = &summary.metadata[pwf_recorder::record::INTAKE_METADATA];
+    let number = |k: &str| intake[k].parse::<u64>().unwrap();
+    let largest = summary
+        .channels
+        .values()
+        .map(|c| c.bytes / c.count.max(1))
+        .max()
+        .unwrap();
+    assert!(
+        number("peak_bytes") <= (queue_mb << 20) + largest,
+        "the queue held {} bytes, over its bound: {intake:?}",
+        number("peak_bytes")
+    );
+    assert!(
+        number("waits") > 0,
+        "the writer never pushed back: {intake:?}"
+    );
+    // The rig ran at the writer's pace, not its own (at speed max it runs
+    // the two trials in a few seconds): only what the queue and the
+    // network's buffers hold was published ahead of the writer.
+    let writing_s = summary.messages as f64 * 1e-3;
+    assert!(
+        protocol_s >= 0.5 * writing_s,
+        "the protocol took {protocol_s} s for {writing_s} s of writing"
+    );
+    let recording = read(&recording);
+    let streams = decoded(&recording);
+    for (topic, stats) in recording.stats() {
+        let lossy = topic.ends_with("cam-side/color");
+        if !lossy {
+            assert_eq!(
+                (stats.missed, stats.malformed, stats.dropped),
+                (0, 0, 0),
+                "{topic}: {stats:?}"
+            );
+            assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
+        }
+    }
 }

@@ -127,6 +127,9 @@ impl OnCommand for SimArm {
                 trial,
                 start_ns,
             } => {
+                if let Err(why) = crate::world::catalog::check_simulable(&trial) {
+                    return Ok(CommandReply::refused(why));
+                }
                 // The plan is a pure function of the skill and slice: the
                 // same one the ticks will replay, so its end is known now.
                 let duration_ns = match (self.tool, action) {

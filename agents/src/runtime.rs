@@ -129,6 +129,7 @@ impl Agent {
                 version: env!("CARGO_PKG_VERSION").to_owned(),
                 host: host_name(),
                 pid: std::process::id(),
+                session: session.zid().to_string(),
                 streams: Vec::new(),
                 calibration: Default::default(),
             }),
@@ -310,6 +311,7 @@ impl Agent {
                 .map(|s| (s.key, s.published))
                 .collect(),
             detail: None,
+            instances: Default::default(),
         }
     }
 

@@ -61,6 +61,10 @@ impl Plan {
     }
 }
 
+/// Longest step of rig time one tick may take: the conductor's ticks are
+/// tens of milliseconds.
+pub const MAX_TICK_NS: i64 = 60_000_000_000;
+
 /// The scene and clock as the ticks received so far describe them.
 pub struct SimState {
     seed: u64,
@@ -79,6 +83,24 @@ impl SimState {
             scene: None,
             plan: None,
         }
+    }
+
+    /// Why `tick` cannot be taken, if it cannot: a scene the world cannot
+    /// simulate, or a step longer than [`MAX_TICK_NS`] (each step's samples
+    /// are made at once: a tick to the end of time would never end).
+    pub fn check(&self, tick: &SimTick) -> Result<(), String> {
+        if let Some(scene) = &tick.scene {
+            crate::world::catalog::check_simulable(&scene.trial)?;
+        }
+        let step = i128::from(tick.until_ns) - i128::from(self.until_ns);
+        if step > i128::from(MAX_TICK_NS) {
+            return Err(format!(
+                "a tick of {:.3} s is longer than the {} s an agent takes at once",
+                step as f64 * 1e-9,
+                MAX_TICK_NS / 1_000_000_000
+            ));
+        }
+        Ok(())
     }
 
     /// Takes a tick: returns the window `(from, to]` to publish and updates
@@ -207,11 +229,20 @@ pub async fn serve<A: SimAgent>(
             _ = &mut shutdown => return Ok(()),
             query = next_query(ticks.as_ref()) => {
                 let query = query?;
-                let tick: SimTick = query_body(&query)?;
-                let (from, to) = state.advance(&tick);
-                let reply = match sim.on_tick(&state, from, to).await {
-                    Ok(()) => CommandReply::done(to),
-                    Err(e) => CommandReply::refused(format!("{e:#}")),
+                // A tick that does not decode, or names a scene the world
+                // cannot simulate, is refused: it must not stop the agent.
+                let tick = query_body::<SimTick>(&query)
+                    .map_err(|e| format!("{e:#}"))
+                    .and_then(|tick| state.check(&tick).map(|()| tick));
+                let reply = match tick {
+                    Ok(tick) => {
+                        let (from, to) = state.advance(&tick);
+                        match sim.on_tick(&state, from, to).await {
+                            Ok(()) => CommandReply::done(to),
+                            Err(e) => CommandReply::refused(format!("{e:#}")),
+                        }
+                    }
+                    Err(why) => CommandReply::refused(why),
                 };
                 agent.reply(&query, ControlKey::Tick, &reply).await?;
             }

@@ -30,6 +30,14 @@ pub struct WindowAudio {
     pub sample_rate_hz: u32,
 }
 
+/// Highest sample rate taken as audio; a chunk that claims more is refused.
+pub const MAX_SAMPLE_RATE_HZ: u32 = 384_000;
+
+/// Longest window of audio taken, in frames: ten minutes at 48 kHz. The
+/// window comes from events and the frames from the microphone's chunks, both
+/// a peer's word: a window past this is refused rather than allocated.
+pub const MAX_WINDOW_FRAMES: u64 = 10 * 60 * 48_000;
+
 /// Where a window of capture time lies in a microphone's frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameSpan {
@@ -46,7 +54,7 @@ impl FrameSpan {
     /// Whether `chunk` holds any of the window's frames.
     pub fn overlaps(&self, chunk: &AudioChunk) -> bool {
         let chunk_first = chunk.first_frame as i64;
-        chunk_first < self.last && chunk_first + chunk.frames() as i64 > self.first
+        chunk_first < self.last && chunk_first.saturating_add(chunk.frames() as i64) > self.first
     }
 }
 
@@ -66,15 +74,17 @@ pub fn frame_span(
     let anchor = chunks.iter().rposition(|c| c.t_ns <= start_ns).unwrap_or(0);
     let (t_anchor, anchor_chunk) = (chunks[anchor].t_ns, &chunks[anchor].body);
     let rate = anchor_chunk.sample_rate_hz;
-    if rate == 0 {
-        return Err("the audio claims a sample rate of 0 Hz".into());
+    if !(1..=MAX_SAMPLE_RATE_HZ).contains(&rate) {
+        return Err(format!("the audio claims a sample rate of {rate} Hz"));
     }
-    // The first frame at or after `t_ns`, as an absolute frame index.
+    // The first frame at or after `t_ns`, as an absolute frame index; the
+    // times and frame numbers are the publisher's, so nothing may overflow.
     let frame_at = |t_ns: i64| -> i64 {
-        let offset = i128::from(t_ns - t_anchor) * i128::from(rate);
-        anchor_chunk.first_frame as i64
-            + offset.div_euclid(1_000_000_000) as i64
-            + i64::from(offset.rem_euclid(1_000_000_000) != 0)
+        let offset = (i128::from(t_ns) - i128::from(t_anchor)) * i128::from(rate);
+        let frame = i128::from(anchor_chunk.first_frame)
+            + offset.div_euclid(1_000_000_000)
+            + i128::from(offset.rem_euclid(1_000_000_000) != 0);
+        frame.clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64
     };
     Ok(FrameSpan {
         anchor,
@@ -94,10 +104,16 @@ pub fn window_audio(
     let span = frame_span(chunks, start_ns, end_ns)?;
     let (first, last) = (span.first, span.last);
     let rate = chunks[span.anchor].body.sample_rate_hz;
-    let total = (last - first).max(0) as usize;
+    let total = last.saturating_sub(first).max(0) as u64;
     if total == 0 {
         return Err("the window is shorter than one audio frame".into());
     }
+    if total > MAX_WINDOW_FRAMES {
+        return Err(format!(
+            "the window spans {total} audio frames, more than {MAX_WINDOW_FRAMES}"
+        ));
+    }
+    let total = total as usize;
     let mut samples = vec![0.0; total];
     let mut filled = vec![false; total];
     for chunk in chunks {
@@ -114,7 +130,9 @@ pub fn window_audio(
         let channels = usize::from(body.channels.max(1));
         let interleaved = body.samples_f32();
         for (j, frame) in interleaved.chunks_exact(channels).enumerate() {
-            let index = body.first_frame as i64 + j as i64 - first;
+            let index = (body.first_frame as i64)
+                .saturating_add(j as i64)
+                .saturating_sub(first);
             if (0..total as i64).contains(&index) {
                 let mono = frame.iter().map(|&x| f64::from(x)).sum::<f64>() / channels as f64;
                 samples[index as usize] = mono;

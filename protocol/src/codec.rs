@@ -48,6 +48,18 @@ fn decode_value<V: DeserializeOwned>(bytes: &[u8], type_name: &'static str) -> R
     })
 }
 
+/// The `seq` of a sample of any type, without keeping its body: what the
+/// recorder needs of a sample it drops, to count it as missed.
+pub fn peek_seq(bytes: &[u8]) -> Option<u64> {
+    #[derive(serde::Deserialize)]
+    struct Envelope {
+        seq: u64,
+    }
+    ciborium::from_reader::<Envelope, _>(bytes)
+        .ok()
+        .map(|e| e.seq)
+}
+
 /// The schema name inside a Zenoh encoding `application/cbor;pwf.<Type>/<major>`.
 pub fn schema_of_encoding(encoding: &str) -> Result<&str, Error> {
     encoding

@@ -10,6 +10,12 @@ pub enum Error {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// The output exists already: recordings are never overwritten.
+    #[error("{path} exists already: pwf never overwrites a recording (choose another output, or move the old one away)")]
+    Exists { path: PathBuf },
+    /// The input is no MCAP recording at all.
+    #[error("{path} is not an MCAP recording: {why}")]
+    NotMcap { path: PathBuf, why: String },
     /// The MCAP library rejected the file or a record.
     #[error("{path}: not a readable MCAP file")]
     Mcap {

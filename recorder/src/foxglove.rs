@@ -75,6 +75,24 @@ pub fn views(key: &str, sample: &AnySample) -> Vec<View> {
     }
 }
 
+/// Largest image a view is made of, in pixels (16 Mpx): a sample that
+/// claims more is recorded, but gets no view.
+const MAX_VIEW_PIXELS: u64 = 1 << 24;
+
+/// Whether an image's claimed size is one a view may be made of: a peer
+/// may publish any width, height and data, and a view must not trust them.
+fn sane_size(image: &Image) -> bool {
+    u64::from(image.width) * u64::from(image.height) <= MAX_VIEW_PIXELS
+}
+
+/// The row length of a raw image of `bytes_per_pixel`, if its size is sane
+/// and its data holds exactly its rows.
+fn raw_step(image: &Image, bytes_per_pixel: u32) -> Option<u32> {
+    let step = image.width.checked_mul(bytes_per_pixel)?;
+    let whole = u64::from(step) * u64::from(image.height) == image.data.len() as u64;
+    (sane_size(image) && whole).then_some(step)
+}
+
 fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Option<View> {
     let raw = |encoding: &str, step: u32, data: Vec<u8>| RawImage {
         timestamp,
@@ -90,6 +108,9 @@ fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Opt
             // A 16-bit grey PNG is depth: Foxglove shows it as a raw image.
             // Only that one is decoded; colour goes out as it came.
             if is_grey16_png(&image.data) {
+                if !sane_size(image) || png_size(&image.data) != Some((image.width, image.height)) {
+                    return None;
+                }
                 let Ok(::image::DynamicImage::ImageLuma16(depth)) =
                     ::image::load_from_memory_with_format(&image.data, ::image::ImageFormat::Png)
                 else {
@@ -117,8 +138,11 @@ fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Opt
                 },
             )
         }
-        ImageEncoding::Rgb8 => view(topic, &raw("rgb8", image.width * 3, image.data.clone())),
-        ImageEncoding::Mono16 => view(topic, &raw("16UC1", image.width * 2, image.data.clone())),
+        ImageEncoding::Rgb8 => view(topic, &raw("rgb8", raw_step(image, 3)?, image.data.clone())),
+        ImageEncoding::Mono16 => view(
+            topic,
+            &raw("16UC1", raw_step(image, 2)?, image.data.clone()),
+        ),
     }
 }
 
@@ -127,6 +151,12 @@ fn image_view(topic: String, timestamp: Option<Timestamp>, image: &Image) -> Opt
 fn is_grey16_png(data: &[u8]) -> bool {
     const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
     data.starts_with(SIGNATURE) && data.get(24) == Some(&16) && data.get(25) == Some(&0)
+}
+
+/// A PNG's width and height, from its header.
+fn png_size(data: &[u8]) -> Option<(u32, u32)> {
+    let word = |at: usize| Some(u32::from_be_bytes(data.get(at..at + 4)?.try_into().ok()?));
+    Some((word(16)?, word(20)?))
 }
 
 /// Foxglove plays 16-bit PCM: f32 samples are scaled and clipped.
@@ -215,6 +245,29 @@ mod tests {
         let mut out = std::io::Cursor::new(Vec::new());
         image.write_to(&mut out, ::image::ImageFormat::Png).unwrap();
         out.into_inner()
+    }
+
+    fn rgb8(width: u32, height: u32, data: Vec<u8>) -> AnySample {
+        AnySample::Image(pwf_protocol::Sample {
+            seq: 0,
+            t_ns: 0,
+            body: Image {
+                width,
+                height,
+                encoding: ImageEncoding::Rgb8,
+                frame_id: "cam".into(),
+                data,
+            },
+        })
+    }
+
+    #[test]
+    fn images_whose_size_their_data_belies_get_no_view_and_no_panic() {
+        let key = "pwf/lab1/cam/color";
+        assert_eq!(views(key, &rgb8(2, 2, vec![0; 12])).len(), 1);
+        assert!(views(key, &rgb8(2, 2, vec![0; 11])).is_empty());
+        assert!(views(key, &rgb8(u32::MAX, 2, vec![0; 12])).is_empty());
+        assert!(views(key, &rgb8(1 << 16, 1 << 16, Vec::new())).is_empty());
     }
 
     #[test]

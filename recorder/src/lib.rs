@@ -1,6 +1,8 @@
 //! pwf's recorder: the rig's key space into MCAP files, and back.
 //!
 //! - [`stats`]: per-stream loss accounting from the envelope's `seq`;
+//! - [`intake`]: the bounded queue between Zenoh and the writer, which
+//!   slows lossless publishers and counts the lossy samples it drops;
 //! - [`sink`]: MCAP writing (one channel per key, CBOR messages with their
 //!   JSON Schema, compressed chunks flushed every second, size/time splits);
 //! - [`record`]: the recorder agent that subscribes to `pwf/<rig>/**`;
@@ -20,6 +22,7 @@
 
 mod error;
 pub mod foxglove;
+pub mod intake;
 pub mod offsets;
 pub mod read;
 pub mod record;

@@ -2,7 +2,7 @@
 //! channel, for `pwf info`, replay and the tests.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
 
@@ -52,21 +52,22 @@ pub struct Summary {
     pub clock_offsets: ClockOffsets,
     /// Messages of each Foxglove view, by topic (not in `messages`).
     pub views: BTreeMap<String, u64>,
+    /// The files read: one, or every file of a split recording.
+    pub files: Vec<PathBuf>,
 }
 
-/// The file, mapped rather than read: recordings of a full dataset run to
-/// gigabytes, and the page cache holds them better than the heap.
-fn map(path: &Path) -> Result<memmap2::Mmap, Error> {
+fn open(path: &Path) -> Result<std::io::BufReader<std::fs::File>, Error> {
     let file = std::fs::File::open(path).map_err(Error::io(path))?;
-    // SAFETY: the map is read-only and private to this process; a recording
-    // being truncated while read is the one hazard, as with any reader.
-    unsafe { memmap2::Mmap::map(&file) }.map_err(Error::io(path))
+    Ok(std::io::BufReader::with_capacity(1 << 20, file))
 }
 
-/// Calls `each` with every message of a recording, in file order, without
-/// holding the file in memory.
+/// Calls `each` with every message of a recording — every file of a split
+/// one, in order — in memory bounded by one chunk, however large the file.
 pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
-    stream(path, |message, _| each(message), |_| {})
+    for file in split_files(path) {
+        stream(&file, |message, _| each(message), |_| {})?;
+    }
+    Ok(())
 }
 
 /// Every pwf message with its schema's JSON text, in file order; the
@@ -76,8 +77,7 @@ fn stream(
     mut each: impl FnMut(Message, Option<&[u8]>),
     mut view: impl FnMut(&str),
 ) -> Result<(), Error> {
-    let bytes = map(path)?;
-    for message in mcap::MessageStream::new(&bytes).map_err(Error::mcap(path))? {
+    for message in mcap::io::MessageReader::new(open(path)?) {
         let message = message.map_err(Error::mcap(path))?;
         if message.channel.message_encoding != sink::MESSAGE_ENCODING {
             view(&message.channel.topic);
@@ -99,16 +99,47 @@ fn stream(
     Ok(())
 }
 
-/// The metadata records of a recording, by name.
+/// The metadata records of a recording, by name, read past its chunks
+/// without decompressing them.
 pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>, Error> {
-    let bytes = map(path)?;
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    use std::io::Read;
+    let mut file = open(path)?;
+    let mut reader =
+        LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
     let mut out = BTreeMap::new();
-    for record in mcap::read::LinearReader::new(&bytes).map_err(Error::mcap(path))? {
-        if let Record::Metadata(m) = record.map_err(Error::mcap(path))? {
-            out.insert(m.name, m.metadata);
+    while let Some(event) = reader.next_event() {
+        match event.map_err(Error::mcap(path))? {
+            LinearReadEvent::ReadRequest(need) => {
+                let read = file.read(reader.insert(need)).map_err(Error::io(path))?;
+                reader.notify_read(read);
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                if opcode == mcap::records::op::METADATA {
+                    if let Record::Metadata(m) =
+                        mcap::parse_record(opcode, data).map_err(Error::mcap(path))?
+                    {
+                        out.insert(m.name, m.metadata);
+                    }
+                }
+            }
         }
     }
     Ok(out)
+}
+
+/// The files of a split recording, in order: `base`, then `base-001.mcap`,
+/// `base-002.mcap`, … as long as they exist.
+pub fn split_files(base: &Path) -> Vec<PathBuf> {
+    let mut files = vec![base.to_owned()];
+    for index in 1.. {
+        let next = sink::split_path(base, index);
+        if !next.exists() {
+            break;
+        }
+        files.push(next);
+    }
+    files
 }
 
 /// Reads a complete MCAP file into memory.
@@ -131,22 +162,27 @@ pub fn read(path: &Path) -> Result<Recording, Error> {
     Ok(recording)
 }
 
-/// Summarises a recording, streaming through it.
+/// Summarises a recording — every file of a split one — streaming through
+/// it. The metadata of later files wins, so the loss counters are the
+/// recorder's final ones.
 pub fn summarize(path: &Path) -> Result<Summary, Error> {
     let mut summary = Summary::default();
     let mut views: BTreeMap<String, u64> = BTreeMap::new();
-    stream(
-        path,
-        |m, _| {
-            summary.messages += 1;
-            add_to_channels(&mut summary.channels, &m);
-            summary.clock_offsets.add_message(&m.schema, &m.data);
-        },
-        |topic| *views.entry(topic.to_owned()).or_default() += 1,
-    )?;
+    for file in split_files(path) {
+        stream(
+            &file,
+            |m, _| {
+                summary.messages += 1;
+                add_to_channels(&mut summary.channels, &m);
+                summary.clock_offsets.add_message(&m.schema, &m.data);
+            },
+            |topic| *views.entry(topic.to_owned()).or_default() += 1,
+        )?;
+        summary.metadata.extend(metadata(&file)?);
+        summary.files.push(file);
+    }
     summary.views = views;
     finish_channels(&mut summary.channels);
-    summary.metadata = metadata(path)?;
     Ok(summary)
 }
 

@@ -2,11 +2,19 @@
 //!
 //! Samples arrive through a zenoh-ext advanced subscriber that asks late
 //! publishers for their history and recovers missed samples on heartbeats.
-//! A dedicated writer thread decodes each payload (so malformed ones are
+//! Its callback puts each one in the [intake](crate::intake), a queue bounded
+//! by bytes and by delay that pushes back on lossless publishers when the
+//! writer falls behind, and drops (and counts) lossy samples instead. A
+//! dedicated writer thread decodes each payload (so malformed ones are
 //! counted, logged and kept out of the data channels), accounts for it by
-//! `seq`, and writes it with the receive time as `log_time` and the capture
-//! time as `publish_time`. `@cmd` answers `Status` with per-key received
-//! counts, which `pwf rig up` uses to know the recording is complete.
+//! publisher and `seq`, and writes it with the receive time as `log_time`
+//! and the capture time as `publish_time`; zstd chunks compress on threads
+//! of their own. `@cmd` answers `Status` with per-key received counts, which
+//! `pwf rig up` uses to know the recording is complete.
+//!
+//! A write error (a full disk) stops the recording at once and loudly: the
+//! writer logs it, `Status` refuses with the cause, the intake closes and
+//! the recorder exits non-zero, leaving a file `pwf recover` can read.
 //!
 //! Meanwhile it measures every agent's clock against its own over `@time`
 //! ([`pwf_agents::clock`]) and publishes the offsets on
@@ -19,7 +27,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use pwf_agents::clock;
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
@@ -27,9 +35,11 @@ use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{ControlKey, RigName, StreamKey};
 use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
 use pwf_protocol::time;
+use zenoh::qos::CongestionControl;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
-use crate::sink::{ChunkCompression, McapSink, SinkOptions};
+use crate::intake::{Intake, IntakeLimits, IntakeReport, Pushed};
+use crate::sink::{self, ChunkCompression, Fsync, McapSink, SinkOptions};
 use crate::stats::{self, Stats, Verdict};
 
 /// The recorder's stream of clock offsets: one `pwf.ClockOffset/1` per
@@ -39,18 +49,41 @@ pub const CLOCK_OFFSETS_STREAM: &str = "clock_offsets";
 /// Options of `pwf record`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RecordArgs {
-    /// Output file; splits are written beside it as `NAME-001.mcap`, …
+    /// Output file, which must not exist; splits are written beside it as
+    /// `NAME-001.mcap`, …
     #[arg(long, short)]
     pub out: PathBuf,
     /// Chunk compression.
     #[arg(long, value_enum, default_value = "zstd")]
     pub compression: ChunkCompression,
+    /// Threads compressing zstd chunks beside the writer (0: the writer
+    /// compresses itself; default: one per core).
+    #[arg(long)]
+    pub compression_threads: Option<u32>,
     /// Start a new file after this many MB of messages.
     #[arg(long)]
     pub split_size_mb: Option<u64>,
     /// Start a new file after this many seconds.
     #[arg(long)]
     pub split_duration_s: Option<u64>,
+    /// Most payload held in memory between Zenoh and the writer, MiB. A full
+    /// queue slows lossless publishers and drops (counting) lossy samples.
+    #[arg(long, default_value_t = 256)]
+    pub queue_mb: usize,
+    /// Longest the oldest queued sample may wait before the queue takes no
+    /// more, ms: under load, about what a `kill -9` loses on top of the
+    /// flush interval.
+    #[arg(long, default_value_t = 1000)]
+    pub queue_delay_ms: u64,
+    /// Largest sample taken, MiB: a larger one is refused and counted as
+    /// malformed (a 4K RGB frame is 25 MiB).
+    #[arg(long, default_value_t = 64)]
+    pub max_sample_mb: usize,
+    /// When to force the file to disk: `never` (a killed recorder loses
+    /// nothing the OS has; a power cut can lose ~30 s), `flush` (twice a
+    /// second), or every N seconds.
+    #[arg(long, default_value = "never")]
+    pub fsync: Fsync,
     /// Agent name of the recorder.
     #[arg(long, default_value = "recorder")]
     pub name: String,
@@ -63,15 +96,39 @@ pub struct RecordArgs {
     pub connect: ConnectArgs,
 }
 
-enum Incoming {
-    Sample {
-        key: String,
-        encoding: String,
-        payload: Vec<u8>,
-        log_time_ns: i64,
-    },
-    Metadata(String, BTreeMap<String, String>),
+impl RecordArgs {
+    fn sink_options(&self) -> SinkOptions {
+        SinkOptions {
+            split_bytes: self.split_size_mb.map(|mb| mb * 1_000_000),
+            split_duration: self.split_duration_s.map(Duration::from_secs),
+            compression_threads: self
+                .compression_threads
+                .unwrap_or_else(sink::default_compression_threads),
+            fsync: self.fsync,
+            ..SinkOptions::new(self.compression)
+        }
+    }
+
+    fn intake_limits(&self) -> IntakeLimits {
+        IntakeLimits {
+            max_bytes: self.queue_mb.saturating_mul(1 << 20),
+            max_delay: Duration::from_millis(self.queue_delay_ms),
+        }
+    }
 }
+
+/// A sample as Zenoh delivered it, waiting for the writer.
+struct Incoming {
+    key: String,
+    /// The publisher instance: its Zenoh session id, if the sample says.
+    publisher: String,
+    encoding: String,
+    payload: Vec<u8>,
+    log_time_ns: i64,
+}
+
+/// A metadata record for the file (the run, an agent's manifest).
+type Metadata = (String, BTreeMap<String, String>);
 
 /// What a finished recording wrote.
 #[derive(Debug)]
@@ -80,24 +137,28 @@ pub struct RecordSummary {
     pub files: Vec<PathBuf>,
     /// Final counters.
     pub stats: Stats,
+    /// How the intake between Zenoh and the writer fared.
+    pub intake: IntakeReport,
 }
 
+/// Name of the metadata record of the intake's limits and report.
+pub const INTAKE_METADATA: &str = "pwf.intake";
+
+/// Test hook: the writer sleeps this many µs after each sample, a slow disk
+/// for the tests of back-pressure. Unset in any real use.
+pub const SLOW_WRITER_ENV: &str = "PWF_TEST_SLOW_WRITER_US";
+
 /// Decodes and accounts for one payload; returns what to write, or why not.
-fn admit(
-    stats: &mut Stats,
-    key: &str,
-    encoding: &str,
-    payload: &[u8],
-) -> Result<Option<(String, AnySample)>, String> {
-    let entry = stats.entry(key.to_owned()).or_default();
+fn admit(stats: &mut Stats, incoming: &Incoming) -> Result<Option<(String, AnySample)>, String> {
+    let entry = stats.entry(incoming.key.clone()).or_default();
     let verdict = (|| {
-        StreamKey::parse(key).map_err(|e| e.to_string())?;
-        let schema = codec::schema_of_encoding(encoding).map_err(|e| e.to_string())?;
-        let sample = AnySample::decode(schema, payload).map_err(|e| e.to_string())?;
+        StreamKey::parse(&incoming.key).map_err(|e| e.to_string())?;
+        let schema = codec::schema_of_encoding(&incoming.encoding).map_err(|e| e.to_string())?;
+        let sample = AnySample::decode(schema, &incoming.payload).map_err(|e| e.to_string())?;
         Ok((schema.to_owned(), sample))
     })();
     match verdict {
-        Ok((schema, sample)) => match entry.observe(sample.seq()) {
+        Ok((schema, sample)) => match entry.observe(&incoming.publisher, sample.seq()) {
             Verdict::Duplicate => Ok(None),
             Verdict::Fresh | Verdict::Recovered => Ok(Some((schema, sample))),
         },
@@ -108,49 +169,115 @@ fn admit(
     }
 }
 
-fn writer_thread(
-    mut sink: McapSink,
-    rx: mpsc::Receiver<Incoming>,
-    stats: Arc<Mutex<Stats>>,
+/// What the writer thread shares with the rest of the recorder.
+struct Shared {
+    intake: Intake<Incoming>,
+    stats: Mutex<Stats>,
+    /// Why writing failed, once it has.
+    failure: Mutex<Option<String>>,
+}
+
+impl Shared {
+    fn stats(&self) -> std::sync::MutexGuard<'_, Stats> {
+        self.stats.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failure
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+}
+
+/// Writes every sample of the intake until it is closed and drained.
+fn write_all(
+    sink: &mut McapSink,
+    shared: &Shared,
+    metadata: &mpsc::Receiver<Metadata>,
     foxglove_views: bool,
-) -> Result<Vec<PathBuf>> {
+) -> Result<(), crate::Error> {
+    let slow_writer = std::env::var(SLOW_WRITER_ENV)
+        .ok()
+        .and_then(|us| us.parse().ok())
+        .map(Duration::from_micros);
     loop {
-        let incoming = match rx.recv_timeout(Duration::from_millis(200)) {
-            Ok(incoming) => Some(incoming),
-            Err(mpsc::RecvTimeoutError::Timeout) => None,
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        };
-        let mut stats = stats.lock().expect("stats lock");
-        match incoming {
-            Some(Incoming::Sample {
-                key,
-                encoding,
-                payload,
-                log_time_ns,
-            }) => match admit(&mut stats, &key, &encoding, &payload) {
-                Ok(Some((schema_name, sample))) => sink.write_sample(
-                    &key,
-                    &schema_name,
-                    &sample,
-                    &payload,
-                    log_time_ns,
-                    foxglove_views,
-                )?,
-                Ok(None) => {}
-                Err(reason) => {
-                    let count = stats[&key].malformed;
-                    if count <= 10 || count % 1000 == 0 {
-                        tracing::warn!("malformed payload #{count} on {key}: {reason}");
+        while let Ok((name, map)) = metadata.try_recv() {
+            sink.add_metadata(&name, map)?;
+        }
+        if let Some(incoming) = shared.intake.pop(Duration::from_millis(200)) {
+            let admitted = admit(&mut shared.stats(), &incoming);
+            match admitted {
+                Ok(Some((schema_name, sample))) => {
+                    sink.write_sample(
+                        &incoming.key,
+                        &incoming.publisher,
+                        &schema_name,
+                        &sample,
+                        &incoming.payload,
+                        incoming.log_time_ns,
+                        foxglove_views,
+                    )?;
+                    if let Some(pause) = slow_writer {
+                        std::thread::sleep(pause);
                     }
                 }
-            },
-            Some(Incoming::Metadata(name, map)) => sink.add_metadata(&name, map)?,
-            None => {}
+                Ok(None) => {}
+                Err(reason) => {
+                    let count = shared.stats()[&incoming.key].malformed;
+                    if count <= 10 || count % 1000 == 0 {
+                        tracing::warn!("malformed payload #{count} on {}: {reason}", incoming.key);
+                    }
+                }
+            }
+        } else if shared.intake.is_drained() {
+            while let Ok((name, map)) = metadata.try_recv() {
+                sink.add_metadata(&name, map)?;
+            }
+            return sink.add_metadata(INTAKE_METADATA, intake_metadata(&shared.intake));
         }
+        let stats = shared.stats().clone();
         sink.tick(&stats)?;
     }
-    let stats = stats.lock().expect("stats lock").clone();
-    Ok(sink.finish(&stats)?)
+}
+
+/// The intake's limits and how it fared, as a metadata record.
+fn intake_metadata(intake: &Intake<Incoming>) -> BTreeMap<String, String> {
+    let (limits, report) = (intake.limits(), intake.report());
+    [
+        ("max_bytes", limits.max_bytes.to_string()),
+        ("max_delay_ms", limits.max_delay.as_millis().to_string()),
+        ("peak_bytes", report.peak_bytes.to_string()),
+        ("waits", report.waits.to_string()),
+        ("waited_ms", report.waited_ms.to_string()),
+        ("drops", report.drops.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
+}
+
+/// The writer thread: on a write error it records the cause, closes the
+/// intake (releasing callbacks that wait for room) and wakes the recorder.
+fn writer_thread(
+    mut sink: McapSink,
+    shared: Arc<Shared>,
+    metadata: mpsc::Receiver<Metadata>,
+    foxglove_views: bool,
+    failed: Arc<tokio::sync::Notify>,
+) -> Result<Vec<PathBuf>> {
+    let written = write_all(&mut sink, &shared, &metadata, foxglove_views).and_then(|()| {
+        let stats = shared.stats().clone();
+        sink.finish(&stats)
+    });
+    written.map_err(|e| {
+        let cause = format!("{:#}", anyhow::Error::from(e));
+        tracing::error!("the recording stopped: {cause}");
+        *shared.failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(cause.clone());
+        shared.intake.close();
+        failed.notify_one();
+        anyhow!("writing the recording failed: {cause}")
+    })
 }
 
 /// Aborts a task when dropped (a dropped `JoinHandle` lets it run on).
@@ -176,26 +303,26 @@ async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option
     serde_json::to_string(&info.body).ok()
 }
 
-/// Records until SIGINT/SIGTERM, then finishes the file and returns.
+/// Records until SIGINT/SIGTERM, then finishes the file and returns; fails
+/// at once, with the cause, if the file cannot be written.
 pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
-    let sink = McapSink::create(
-        &args.out,
-        SinkOptions {
-            compression: args.compression,
-            split_bytes: args.split_size_mb.map(|mb| mb * 1_000_000),
-            split_duration: args.split_duration_s.map(Duration::from_secs),
-        },
-    )?;
+    let sink = McapSink::create(&args.out, args.sink_options())?;
     let agent = Agent::start(&args.connect, &args.name, "recorder", "mcap").await?;
+    agent.calibrate("out", args.out.display());
     let rig = agent.rig().clone();
-    let stats: Arc<Mutex<Stats>> = Arc::default();
-    let (tx, rx) = mpsc::channel::<Incoming>();
+    let shared = Arc::new(Shared {
+        intake: Intake::new(args.intake_limits()),
+        stats: Mutex::default(),
+        failure: Mutex::default(),
+    });
+    let (metadata_tx, metadata_rx) = mpsc::channel::<Metadata>();
+    let failed = Arc::new(tokio::sync::Notify::new());
     let foxglove_views = !args.no_foxglove;
     let writer = {
-        let stats = stats.clone();
+        let (shared, failed) = (shared.clone(), failed.clone());
         std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || writer_thread(sink, rx, stats, foxglove_views))?
+            .spawn(move || writer_thread(sink, shared, metadata_rx, foxglove_views, failed))?
     };
     let run_metadata: BTreeMap<String, String> = [
         ("rig".to_owned(), rig.to_string()),
@@ -215,9 +342,10 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         ),
     ]
     .into();
-    tx.send(Incoming::Metadata("pwf.run".into(), run_metadata))?;
+    metadata_tx.send(("pwf.run".into(), run_metadata))?;
 
-    let sample_tx = Mutex::new(tx.clone());
+    let intake = shared.clone();
+    let max_sample = args.max_sample_mb.saturating_mul(1 << 20);
     let subscriber = agent
         .session()
         .declare_subscriber(rig.all_data())
@@ -225,13 +353,42 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .recovery(RecoveryConfig::default().heartbeat())
         .subscriber_detection()
         .callback(move |sample| {
-            let incoming = Incoming::Sample {
+            let publisher = sample
+                .source_info()
+                .map(|info| info.source_id().zid().to_string())
+                .unwrap_or_default();
+            let bytes = sample.payload().len();
+            if bytes > max_sample {
+                // Refused before it is copied: counted, never queued.
+                let key = sample.key_expr().as_str();
+                let mut stats = intake.stats();
+                let entry = stats.entry(key.to_owned()).or_default();
+                entry.malformed();
+                if entry.malformed <= 10 {
+                    tracing::warn!(
+                        "refused a sample of {bytes} bytes on {key}: over --max-sample-mb"
+                    );
+                }
+                return;
+            }
+            let payload = sample.payload().to_bytes().into_owned();
+            let incoming = Incoming {
                 key: sample.key_expr().as_str().to_owned(),
+                publisher,
                 encoding: sample.encoding().to_string(),
-                payload: sample.payload().to_bytes().into_owned(),
+                payload,
                 log_time_ns: time::now_ns(),
             };
-            let _ = sample_tx.lock().expect("sender lock").send(incoming);
+            // Lossless samples wait for room: that is the back-pressure.
+            let lossless = sample.congestion_control() == CongestionControl::Block;
+            if let Pushed::Dropped(incoming) = intake.intake.push(incoming, bytes, lossless) {
+                let seq = codec::peek_seq(&incoming.payload);
+                let mut stats = intake.stats();
+                stats
+                    .entry(incoming.key)
+                    .or_default()
+                    .dropped(&incoming.publisher, seq);
+            }
         })
         .await
         .map_err(|e| anyhow!("subscribing to {}: {e}", rig.all_data()))?;
@@ -279,6 +436,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
+            _ = failed.notified() => break,
             token = liveliness.recv_async() => {
                 let Ok(token) = token else { break };
                 if token.kind() != zenoh::sample::SampleKind::Put {
@@ -287,25 +445,29 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                 let name = token.key_expr().as_str().rsplit('/').next().unwrap_or_default().to_owned();
                 // Fetched aside: an agent slow to answer must not hold up
                 // the commands (a `rig up` asking for the counts).
-                let (session, rig, tx) = (agent.session().clone(), rig.clone(), tx.clone());
+                let (session, rig, tx) = (agent.session().clone(), rig.clone(), metadata_tx.clone());
                 manifests.spawn(async move {
                     if let Some(json) = manifest(&session, &rig, &name).await {
                         let manifest = [("manifest".to_owned(), json)].into();
                         // A writer gone has failed, and says so when joined.
-                        let _ = tx.send(Incoming::Metadata(format!("pwf.agent.{name}"), manifest));
+                        let _ = tx.send((format!("pwf.agent.{name}"), manifest));
                     }
                 });
             }
             query = commands.recv_async() => {
                 let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
                 let reply = match query_body::<Command>(&query) {
+                    Ok(Command::Status) if shared.failure().is_some() => CommandReply::refused(
+                        format!("the recording stopped: {}", shared.failure().unwrap_or_default()),
+                    ),
                     Ok(Command::Status) => {
-                        let stats = stats.lock().expect("stats lock");
+                        let stats = shared.stats();
                         CommandReply {
                             ok: true,
                             end_ns: None,
                             counts: stats.iter().map(|(k, s)| (k.clone(), s.received)).collect(),
                             detail: None,
+                            instances: stats.iter().map(|(k, s)| (k.clone(), s.by_publisher.clone())).collect(),
                         }
                     }
                     Ok(other) => CommandReply::refused(format!("the recorder does not take {other:?}")),
@@ -321,15 +483,22 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .await
         .map_err(|e| anyhow!("undeclaring subscriber: {e}"))?;
     // Every manifest asked for is written (each query times out).
-    while manifests.join_next().await.is_some() {}
-    drop(tx);
-    let files = writer
+    if shared.failure().is_none() {
+        while manifests.join_next().await.is_some() {}
+    }
+    drop(metadata_tx);
+    shared.intake.close();
+    let written = writer
         .join()
-        .map_err(|_| anyhow!("the MCAP writer thread panicked"))?
-        .context("writing the recording")?;
+        .map_err(|_| anyhow!("the MCAP writer thread panicked"))?;
     agent.close().await?;
-    let stats = stats.lock().expect("stats lock").clone();
-    Ok(RecordSummary { files, stats })
+    let files = written?;
+    let stats = shared.stats().clone();
+    Ok(RecordSummary {
+        files,
+        stats,
+        intake: shared.intake.report(),
+    })
 }
 
 /// Prints a finished recording's files and loss table.
@@ -337,5 +506,13 @@ pub fn print_summary(summary: &RecordSummary) {
     for file in &summary.files {
         println!("wrote {}", file.display());
     }
+    let intake = &summary.intake;
+    println!(
+        "intake: at most {:.1} MiB queued; {} waits for room ({} ms in all); {} lossy samples dropped",
+        intake.peak_bytes as f64 / (1 << 20) as f64,
+        intake.waits,
+        intake.waited_ms,
+        intake.drops
+    );
     print!("{}", stats::table(&summary.stats));
 }

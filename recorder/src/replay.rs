@@ -5,12 +5,19 @@
 //! paced by the recorded receive times (`log_time`), scaled by `--rate` or
 //! as fast as possible with `--max`.
 //!
+//! The file is streamed, never loaded: a first pass learns its topics (each
+//! gets its publisher before the first put), then a reader thread feeds the
+//! messages through a short queue to the publishing loop, so memory stays
+//! bounded by that queue however large the recording. Every file of a split
+//! recording is played, in order.
+//!
 //! The recorder's clock offsets are not replayed: they describe the
 //! original machines' clocks, stay in the file for analysis, and would
 //! collide with the offsets the recorder of the replay publishes itself.
 
+use std::collections::BTreeMap;
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -77,12 +84,53 @@ fn target_key(topic: &str, remap: Option<&(RigName, RigName)>) -> Result<String>
     })
 }
 
+/// Messages read ahead of the publishing loop, at most.
+const READ_AHEAD: usize = 64;
+
+/// Whether a message is played: on a chosen topic, and not a clock offset.
+fn chosen(matcher: Option<&GlobMatcher>, m: &read::Message) -> bool {
+    matcher.is_none_or(|g| g.is_match(&m.topic)) && !is_clock_offset(&m.schema)
+}
+
+/// The played topics with their schemas, and how many messages they hold.
+fn topics(file: &Path, matcher: Option<&GlobMatcher>) -> Result<(BTreeMap<String, String>, u64)> {
+    let mut topics = BTreeMap::new();
+    let mut count = 0;
+    read::for_each_message(file, |m| {
+        if chosen(matcher, &m) {
+            count += 1;
+            topics.entry(m.topic).or_insert(m.schema);
+        }
+    })?;
+    Ok((topics, count))
+}
+
+/// Streams the chosen messages of `file` into a short queue, from a thread
+/// of its own; the queue closes at the end (or on a read error, sent last).
+fn read_ahead(
+    file: PathBuf,
+    matcher: Option<GlobMatcher>,
+) -> tokio::sync::mpsc::Receiver<Result<read::Message>> {
+    let (tx, rx) = tokio::sync::mpsc::channel(READ_AHEAD);
+    std::thread::spawn(move || {
+        let read = read::for_each_message(&file, |m| {
+            if chosen(matcher.as_ref(), &m) {
+                // A closed queue means the player stopped: the rest is unread.
+                let _ = tx.blocking_send(Ok(m));
+            }
+        });
+        if let Err(e) = read {
+            let _ = tx.blocking_send(Err(e.into()));
+        }
+    });
+    rx
+}
+
 /// Plays the file; returns when it is done (or interrupted while looping).
 pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     if !(args.rate > 0.0 && args.rate.is_finite()) {
         bail!("--rate {} must be a positive number", args.rate);
     }
-    let recording = read::read(&args.file)?;
     let matcher: Option<GlobMatcher> = args
         .topics
         .as_deref()
@@ -95,13 +143,11 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
             )
         })?;
     let remap = args.remap_rig.as_deref().map(parse_remap).transpose()?;
-    let messages: Vec<&read::Message> = recording
-        .messages
-        .iter()
-        .filter(|m| matcher.as_ref().is_none_or(|g| g.is_match(&m.topic)))
-        .filter(|m| !is_clock_offset(&m.schema))
-        .collect();
-    if messages.is_empty() {
+    let (topics, count) = {
+        let (file, matcher) = (args.file.clone(), matcher.clone());
+        tokio::task::spawn_blocking(move || topics(&file, matcher.as_ref())).await??
+    };
+    if count == 0 {
         bail!(
             "{}: no messages to play{}",
             args.file.display(),
@@ -114,17 +160,15 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     }
 
     let agent = Agent::start(&args.connect, &args.name, "player", "mcap").await?;
-    let mut streams: HashMap<&str, RawStream> = HashMap::new();
-    for m in &messages {
-        if !streams.contains_key(m.topic.as_str()) {
-            let key = target_key(&m.topic, remap.as_ref())?;
-            let spec = StreamSpec {
-                rate_hz: 0.0,
-                units: "replayed",
-                lossless: true,
-            };
-            streams.insert(&m.topic, agent.raw_stream(key, &m.schema, spec).await?);
-        }
+    let mut streams: HashMap<String, RawStream> = HashMap::new();
+    for (topic, schema) in &topics {
+        let key = target_key(topic, remap.as_ref())?;
+        let spec = StreamSpec {
+            rate_hz: 0.0,
+            units: "replayed",
+            lossless: true,
+        };
+        streams.insert(topic.clone(), agent.raw_stream(key, schema, spec).await?);
     }
     agent.announce().await?;
     // Let subscribers discover the new publishers before the first put.
@@ -137,9 +181,17 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     'outer: loop {
-        let started = Instant::now();
-        let first_log = messages[0].log_time_ns;
-        for m in &messages {
+        let mut messages = read_ahead(args.file.clone(), matcher.clone());
+        let mut pace: Option<(Instant, u64)> = None;
+        loop {
+            let m = tokio::select! {
+                m = messages.recv() => match m {
+                    Some(m) => m?,
+                    None => break,
+                },
+                _ = &mut shutdown => break 'outer,
+            };
+            let (started, first_log) = *pace.get_or_insert((Instant::now(), m.log_time_ns));
             if !args.max {
                 let offset = (m.log_time_ns.saturating_sub(first_log)) as f64 * 1e-9 / args.rate;
                 let due = started + Duration::from_secs_f64(offset);
@@ -148,7 +200,14 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
                     _ = &mut shutdown => break 'outer,
                 }
             }
-            streams[m.topic.as_str()].put(m.data.clone()).await?;
+            let stream = streams.get(&m.topic).with_context(|| {
+                format!(
+                    "{}: {} appeared on a second read",
+                    args.file.display(),
+                    m.topic
+                )
+            })?;
+            stream.put(m.data).await?;
             summary.messages += 1;
         }
         if !args.repeat {

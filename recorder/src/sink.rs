@@ -4,9 +4,22 @@
 //! Chunks are closed and flushed to the OS at least every
 //! [`FLUSH_INTERVAL`]: that bounds what a `kill -9` loses to the last
 //! interval, and `pwf recover` rebuilds a complete file from the rest.
+//! What reaches the OS survives the process, not the machine: [`Fsync`]
+//! says how often the file is also forced to the disk.
+//!
+//! A recording is never overwritten: a file that exists already, the first
+//! or any split beside it, is an error ([`Error::Exists`]). A fresh name
+//! would be quieter, but then `pwf info`, `pwf features` and a user's
+//! scripts would read the old recording under the name they gave, and the
+//! new one would be where nobody looks.
+//!
+//! Each publisher instance of a key gets a channel of its own (same topic,
+//! the publisher's id in the channel's `pwf.publisher` metadata), so an
+//! agent restarted mid-run is two channels whose sequences each count from
+//! 0, and recovery keeps them apart.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -29,6 +42,40 @@ pub const VIEW_ENCODING: &str = "protobuf";
 pub const PROFILE: &str = "pwf";
 /// Name of the metadata record that holds the loss counters.
 pub const STATS_METADATA: &str = "pwf.stats";
+/// Channel metadata key naming the publisher instance of a pwf channel.
+pub const PUBLISHER_METADATA: &str = "pwf.publisher";
+
+/// How often the file is forced to the disk (`fsync`), beyond the flush to
+/// the OS every [`FLUSH_INTERVAL`] that survives a killed process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fsync {
+    /// Never: the OS writes back on its own (within about 30 s on Linux).
+    /// A power cut can lose that much; a crash of the recorder loses nothing.
+    Never,
+    /// After every flush: a power cut loses at most [`FLUSH_INTERVAL`], at
+    /// the cost of waiting for the disk twice a second.
+    EveryFlush,
+    /// At most this often: a bound on what a power cut loses in between.
+    Every(Duration),
+}
+
+impl std::str::FromStr for Fsync {
+    type Err = String;
+
+    /// `never`, `flush`, or a number of seconds.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "never" => Ok(Fsync::Never),
+            "flush" => Ok(Fsync::EveryFlush),
+            seconds => match seconds.parse::<f64>() {
+                Ok(s) if s > 0.0 && s.is_finite() => Ok(Fsync::Every(Duration::from_secs_f64(s))),
+                _ => Err(format!(
+                    "{seconds:?} is not never, flush or a positive number of seconds"
+                )),
+            },
+        }
+    }
+}
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -50,6 +97,29 @@ pub struct SinkOptions {
     pub split_bytes: Option<u64>,
     /// Start a new file past this much receive time.
     pub split_duration: Option<Duration>,
+    /// Threads compressing zstd chunks (0: the writer's own thread).
+    pub compression_threads: u32,
+    /// When the file is forced to the disk.
+    pub fsync: Fsync,
+}
+
+impl SinkOptions {
+    /// zstd chunks on one thread per core, no splits, no fsync: what
+    /// recovery, import and tests write.
+    pub fn new(compression: ChunkCompression) -> Self {
+        Self {
+            compression,
+            split_bytes: None,
+            split_duration: None,
+            compression_threads: default_compression_threads(),
+            fsync: Fsync::Never,
+        }
+    }
+}
+
+/// One zstd thread per core: chunks compress beside the writer.
+pub fn default_compression_threads() -> u32 {
+    std::thread::available_parallelism().map_or(1, |n| n.get() as u32)
 }
 
 /// The MCAP file(s) of one recording.
@@ -57,10 +127,13 @@ pub struct McapSink {
     base: PathBuf,
     options: SinkOptions,
     writer: Writer<BufWriter<File>>,
+    /// The file under `writer`, for fsync.
+    file: File,
     path: PathBuf,
     files: Vec<PathBuf>,
     schemas: HashMap<String, u16>,
-    channels: HashMap<String, u16>,
+    /// Channel id by topic and publisher.
+    channels: HashMap<(String, String), u16>,
     /// JSON Schema text by schema name, generated once per type.
     schema_json: HashMap<String, String>,
     /// Metadata repeated at the start of every split file.
@@ -68,9 +141,11 @@ pub struct McapSink {
     bytes_in_file: u64,
     file_opened: Instant,
     last_flush: Instant,
+    last_sync: Instant,
 }
 
-fn split_path(base: &Path, index: usize) -> PathBuf {
+/// The path of split `index` of a recording at `base` (0 is `base`).
+pub fn split_path(base: &Path, index: usize) -> PathBuf {
     if index == 0 {
         return base.to_owned();
     }
@@ -81,8 +156,52 @@ fn split_path(base: &Path, index: usize) -> PathBuf {
     base.with_file_name(format!("{stem}-{index:03}.mcap"))
 }
 
-fn open(path: &Path, options: &SinkOptions) -> Result<Writer<BufWriter<File>>, Error> {
-    let file = File::create(path).map_err(Error::io(path))?;
+/// Creates `path`, which must not exist yet.
+fn create_new(path: &Path) -> Result<File, Error> {
+    OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .map_err(|source| match source.kind() {
+            std::io::ErrorKind::AlreadyExists => Error::Exists {
+                path: path.to_owned(),
+            },
+            _ => Error::Io {
+                path: path.to_owned(),
+                source,
+            },
+        })
+}
+
+/// Fails with [`Error::Exists`] if a recording at `base` — the file itself
+/// or any split beside it — exists already.
+pub fn refuse_existing(base: &Path) -> Result<(), Error> {
+    if base.exists() {
+        return Err(Error::Exists {
+            path: base.to_owned(),
+        });
+    }
+    match existing_split(base) {
+        Some(path) => Err(Error::Exists { path }),
+        None => Ok(()),
+    }
+}
+
+/// The first split file beside `base` that exists already, if one does.
+fn existing_split(base: &Path) -> Option<PathBuf> {
+    let dir = base.parent().filter(|d| !d.as_os_str().is_empty())?;
+    let stem = base.file_stem()?.to_str()?;
+    let prefix = format!("{stem}-");
+    std::fs::read_dir(dir).ok()?.flatten().find_map(|entry| {
+        let name = entry.file_name().into_string().ok()?;
+        let index = name.strip_prefix(&prefix)?.strip_suffix(".mcap")?;
+        (index.len() == 3 && index.bytes().all(|b| b.is_ascii_digit())).then(|| entry.path())
+    })
+}
+
+fn open(path: &Path, options: &SinkOptions) -> Result<(Writer<BufWriter<File>>, File), Error> {
+    let file = create_new(path)?;
+    let handle = file.try_clone().map_err(Error::io(path))?;
     let compression = match options.compression {
         ChunkCompression::Zstd => Some(Compression::Zstd),
         ChunkCompression::Lz4 => Some(Compression::Lz4),
@@ -93,21 +212,26 @@ fn open(path: &Path, options: &SinkOptions) -> Result<Writer<BufWriter<File>>, E
         .library(concat!("pwf-recorder ", env!("CARGO_PKG_VERSION")))
         .compression(compression)
         .chunk_size(Some(4 * 1024 * 1024))
+        .compression_threads(options.compression_threads)
         .create(BufWriter::with_capacity(1 << 20, file))
+        .map(|writer| (writer, handle))
         .map_err(Error::mcap(path))
 }
 
 impl McapSink {
     /// Creates the first file at `base` (splits go beside it: `base-001.mcap`, …).
+    /// Fails if `base` or any split of it exists already.
     pub fn create(base: &Path, options: SinkOptions) -> Result<Self, Error> {
         if let Some(dir) = base.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(Error::io(dir))?;
         }
-        let writer = open(base, &options)?;
+        refuse_existing(base)?;
+        let (writer, file) = open(base, &options)?;
         Ok(Self {
             base: base.to_owned(),
             options,
             writer,
+            file,
             path: base.to_owned(),
             files: vec![base.to_owned()],
             schemas: HashMap::new(),
@@ -117,6 +241,7 @@ impl McapSink {
             bytes_in_file: 0,
             file_opened: Instant::now(),
             last_flush: Instant::now(),
+            last_sync: Instant::now(),
         })
     }
 
@@ -137,14 +262,17 @@ impl McapSink {
             .map_err(Error::mcap(&self.path))
     }
 
-    /// The channel of `topic`, added with its schema on first use.
+    /// The channel of `topic` from `publisher` (`None` for views), added
+    /// with its schema on first use.
     fn channel(
         &mut self,
         topic: &str,
+        publisher: Option<&str>,
         schema: (&str, &str, &[u8]),
         message_encoding: &str,
     ) -> Result<u16, Error> {
-        if let Some(&id) = self.channels.get(topic) {
+        let id = (topic.to_owned(), publisher.unwrap_or_default().to_owned());
+        if let Some(&id) = self.channels.get(&id) {
             return Ok(id);
         }
         let (schema_name, schema_encoding, schema_data) = schema;
@@ -159,12 +287,15 @@ impl McapSink {
                 id
             }
         };
-        let id = self
+        let metadata = publisher
+            .map(|p| [(PUBLISHER_METADATA.to_owned(), p.to_owned())].into())
+            .unwrap_or_default();
+        let channel_id = self
             .writer
-            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
+            .add_channel(schema_id, topic, message_encoding, &metadata)
             .map_err(Error::mcap(&self.path))?;
-        self.channels.insert(topic.to_owned(), id);
-        Ok(id)
+        self.channels.insert(id, channel_id);
+        Ok(channel_id)
     }
 
     fn write_message(
@@ -196,16 +327,17 @@ impl McapSink {
         publish_time_ns: i64,
     ) -> Result<(), Error> {
         let schema = (view.schema_name.as_str(), VIEW_ENCODING, &view.schema[..]);
-        let channel_id = self.channel(&view.topic, schema, VIEW_ENCODING)?;
+        let channel_id = self.channel(&view.topic, None, schema, VIEW_ENCODING)?;
         self.write_message(channel_id, 0, (log_time_ns, publish_time_ns), &view.data)
     }
 
-    /// Writes one sample on channel `key`. `log_time_ns` is the receive
-    /// time, `publish_time_ns` the capture time from the envelope.
+    /// Writes one sample of `publisher` on channel `key`. `log_time_ns` is
+    /// the receive time, `publish_time_ns` the capture time from the envelope.
     #[allow(clippy::too_many_arguments)]
     pub fn write(
         &mut self,
         key: &str,
+        publisher: &str,
         schema_name: &str,
         schema_json: &str,
         seq: u64,
@@ -218,7 +350,7 @@ impl McapSink {
             pwf_protocol::schema::ENCODING,
             schema_json.as_bytes(),
         );
-        let channel_id = self.channel(key, schema, MESSAGE_ENCODING)?;
+        let channel_id = self.channel(key, Some(publisher), schema, MESSAGE_ENCODING)?;
         // MCAP sequences are 32-bit; the full seq is in the payload.
         self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
     }
@@ -227,9 +359,11 @@ impl McapSink {
     /// as `sample`, of schema `schema_name`) with its type's JSON Schema,
     /// and with its Foxglove views when `views`: what becomes of every
     /// sample a recording holds. The capture time is the publish time.
+    #[allow(clippy::too_many_arguments)]
     pub fn write_sample(
         &mut self,
         key: &str,
+        publisher: &str,
         schema_name: &str,
         sample: &AnySample,
         payload: &[u8],
@@ -246,6 +380,7 @@ impl McapSink {
         let times = (log_time_ns, sample.t_ns());
         self.write(
             key,
+            publisher,
             schema_name,
             &json,
             sample.seq(),
@@ -282,17 +417,31 @@ impl McapSink {
         if self.last_flush.elapsed() >= FLUSH_INTERVAL / 2 {
             self.writer.flush().map_err(Error::mcap(&self.path))?;
             self.last_flush = Instant::now();
+            let sync = match self.options.fsync {
+                Fsync::Never => false,
+                Fsync::EveryFlush => true,
+                Fsync::Every(every) => self.last_sync.elapsed() >= every,
+            };
+            if sync {
+                self.file.sync_data().map_err(Error::io(&self.path))?;
+                self.last_sync = Instant::now();
+            }
         }
         Ok(())
     }
 
     fn split(&mut self, stats: &Stats) -> Result<(), Error> {
         let next = split_path(&self.base, self.files.len());
-        let writer = open(&next, &self.options)?;
+        let (writer, file) = open(&next, &self.options)?;
         let mut old = std::mem::replace(&mut self.writer, writer);
+        let old_file = std::mem::replace(&mut self.file, file);
         let old_path = std::mem::replace(&mut self.path, next.clone());
         write_stats(&mut old, stats, &old_path)?;
         old.finish().map_err(Error::mcap(&old_path))?;
+        drop(old);
+        if self.options.fsync != Fsync::Never {
+            old_file.sync_all().map_err(Error::io(&old_path))?;
+        }
         self.files.push(next);
         self.schemas.clear();
         self.channels.clear();
@@ -308,6 +457,10 @@ impl McapSink {
     pub fn finish(mut self, stats: &Stats) -> Result<Vec<PathBuf>, Error> {
         write_stats(&mut self.writer, stats, &self.path)?;
         self.writer.finish().map_err(Error::mcap(&self.path))?;
+        drop(self.writer);
+        if self.options.fsync != Fsync::Never {
+            self.file.sync_all().map_err(Error::io(&self.path))?;
+        }
         Ok(self.files)
     }
 }
@@ -339,9 +492,8 @@ mod tests {
 
     fn options(split_bytes: Option<u64>) -> SinkOptions {
         SinkOptions {
-            compression: ChunkCompression::Lz4,
             split_bytes,
-            split_duration: None,
+            ..SinkOptions::new(ChunkCompression::Lz4)
         }
     }
 
@@ -361,6 +513,7 @@ mod tests {
         for seq in 0..100u64 {
             sink.write(
                 "pwf/lab1/arm/state",
+                "p",
                 "pwf.ArmState/1",
                 "{}",
                 seq,
@@ -385,11 +538,44 @@ mod tests {
     }
 
     #[test]
+    fn an_existing_recording_or_split_is_never_overwritten() {
+        let base = scratch("exists");
+        std::fs::create_dir_all(base.parent().unwrap()).unwrap();
+        std::fs::write(&base, b"the first run").unwrap();
+        let err = McapSink::create(&base, options(None)).err().unwrap();
+        assert!(
+            matches!(&err, Error::Exists { path } if *path == base),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(&base).unwrap(), b"the first run");
+
+        std::fs::remove_file(&base).unwrap();
+        let split = base.with_file_name("run-002.mcap");
+        std::fs::write(&split, b"a split of the first run").unwrap();
+        let err = McapSink::create(&base, options(None)).err().unwrap();
+        assert!(
+            matches!(&err, Error::Exists { path } if *path == split),
+            "{err}"
+        );
+        assert!(!base.exists(), "nothing is created beside an old split");
+    }
+
+    #[test]
+    fn fsync_policies_parse_from_their_flag() {
+        assert_eq!("never".parse(), Ok(Fsync::Never));
+        assert_eq!("flush".parse(), Ok(Fsync::EveryFlush));
+        assert_eq!("2.5".parse(), Ok(Fsync::Every(Duration::from_millis(2500))));
+        assert!("0".parse::<Fsync>().is_err());
+        assert!("often".parse::<Fsync>().is_err());
+    }
+
+    #[test]
     fn log_time_is_receive_time_and_publish_time_is_capture_time() {
         let base = scratch("times");
         let mut sink = McapSink::create(&base, options(None)).unwrap();
         sink.write(
             "pwf/lab1/events",
+            "p",
             "pwf.Event/1",
             "{}",
             0,

@@ -331,11 +331,7 @@ async fn latency(endpoint: &str, pwf_path: bool, n: usize) -> Result<(f64, f64)>
 
 fn recorder_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
     let path = dir.join(format!("sink-{size}.mcap"));
-    let options = SinkOptions {
-        compression: ChunkCompression::Zstd,
-        split_bytes: None,
-        split_duration: None,
-    };
+    let options = SinkOptions::new(ChunkCompression::Zstd);
     let mut sink = McapSink::create(&path, options)?;
     let payload = codec::encode(&Sample {
         seq: 0,
@@ -347,6 +343,7 @@ fn recorder_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
     for i in 0..n {
         sink.write(
             "pwf/bench/blob/data",
+            "bench",
             "pwf.Image/1",
             "{}",
             i,
@@ -514,6 +511,13 @@ async fn real_time_rig(dir: &Path, seconds: u32) -> Result<()> {
         "| recorder CPU | {:.0}% of a core | < 50% |",
         100.0 * recorder
     );
+    println!(
+        "| recorder lag at the end | {:.1} s | < 2 s |",
+        report.catch_up_s
+    );
+    if let Some(mib) = report.peak_rss_mib.get("recorder") {
+        println!("| recorder peak memory | {mib:.0} MiB | < 1024 MiB |");
+    }
     if let Some(line) = crate::rig::latency_line(&report.analyzer_latency_ms) {
         println!("| analyzer {line} | | p99 < 50 ms |");
     }

@@ -58,16 +58,13 @@ fn plain(path: &Path, messages: &[Message]) -> Result<()> {
 
 /// The messages as the recorder writes them, with or without the views.
 fn recorder(path: &Path, messages: &[(Message, AnySample)], views: bool) -> Result<()> {
-    let options = SinkOptions {
-        compression: ChunkCompression::Zstd,
-        split_bytes: None,
-        split_duration: None,
-    };
+    let options = SinkOptions::new(ChunkCompression::Zstd);
     let mut sink = McapSink::create(path, options)?;
     let stats = Default::default();
     for (m, sample) in messages {
         sink.write_sample(
             &m.topic,
+            "bench",
             &m.schema,
             sample,
             &m.data,

@@ -403,9 +403,21 @@ fn write_mic_audio(
             .expect("the anchor");
         let end = used
             .iter()
-            .map(|c| c.body.first_frame + c.body.frames() as u64)
+            .map(|c| c.body.first_frame.saturating_add(c.body.frames() as u64))
             .max()
             .expect("the anchor");
+        // Frame numbers come from the publisher: chunks that claim frames
+        // far apart would make the WAV (and its allocation) absurd.
+        let held: u64 = used.iter().map(|c| c.body.frames() as u64).sum();
+        let window_len = span.last.saturating_sub(span.first).max(0) as u64;
+        if end - start > held + window_len {
+            bail!(
+                "{mic}: the chunks of the {} window claim frames {start}..{end}, more than \
+                 they hold ({held}) and the window spans ({window_len}): their frame numbers \
+                 are inconsistent",
+                action_name(window.action)
+            );
+        }
         let file = layout::wav_file(mic, action_name(window.action));
         let width = usize::from(channels.max(1)) * format.bytes_per_sample();
         let mut pcm = vec![0u8; (end - start) as usize * width];

@@ -65,6 +65,9 @@ struct Writer {
     audio_until: HashMap<String, u64>,
 }
 
+/// The publisher of every imported sample: the import itself.
+const IMPORTER: &str = "pwf-import";
+
 impl Writer {
     /// Writes `body` as the next sample of `key`.
     fn emit<T: Message>(&mut self, key: &str, t_ns: i64, body: T) -> Result<()>
@@ -73,12 +76,19 @@ impl Writer {
     {
         let stream = self.stats.entry(key.to_owned()).or_default();
         let seq = stream.received;
-        stream.observe(seq);
+        stream.observe(IMPORTER, seq);
         let sample = Sample { seq, t_ns, body };
         let payload = codec::encode(&sample);
         let sample = AnySample::from(sample);
-        self.sink
-            .write_sample(key, &T::wire_schema(), &sample, &payload, t_ns, self.views)?;
+        self.sink.write_sample(
+            key,
+            IMPORTER,
+            &T::wire_schema(),
+            &sample,
+            &payload,
+            t_ns,
+            self.views,
+        )?;
         Ok(())
     }
 
@@ -348,14 +358,7 @@ pub fn run(args: &ImportArgs) -> Result<usize> {
         );
     }
     let rig = RigName::new(&rig).with_context(|| format!("the labels' rig {rig:?}"))?;
-    let sink = McapSink::create(
-        &args.out,
-        SinkOptions {
-            compression: ChunkCompression::Zstd,
-            split_bytes: None,
-            split_duration: None,
-        },
-    )?;
+    let sink = McapSink::create(&args.out, SinkOptions::new(ChunkCompression::Zstd))?;
     let mut writer = Writer {
         sink,
         rig: rig.clone(),

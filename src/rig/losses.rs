@@ -4,13 +4,20 @@
 //! ones (arm state, audio, events, captured frames), reliable with
 //! congestion control *Block*, which must arrive whole; and lossy ones,
 //! streamed camera frames, which zenoh drops under back-pressure by design
-//! so that a slow link delays no one. A run that lost a lossless sample, or
-//! received a malformed one anywhere, is incomplete; frames dropped from a
-//! lossy stream are reported, and the run stands.
+//! so that a slow link delays no one. A run that lost a lossless sample is
+//! incomplete; frames dropped from a lossy stream are reported, and the run
+//! stands.
+//!
+//! Each agent is judged by what its own instance published: the recorder
+//! counts every publisher instance apart, so an agent restarted mid-run is
+//! judged by its new run, and a sample some other peer put on its key (a
+//! stray tool, a hostile one) neither fills nor opens a gap in its
+//! sequence. What the recorder refused (malformed samples) is not the rig's
+//! data: it is named, and the run stands.
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use pwf_recorder::stats::Stats;
+use pwf_recorder::stats::{PublisherCounts, Stats, StreamStats};
 
 /// One stream's published samples, and whether they may be dropped.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,15 +26,37 @@ pub struct Published {
     pub count: u64,
     /// Whether the stream is lossless (never dropped by the transport).
     pub lossless: bool,
+    /// The publishing instance (its Zenoh session id; empty if unknown).
+    /// Its count is set against what the recorder received from that
+    /// instance alone: an agent that restarted reports only its new run,
+    /// and the old run's samples must not stand in for the new one's.
+    pub instance: String,
+}
+
+impl Published {
+    /// What of this stream the recorder holds from its publishing instance,
+    /// and what it missed of it, given its counters for the whole stream.
+    pub fn held(&self, stats: &StreamStats) -> PublisherCounts {
+        if self.instance.is_empty() {
+            return whole_stream(stats);
+        }
+        stats
+            .by_publisher
+            .get(&self.instance)
+            .copied()
+            .unwrap_or_default()
+    }
 }
 
 /// A run's shortfalls, each as a line naming the stream.
 #[derive(Debug, Default, PartialEq)]
 pub struct Losses {
-    /// What must not happen: lossless samples missing, malformed samples.
+    /// What must not happen: lossless samples missing.
     pub lost: Vec<String>,
     /// What may: frames of lossy streams dropped under load.
     pub dropped: Vec<String>,
+    /// What the recorder refused: payloads that were no valid sample.
+    pub refused: Vec<String>,
 }
 
 impl Losses {
@@ -38,24 +67,25 @@ impl Losses {
         let keys: BTreeSet<&String> = published.keys().chain(recorded.keys()).collect();
         for key in keys {
             let stats = recorded.get(key).cloned().unwrap_or_default();
-            let (count, lossless) = published
-                .get(key)
-                .map_or((0, true), |p| (p.count, p.lossless));
             if stats.malformed > 0 {
                 losses
-                    .lost
+                    .refused
                     .push(format!("{key}: {} malformed", stats.malformed));
             }
-            let short = count.saturating_sub(stats.received);
-            if short == 0 && stats.missed == 0 {
+            let (count, lossless, held) = match published.get(key) {
+                Some(p) => (p.count, p.lossless, p.held(&stats)),
+                None => (0, true, whole_stream(&stats)),
+            };
+            let short = count.saturating_sub(held.received);
+            if short == 0 && held.missed == 0 {
                 continue;
             }
             let line = match published.get(key) {
                 Some(_) => format!(
                     "{key}: {}/{count} recorded, {} reported missed",
-                    stats.received, stats.missed
+                    held.received, held.missed
                 ),
-                None => format!("{key}: {} reported missed", stats.missed),
+                None => format!("{key}: {} reported missed", held.missed),
             };
             if lossless {
                 losses.lost.push(line);
@@ -67,13 +97,26 @@ impl Losses {
     }
 }
 
+/// A stream's counters over all its publishers: how a stream no source
+/// claims (the recorder's own), or of an unknown instance, is judged.
+fn whole_stream(stats: &StreamStats) -> PublisherCounts {
+    PublisherCounts {
+        received: stats.received,
+        missed: stats.missed,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use pwf_recorder::stats::StreamStats;
 
     fn published(lossless: bool, count: u64) -> Published {
-        Published { count, lossless }
+        Published {
+            count,
+            lossless,
+            instance: String::new(),
+        }
     }
 
     fn recorded(received: u64, missed: u64, malformed: u64) -> StreamStats {
@@ -83,7 +126,7 @@ mod tests {
     }
 
     #[test]
-    fn only_lossless_shortfalls_and_malformed_samples_are_lost() {
+    fn only_lossless_shortfalls_are_lost_and_malformed_samples_are_refused() {
         let published: BTreeMap<String, Published> = [
             ("pwf/lab1/arm/state", published(true, 1000)),
             ("pwf/lab1/cam-side/color", published(false, 50)),
@@ -111,6 +154,7 @@ mod tests {
             Losses {
                 lost: vec![],
                 dropped: vec!["pwf/lab1/cam-side/color: 49/50 recorded, 1 reported missed".into()],
+                refused: vec![],
             }
         );
 
@@ -123,10 +167,38 @@ mod tests {
             losses.lost,
             [
                 "pwf/lab1/arm/state: 999/1000 recorded, 0 reported missed",
-                "pwf/lab1/cam-overhead/color: 1 malformed",
                 "pwf/lab1/recorder/clock_offsets: 2 reported missed",
             ]
         );
         assert_eq!(losses.dropped.len(), 1);
+        assert_eq!(losses.refused, ["pwf/lab1/cam-overhead/color: 1 malformed"]);
+    }
+
+    #[test]
+    fn a_restarted_agent_is_judged_by_what_its_new_instance_published() {
+        let key = "pwf/lab1/arm/state".to_owned();
+        let mut stats = StreamStats::default();
+        for seq in 0..100 {
+            stats.observe("old", seq);
+        }
+        let new = Published {
+            count: 10,
+            lossless: true,
+            instance: "new".into(),
+        };
+        let published: BTreeMap<String, Published> = [(key.clone(), new)].into();
+        let recorded: Stats = [(key.clone(), stats.clone())].into();
+        assert_eq!(
+            Losses::of(&published, &recorded).lost,
+            ["pwf/lab1/arm/state: 0/10 recorded, 0 reported missed"],
+            "the old run's 100 samples do not stand in for the new run's 10"
+        );
+        for seq in 0..10 {
+            stats.observe("new", seq);
+        }
+        // A stranger's absurd seq on the same key opens no gap in the arm's.
+        stats.observe("stranger", u64::MAX);
+        let recorded: Stats = [(key, stats)].into();
+        assert_eq!(Losses::of(&published, &recorded), Losses::default());
     }
 }

@@ -15,6 +15,7 @@
 
 mod file;
 mod losses;
+mod output;
 
 use file::Planned;
 pub use file::{AgentDef, Kind, Plan, Rig};
@@ -121,6 +122,8 @@ pub struct UpArgs {
 struct Running {
     name: String,
     child: Child,
+    /// Its stdout and stderr, in its log and in memory.
+    output: output::Output,
     /// How long it may take to stop after SIGTERM.
     grace: Duration,
 }
@@ -134,20 +137,19 @@ fn free_local_port() -> Result<u16> {
 fn spawn(planned: &Planned, logs: &Path) -> Result<Running> {
     let name = planned.name.as_str();
     let exe = std::env::current_exe().context("locating the pwf binary")?;
-    let log_path = logs.join(format!("{name}.log"));
-    let log = std::fs::File::create(&log_path)
-        .with_context(|| format!("creating {}", log_path.display()))?;
-    let child = Process::new(exe)
+    let mut child = Process::new(exe)
         .args(&planned.args)
         .stdin(Stdio::null())
-        .stdout(log.try_clone()?)
-        .stderr(log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .kill_on_drop(true)
         .spawn()
         .with_context(|| format!("starting {name}"))?;
+    let output = output::Output::capture(&mut child, &logs.join(format!("{name}.log")))?;
     Ok(Running {
         name: name.to_owned(),
         child,
+        output,
         grace: match planned.kind {
             Kind::Recorder => RECORDER_GRACE,
             _ => AGENT_GRACE,
@@ -171,15 +173,29 @@ pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
     Some(ticks / per_s)
 }
 
+/// The most memory (peak resident set, `VmHWM`) process `pid` has held so
+/// far, MiB.
+pub fn process_peak_rss_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
 /// What a finished `rig up` measured.
 #[derive(Debug, Clone)]
 pub struct RigReport {
     /// Wall time of the protocol, s.
     pub protocol_s: f64,
+    /// How long after the protocol the recorder held every sample, s: its
+    /// lag behind the rig.
+    pub catch_up_s: f64,
     /// Rig-clock time covered, s.
     pub rig_time_s: f64,
     /// CPU time per process over the run, s.
     pub cpu_s: BTreeMap<String, f64>,
+    /// Peak memory per process over the run, MiB.
+    pub peak_rss_mib: BTreeMap<String, f64>,
     /// The recording's loss counters.
     pub stats: pwf_recorder::stats::Stats,
     /// Per trial, ms from the `TrialEnd` event to the analyzer's features
@@ -227,9 +243,37 @@ async fn status(
     rig: &RigName,
     agent: &str,
 ) -> Result<BTreeMap<String, u64>> {
+    Ok(status_reply(session, rig, agent).await?.counts)
+}
+
+async fn status_reply(
+    session: &zenoh::Session,
+    rig: &RigName,
+    agent: &str,
+) -> Result<pwf_protocol::messages::CommandReply> {
     let agent = AgentName::lookup(agent)?;
     let body = send_command_until_answered(session, rig, &agent, &Command::Status).await?;
-    Ok(body.counts)
+    if !body.ok {
+        bail!(
+            "{agent}: {}",
+            body.detail.unwrap_or_else(|| "refused Status".into())
+        );
+    }
+    Ok(body)
+}
+
+/// The recorder's counters as its `Status` reports them: received per
+/// stream, and per publisher instance.
+fn received_stats(reply: &pwf_protocol::messages::CommandReply) -> pwf_recorder::stats::Stats {
+    reply
+        .counts
+        .iter()
+        .map(|(key, &received)| {
+            let by_instance = reply.instances.get(key).cloned().unwrap_or_default();
+            let stats = pwf_recorder::stats::StreamStats::reported(received, by_instance);
+            (key.clone(), stats)
+        })
+        .collect()
 }
 
 /// What `agent` has published so far, per stream, from its manifest.
@@ -249,27 +293,40 @@ async fn published_by(
             let published = Published {
                 count: s.published,
                 lossless: s.lossless,
+                instance: info.session.clone(),
             };
             (s.key, published)
         })
         .collect())
 }
 
-/// The streams the recorder holds fewer samples of than were published,
-/// each as `key received/published`, and how many of the published samples
-/// it holds: that grows only while it catches up, whatever else it records.
+/// The streams the recorder has not accounted for yet, each as
+/// `key received/published`, and how many of the published samples it has
+/// accounted for: that grows only while it catches up, whatever else it
+/// records. A lossless stream is accounted for when every sample is in; a
+/// lossy one when every sample is in or known missed (dropped under load,
+/// which no waiting brings back).
 fn shortfall(
     published: &BTreeMap<String, Published>,
-    received: &BTreeMap<String, u64>,
+    received: &pwf_recorder::stats::Stats,
 ) -> (Vec<String>, u64) {
     let mut behind = Vec::new();
     let mut held = 0;
     for (key, published) in published {
-        let (got, n) = (received.get(key).copied().unwrap_or(0), published.count);
-        if got < n {
-            behind.push(format!("{key} {got}/{n}"));
+        let counts = received
+            .get(key)
+            .map(|s| published.held(s))
+            .unwrap_or_default();
+        let accounted = if published.lossless {
+            counts.received
+        } else {
+            counts.received + counts.missed
+        };
+        let n = published.count;
+        if accounted < n {
+            behind.push(format!("{key} {}/{n}", counts.received));
         }
-        held += got.min(n);
+        held += accounted.min(n);
     }
     (behind, held)
 }
@@ -284,14 +341,14 @@ async fn drain(
     rig: &RigName,
     recorder: &str,
     agents: &[String],
-) -> Result<(BTreeMap<String, Published>, BTreeMap<String, u64>)> {
+) -> Result<(BTreeMap<String, Published>, pwf_recorder::stats::Stats)> {
     let mut published = BTreeMap::new();
     for agent in agents {
         published.extend(published_by(session, rig, agent).await?);
     }
     let mut watch = StallWatch::new();
     loop {
-        let received = status(session, rig, recorder).await?;
+        let received = received_stats(&status_reply(session, rig, recorder).await?);
         let (behind, held) = shortfall(&published, &received);
         if behind.is_empty() {
             return Ok((published, received));
@@ -314,14 +371,21 @@ fn judge(losses: &Losses, held: &str) -> Result<()> {
     if !losses.lost.is_empty() {
         bail!("the recording is incomplete: {}", losses.lost.join("; "));
     }
-    if losses.dropped.is_empty() {
-        println!("complete: every published sample is {held}");
+    let mut line = if losses.dropped.is_empty() {
+        format!("complete: every published sample is {held}")
     } else {
-        println!(
+        format!(
             "complete: every lossless sample is {held}; streamed frames dropped under load (lossy streams, by design): {}",
             losses.dropped.join("; ")
+        )
+    };
+    if !losses.refused.is_empty() {
+        line += &format!(
+            "; refused, as no valid sample (not the rig's data): {}",
+            losses.refused.join("; ")
         );
     }
+    println!("{line}");
     Ok(())
 }
 
@@ -632,6 +696,7 @@ pub async fn up_with_report(args: UpArgs) -> Result<RigReport> {
 /// Runs a host's agents that have no conductor until SIGINT or SIGTERM, or
 /// until one of them exits, which is an error.
 async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
+    refuse_existing_recording(plan)?;
     let mut agents = plan
         .local
         .iter()
@@ -650,7 +715,7 @@ async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
         tokio::select! {
             _ = &mut shutdown => break Ok(()),
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
-                if let Some(message) = exited(agents.iter_mut(), logs)? {
+                if let Some(message) = exited(agents.iter_mut())? {
                     break Err(anyhow!(message));
                 }
             }
@@ -661,32 +726,24 @@ async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
 }
 
 /// Why the first agent that exited did, if one has.
-fn exited<'a>(
-    agents: impl IntoIterator<Item = &'a mut Running>,
-    logs: &Path,
-) -> Result<Option<String>> {
+fn exited<'a>(agents: impl IntoIterator<Item = &'a mut Running>) -> Result<Option<String>> {
     for process in agents {
         if let Some(status) = process.child.try_wait()? {
-            return Ok(Some(failure(&process.name, "exited early", status, logs)));
+            return Ok(Some(failure(process, "exited early", status)));
         }
     }
     Ok(None)
 }
 
-/// One line saying that agent `name` stopped, how, and the last line it
-/// logged (its error, usually), with where its whole log is.
-fn failure(name: &str, what: &str, status: std::process::ExitStatus, logs: &Path) -> String {
-    let path = logs.join(format!("{name}.log"));
-    let last_line = std::fs::read_to_string(&path).ok().and_then(|log| {
-        log.lines()
-            .rev()
-            .find(|line| !line.trim().is_empty())
-            .map(|line| format!(": {}", line.trim()))
-    });
+/// One line saying that an agent stopped, how, and the last line it
+/// wrote (its error, usually), with where its whole log is.
+fn failure(process: &Running, what: &str, status: std::process::ExitStatus) -> String {
+    let last_line = process.output.last_line();
     format!(
-        "{name} {what} ({status}){}; see {}",
-        last_line.unwrap_or_default(),
-        path.display()
+        "{} {what} ({status}){}; see {}",
+        process.name,
+        last_line.map(|l| format!(": {l}")).unwrap_or_default(),
+        process.output.log_path().display()
     )
 }
 
@@ -709,6 +766,7 @@ async fn run_protocol(
     trials: usize,
     logs: &Path,
 ) -> Result<RigReport> {
+    refuse_existing_recording(plan)?;
     let started = Instant::now();
     let mut recorder = None;
     let mut agents = Vec::new();
@@ -747,11 +805,11 @@ async fn run_protocol(
             status = conductor.child.wait() => {
                 let status = status?;
                 break if status.success() { Ok(()) } else {
-                    Err(anyhow!(failure(&conductor.name, "failed", status, logs)))
+                    Err(anyhow!(failure(&conductor, "failed", status)))
                 };
             }
             _ = tokio::time::sleep(Duration::from_millis(250)) => {
-                if let Some(message) = exited(agents.iter_mut().chain(recorder.as_mut()), logs)? {
+                if let Some(message) = exited(agents.iter_mut().chain(recorder.as_mut()))? {
                     break Err(anyhow!(message));
                 }
             }
@@ -768,11 +826,22 @@ async fn run_protocol(
         },
         Err(e) => Err(e),
     };
+    // How far the recorder was behind the rig when the protocol ended.
+    let catch_up_s = started.elapsed().as_secs_f64() - protocol_s;
     let analyzer_latency_ms = latency.finish();
     let cpu_s: BTreeMap<String, f64> = agents
         .iter()
         .chain(recorder.as_ref())
         .filter_map(|p| Some((p.name.clone(), cpu_seconds(p)?)))
+        .collect();
+    let peak_rss_mib: BTreeMap<String, f64> = agents
+        .iter()
+        .chain(recorder.as_ref())
+        .filter_map(|p| Some((p.name.clone(), process_peak_rss_mib(p.child.id()?)?)))
+        .collect();
+    let memory_line: Vec<String> = peak_rss_mib
+        .iter()
+        .map(|(name, mib)| format!("{name} {mib:.0}"))
         .collect();
     if interrupted {
         // The conductor first, so that no new trial starts; the recorder
@@ -804,36 +873,33 @@ async fn run_protocol(
     let Some(recording) = recording else {
         // The recorder is another host's: what the drain saw it receive
         // of what the agents published is the report.
-        println!("protocol done in {protocol_s:.1} s; the recorder is on another host");
+        println!(
+            "protocol done in {protocol_s:.1} s; the recorder is on another host, and held every sample {catch_up_s:.1} s later"
+        );
         let width = published.keys().map(String::len).max().unwrap_or(0).max(6);
         println!(
             "{:<width$} {:>10} {:>10}",
             "stream", "published", "recorded"
         );
         for (key, p) in &published {
-            let got = received.get(key).copied().unwrap_or(0);
+            let got = received.get(key).map_or(0, |s| p.held(s).received);
             println!("{key:<width$} {:>10} {got:>10}", p.count);
         }
         println!(
             "CPU here (share of one core over the run): {}",
             cpu_line.join(", ")
         );
-        let held: pwf_recorder::stats::Stats = received
-            .into_iter()
-            .map(|(key, received)| {
-                let mut stats = pwf_recorder::stats::StreamStats::default();
-                stats.received = received;
-                (key, stats)
-            })
-            .collect();
+        println!("peak memory here (MiB): {}", memory_line.join(", "));
         judge(
-            &Losses::of(&published, &held),
+            &Losses::of(&published, &received),
             "held by the recorder on another host",
         )?;
         return Ok(RigReport {
             protocol_s,
+            catch_up_s,
             rig_time_s: 0.0,
             cpu_s,
+            peak_rss_mib,
             stats: Default::default(),
             analyzer_latency_ms,
         });
@@ -841,7 +907,7 @@ async fn run_protocol(
     let file = pwf_recorder::read::summarize(&recording)?;
     let stats = file.stats();
     println!(
-        "protocol done in {protocol_s:.1} s; wrote {} ({} messages, {:.1} MB)",
+        "protocol done in {protocol_s:.1} s; the recorder held every sample {catch_up_s:.1} s later; wrote {} ({} messages, {:.1} MB)",
         recording.display(),
         file.messages,
         std::fs::metadata(&recording)?.len() as f64 / 1e6
@@ -853,14 +919,17 @@ async fn run_protocol(
         "rig time {rig_time_s:.1} s; CPU (share of one core over the run): {}",
         cpu_line.join(", ")
     );
+    println!("peak memory (MiB): {}", memory_line.join(", "));
     judge(&Losses::of(&published, &stats), "in the recording")?;
     if let Some(line) = latency_line(&analyzer_latency_ms) {
         println!("analyzer: {line}");
     }
     Ok(RigReport {
         protocol_s,
+        catch_up_s,
         rig_time_s,
         cpu_s,
+        peak_rss_mib,
         stats,
         analyzer_latency_ms,
     })
@@ -874,7 +943,7 @@ async fn settle(
     session: &zenoh::Session,
     plan: &Plan,
     trials: usize,
-) -> Result<(BTreeMap<String, Published>, BTreeMap<String, u64>)> {
+) -> Result<(BTreeMap<String, Published>, pwf_recorder::stats::Stats)> {
     if plan.has_analyzer {
         await_features(session, &plan.rig, trials).await?;
     }
@@ -883,6 +952,18 @@ async fn settle(
         .as_deref()
         .context("the rig has no recorder")?;
     drain(session, &plan.rig, recorder, &plan.sources).await
+}
+
+/// Fails before anything starts (or a log is touched) if the local
+/// recorder's output exists already: a re-run never overwrites a recording.
+fn refuse_existing_recording(plan: &Plan) -> Result<()> {
+    let out = plan
+        .local(Kind::Recorder)
+        .and_then(|r| option_value(&r.args, "out"));
+    match out {
+        Some(out) => Ok(pwf_recorder::sink::refuse_existing(Path::new(out))?),
+        None => Ok(()),
+    }
 }
 
 /// The value after `--name` in a command line, if there is one.
@@ -896,17 +977,29 @@ fn option_value<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
 mod tests {
     use super::*;
 
-    fn counts(pairs: &[(&str, u64)]) -> BTreeMap<String, u64> {
-        pairs.iter().map(|&(k, n)| (k.to_owned(), n)).collect()
+    fn counts(pairs: &[(&str, u64)]) -> pwf_recorder::stats::Stats {
+        pairs
+            .iter()
+            .map(|&(k, received)| {
+                let stats =
+                    pwf_recorder::stats::StreamStats::reported(received, Default::default());
+                (k.to_owned(), stats)
+            })
+            .collect()
     }
 
     #[test]
     fn only_published_samples_count_as_catching_up() {
         let published = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)])
             .into_iter()
-            .map(|(key, count)| {
+            .map(|(key, stats)| {
                 let lossless = key.ends_with("state");
-                (key, Published { count, lossless })
+                let published = Published {
+                    count: stats.received,
+                    lossless,
+                    instance: String::new(),
+                };
+                (key, published)
             })
             .collect();
         let first = counts(&[
@@ -927,5 +1020,23 @@ mod tests {
         assert_eq!(shortfall(&published, &later), (behind, held));
         let done = counts(&[("pwf/lab1/arm/state", 10), ("pwf/lab1/cam-side/color", 5)]);
         assert_eq!(shortfall(&published, &done), (vec![], 15));
+        // A lossy frame known missed (dropped under load) is waited for no
+        // longer; a lossless sample known missed is (it may be recovered).
+        let known_missed = |received| {
+            let counts = pwf_recorder::stats::PublisherCounts {
+                received,
+                missed: 1,
+            };
+            pwf_recorder::stats::StreamStats::reported(received, [(String::new(), counts)].into())
+        };
+        let dropped: pwf_recorder::stats::Stats = [
+            ("pwf/lab1/arm/state".to_owned(), known_missed(9)),
+            ("pwf/lab1/cam-side/color".to_owned(), known_missed(4)),
+        ]
+        .into();
+        assert_eq!(
+            shortfall(&published, &dropped),
+            (vec!["pwf/lab1/arm/state 9/10".to_owned()], 14)
+        );
     }
 }

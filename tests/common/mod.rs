@@ -1,6 +1,5 @@
 //! What the multi-process tests share: the `pwf` binary, a real zenohd from
 //! PATH, the Python venv, and reading recordings back.
-#![allow(dead_code)] // each test binary uses its own part of this module
 
 #[path = "../../src/netns.rs"]
 pub mod netns;

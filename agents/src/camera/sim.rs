@@ -162,6 +162,9 @@ impl OnCommand for SimCamera {
             Ok(capture) => capture,
             Err(refusal) => return Ok(refusal),
         };
+        if let Err(why) = crate::world::catalog::check_simulable(&trial) {
+            return Ok(CommandReply::refused(why));
+        }
         let Some(depth_stream) = &self.streams.depth else {
             return Ok(CommandReply::refused(
                 "this camera streams; it takes no captures",

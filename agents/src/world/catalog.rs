@@ -217,7 +217,42 @@ pub fn cut_trial(food: &Food, slice_number: u8) -> Trial {
     }
 }
 
-/// The food a trial record refers to.
+/// Why the world cannot simulate `trial`, if it cannot: a food the catalog
+/// does not hold, or a slice that is none of the 14 slice types. Trials
+/// come from the network (a conductor's skill, a tick's scene), so every
+/// simulated agent checks them with this before the world sees them: the
+/// world's functions take a checked trial for granted.
+pub fn check_simulable(trial: &Trial) -> Result<(), String> {
+    if food(&trial.food, trial.cooked).is_none() {
+        let state = if trial.cooked { "boiled" } else { "raw" };
+        return Err(format!(
+            "trial {:?}: the catalog has no {state} food {:?}",
+            trial.id, trial.food
+        ));
+    }
+    let slice = SLICE_TYPES
+        .iter()
+        .find(|s| s.id == trial.slice_type)
+        .ok_or_else(|| {
+            format!(
+                "trial {:?}: slice type {} is not one of 1-14",
+                trial.id, trial.slice_type
+            )
+        })?;
+    let matches = slice.thickness_mm == trial.thickness_mm
+        && slice.angle_deg == trial.angle_deg
+        && slice.in_hand == trial.in_hand;
+    if !matches {
+        return Err(format!(
+            "trial {:?}: {} mm at {}° (in hand: {}) is not slice type {}",
+            trial.id, trial.thickness_mm, trial.angle_deg, trial.in_hand, trial.slice_type
+        ));
+    }
+    Ok(())
+}
+
+/// The food a trial record refers to; the trial must have passed
+/// [`check_simulable`].
 pub fn food_of(trial: &Trial) -> Food {
     food(&trial.food, trial.cooked).unwrap_or_else(|| panic!("unknown food {:?}", trial.food))
 }
@@ -225,6 +260,35 @@ pub fn food_of(trial: &Trial) -> Food {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_catalog_foods_and_slice_types_are_simulable() {
+        let apple = food("apple", false).unwrap();
+        let good = trial(&apple, 3, 0);
+        assert_eq!(check_simulable(&good), Ok(()));
+        let banana = Trial {
+            food: "banana split".into(),
+            ..good.clone()
+        };
+        assert!(check_simulable(&banana)
+            .unwrap_err()
+            .contains("no raw food"));
+        let thick = Trial {
+            thickness_mm: 1e300,
+            ..good.clone()
+        };
+        assert!(check_simulable(&thick).is_err());
+        let nan = Trial {
+            angle_deg: f64::NAN,
+            ..good.clone()
+        };
+        assert!(check_simulable(&nan).is_err());
+        let slice_99 = Trial {
+            slice_type: 99,
+            ..good
+        };
+        assert!(check_simulable(&slice_99).is_err());
+    }
 
     #[test]
     fn catalog_has_the_papers_21_foods_and_7_boiled_variants() {

@@ -43,6 +43,21 @@ pub struct CommandReply {
     pub counts: std::collections::BTreeMap<String, u64>,
     /// Why it failed, or a note.
     pub detail: Option<String>,
+    /// For the recorder's `Status`: per stream key, what it holds of each
+    /// publisher instance (by its Zenoh session id).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub instances:
+        std::collections::BTreeMap<String, std::collections::BTreeMap<String, InstanceCounts>>,
+}
+
+/// What a recorder holds of one publisher instance's stream.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct InstanceCounts {
+    /// Valid samples received (including recovered ones).
+    pub received: u64,
+    /// Its sequence numbers known to be missing: gaps, and samples the
+    /// publisher's heartbeat says were sent but never came.
+    pub missed: u64,
 }
 
 impl CommandReply {
@@ -53,6 +68,7 @@ impl CommandReply {
             end_ns: Some(end_ns),
             counts: Default::default(),
             detail: None,
+            instances: Default::default(),
         }
     }
 
@@ -63,6 +79,7 @@ impl CommandReply {
             end_ns: None,
             counts: Default::default(),
             detail: Some(detail.into()),
+            instances: Default::default(),
         }
     }
 }

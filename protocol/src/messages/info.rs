@@ -33,6 +33,11 @@ pub struct AgentInfo {
     pub host: String,
     /// Process id.
     pub pid: u32,
+    /// The agent's Zenoh session id, new for every run of the process: the
+    /// recorder counts each instance's samples apart, so a restarted agent's
+    /// samples are new, not duplicates.
+    #[serde(default)]
+    pub session: String,
     /// Streams it publishes.
     pub streams: Vec<StreamInfo>,
     /// Calibration and configuration, key → value (intrinsics, mounting, …).

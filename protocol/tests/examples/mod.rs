@@ -154,6 +154,7 @@ pub fn agent_info() -> Sample<AgentInfo> {
             version: "0.1.0".into(),
             host: "rig-pc".into(),
             pid: 4242,
+            session: "2fa1c0de".into(),
             streams: vec![StreamInfo {
                 key: "pwf/lab1/mic-board/audio".into(),
                 schema: "pwf.AudioChunk/1".into(),

@@ -1,0 +1,22 @@
+//! pwf's multi-process tests, one module per area, in one test binary:
+//! each binary links zenoh and burn, so one link instead of fifteen takes
+//! minutes off a cold build. Run one area with
+//! `cargo test --test integration multihost::`.
+
+mod common;
+
+mod analyzer;
+mod cli;
+mod clock;
+mod cutting;
+mod dataset;
+mod deploy;
+mod determinism;
+mod embed;
+mod eval;
+mod fabric;
+mod foxglove;
+mod interop;
+mod microphone;
+mod multihost;
+mod recorder;
