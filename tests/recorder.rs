@@ -1,5 +1,7 @@
-//! The recorder under stress: malformed payloads, kill -9 and recovery,
-//! and replay into a second recorder.
+//! The recorder under stress: malformed and hostile payloads, kill -9 and
+//! recovery of cut and damaged files, replay into a second recorder, a
+//! re-run over an old recording, a restarted agent, a full disk and a slow
+//! writer.
 
 use std::collections::BTreeMap;
 use std::process::Stdio;
@@ -690,4 +692,180 @@ fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses
             assert_eq!(stats.received, streams[&topic].len() as u64, "{topic}");
         }
     }
+}
+
+/// Asks `key` with `payload` and returns the decoded reply.
+fn ask_raw(
+    session: &zenoh::Session,
+    key: &str,
+    payload: Vec<u8>,
+    encoding: Encoding,
+) -> pwf_protocol::messages::CommandReply {
+    let replies = zenoh::Wait::wait(
+        session
+            .get(key)
+            .payload(payload)
+            .encoding(encoding)
+            .timeout(Duration::from_secs(10)),
+    )
+    .unwrap();
+    let reply = replies
+        .recv()
+        .unwrap_or_else(|_| panic!("no answer on {key}"));
+    codec::decode_message(&reply.result().unwrap().payload().to_bytes()).unwrap()
+}
+
+#[test]
+fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_and_survived() {
+    use pwf_protocol::messages::{Action, Command, Image, ImageEncoding, SimTick};
+    let dir = scratch("hostile");
+    let zenohd = Zenohd::start();
+    let session = zenoh_client(&zenohd.endpoint);
+    let out = dir.join("run");
+    let rig = pwf()
+        .args(["rig", "up", "--sim", "--foods", "apple", "--slices", "1"])
+        .args(["--trials", "2", "--speed", "2", "--out"])
+        .arg(&out)
+        .args(["--connect", &zenohd.endpoint])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_until("the run to be under way", || {
+        status(&session, "recorder")
+            .is_some_and(|c| c.get("pwf/lab1/arm/state").copied().unwrap_or(0) > 1000)
+    });
+    let put = |key: &str, payload: Vec<u8>, encoding: Encoding| {
+        zenoh::Wait::wait(
+            session
+                .put(key, payload)
+                .encoding(encoding)
+                .congestion_control(zenoh::qos::CongestionControl::Block),
+        )
+        .unwrap();
+    };
+    // Samples on the arm's key: a seq that collides with the arm's own, and
+    // absurd jumps.
+    for seq in [5, 1 << 40, u64::MAX] {
+        put(
+            "pwf/lab1/arm/state",
+            arm_sample(seq),
+            encoding_of::<ArmState>(),
+        );
+    }
+    // Images whose sizes their data belies.
+    let image = |seq, width, height, encoding, data| {
+        codec::encode(&Sample {
+            seq,
+            t_ns: 0,
+            body: Image {
+                width,
+                height,
+                encoding,
+                frame_id: "forged".into(),
+                data,
+            },
+        })
+    };
+    let mut png = b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR".to_vec();
+    png.extend(60_000u32.to_be_bytes());
+    png.extend(60_000u32.to_be_bytes());
+    png.extend([16, 0, 0, 0, 0]);
+    for forged in [
+        image(0, u32::MAX, 2, ImageEncoding::Rgb8, vec![0; 12]),
+        image(1, 1 << 16, 1 << 16, ImageEncoding::Mono16, Vec::new()),
+        image(2, 60_000, 60_000, ImageEncoding::Png, png),
+    ] {
+        put("pwf/lab1/forger/color", forged, encoding_of::<Image>());
+    }
+    // A payload over the recorder's --max-sample-mb.
+    put(
+        "pwf/lab1/forger/blob",
+        vec![0; 65 << 20],
+        encoding_of::<Image>(),
+    );
+
+    // Commands no agent may act on.
+    let apple = pwf_agents::world::catalog::food("apple", false).unwrap();
+    let genuine = pwf_agents::world::catalog::trial(&apple, 1, 0);
+    let skill = Command::Skill {
+        action: Action::Push,
+        trial: pwf_protocol::messages::Trial {
+            food: "banana split".into(),
+            ..genuine.clone()
+        },
+        start_ns: 0,
+    };
+    let capture = Command::Capture {
+        trial: pwf_protocol::messages::Trial {
+            slice_type: 99,
+            ..genuine
+        },
+        action: Action::CaptureBefore,
+        t_ns: 0,
+    };
+    let cbor = |c: &Command| (codec::encode(c), encoding_of::<Command>());
+    let endless = SimTick {
+        until_ns: i64::MAX,
+        scene: None,
+    };
+    for (key, (payload, encoding), why) in [
+        ("pwf/lab1/arm/@cmd", cbor(&skill), "no raw food"),
+        (
+            "pwf/lab1/cam-overhead/@cmd",
+            cbor(&capture),
+            "slice type 99",
+        ),
+        (
+            "pwf/lab1/mic-hand/@tick",
+            (codec::encode(&endless), encoding_of::<SimTick>()),
+            "longer than",
+        ),
+        (
+            "pwf/lab1/mic-board/@tick",
+            (b"not cbor".to_vec(), encoding_of::<SimTick>()),
+            "",
+        ),
+    ] {
+        let reply = ask_raw(&session, key, payload, encoding);
+        assert!(!reply.ok, "{key} took it: {reply:?}");
+        assert!(
+            reply.detail.as_deref().unwrap_or_default().contains(why),
+            "{key}: {reply:?}"
+        );
+    }
+
+    let output = rig.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let verdict = stdout
+        .trim()
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("complete"));
+    assert!(
+        verdict.is_some_and(|l| l.contains("refused") && l.contains("pwf/lab1/forger/blob")),
+        "{stdout}"
+    );
+    let stats = read(&out.join("lab1.mcap")).stats();
+    let arm = &stats["pwf/lab1/arm/state"];
+    assert_eq!(
+        (arm.publishers, arm.by_publisher[""].received),
+        (2, 3),
+        "{arm:?}"
+    );
+    let genuine_arm = arm
+        .by_publisher
+        .iter()
+        .find(|(id, _)| !id.is_empty())
+        .unwrap()
+        .1;
+    assert_eq!(genuine_arm.missed, 0, "{arm:?}");
+    assert_eq!(stats["pwf/lab1/forger/color"].received, 3);
+    assert_eq!(stats["pwf/lab1/forger/blob"].malformed, 1);
 }

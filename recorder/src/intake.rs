@@ -14,10 +14,14 @@
 //! - a lossy sample (*Drop*) is dropped at once and counted against its
 //!   stream, as its publisher would have dropped it under the same load.
 //!
-//! The queue counts as full while it holds [`IntakeLimits::max_bytes`] or
-//! while its oldest sample has waited [`IntakeLimits::max_delay`]. The first
-//! bounds memory; the second bounds what a `kill -9` can take under a steady
-//! load: no sample is admitted behind one that has waited that long.
+//! The queue counts as full while it holds [`IntakeLimits::max_bytes`]; for
+//! lossless samples also while its oldest sample has waited
+//! [`IntakeLimits::max_delay`]. The first bounds memory, and only it drops
+//! lossy samples: a burst that a loaded machine takes a second to write is
+//! no reason to lose frames. The second bounds how far the writer lags
+//! behind the lossless publishers, and so what a `kill -9` takes of them
+//! under a steady load: none is admitted behind one that has waited that
+//! long.
 
 use std::collections::VecDeque;
 use std::sync::{Condvar, Mutex, MutexGuard};
@@ -84,11 +88,15 @@ struct Queued<T> {
 }
 
 impl<T> State<T> {
-    fn full(&self, limits: &IntakeLimits, bytes: usize) -> bool {
+    /// Whether `bytes` more do not fit: over the byte bound, or, for a
+    /// sample that can wait (`lossless`), behind one that has waited the
+    /// longest a sample may.
+    fn full(&self, limits: &IntakeLimits, bytes: usize, lossless: bool) -> bool {
         let Some(oldest) = self.items.front() else {
             return false;
         };
-        self.bytes + bytes > limits.max_bytes || oldest.since.elapsed() >= limits.max_delay
+        self.bytes + bytes > limits.max_bytes
+            || (lossless && oldest.since.elapsed() >= limits.max_delay)
     }
 }
 
@@ -122,7 +130,7 @@ impl<T> Intake<T> {
             if state.closed {
                 return Pushed::Closed;
             }
-            if !state.full(&self.limits, bytes) {
+            if !state.full(&self.limits, bytes, wait) {
                 break;
             }
             if !wait {
@@ -259,16 +267,24 @@ mod tests {
     }
 
     #[test]
-    fn the_oldest_sample_waiting_too_long_fills_the_queue() {
-        let intake = Intake::new(IntakeLimits {
+    fn the_oldest_sample_waiting_too_long_holds_back_lossless_samples_only() {
+        let intake = Arc::new(Intake::new(IntakeLimits {
             max_bytes: 1 << 20,
             max_delay: Duration::from_millis(50),
-        });
-        assert_eq!(intake.push(1, 1, false), Pushed::Queued);
-        assert_eq!(intake.push(2, 1, false), Pushed::Queued);
+        }));
+        assert_eq!(intake.push(1, 1, true), Pushed::Queued);
+        assert_eq!(intake.push(2, 1, true), Pushed::Queued);
         std::thread::sleep(Duration::from_millis(60));
-        assert_eq!(intake.push(3, 1, false), Pushed::Dropped(3));
         assert!(intake.delay() >= Duration::from_millis(50));
+        assert_eq!(intake.push(3, 1, false), Pushed::Queued, "a lossy one fits");
+        let pusher = {
+            let intake = intake.clone();
+            std::thread::spawn(move || intake.push(4, 1, true))
+        };
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(!pusher.is_finished(), "a lossless one waits");
+        while intake.pop(Duration::ZERO).is_some() {}
+        assert_eq!(pusher.join().unwrap(), Pushed::Queued);
     }
 
     #[test]

@@ -71,8 +71,8 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = 256)]
     pub queue_mb: usize,
     /// Longest the oldest queued sample may wait before the queue takes no
-    /// more, ms: under load, about what a `kill -9` loses on top of the
-    /// flush interval.
+    /// more lossless samples, ms: under load, about what a `kill -9` loses
+    /// of them on top of the flush interval.
     #[arg(long, default_value_t = 1000)]
     pub queue_delay_ms: u64,
     /// Largest sample taken, MiB: a larger one is refused and counted as
@@ -118,13 +118,18 @@ impl RecordArgs {
 }
 
 /// A sample as Zenoh delivered it, waiting for the writer.
-struct Incoming {
-    key: String,
+#[derive(Debug, Clone)]
+pub struct Received {
+    /// Its key.
+    pub key: String,
     /// The publisher instance: its Zenoh session id, if the sample says.
-    publisher: String,
-    encoding: String,
-    payload: Vec<u8>,
-    log_time_ns: i64,
+    pub publisher: String,
+    /// Its Zenoh encoding, `application/cbor;pwf.<Type>/<major>`.
+    pub encoding: String,
+    /// The CBOR payload.
+    pub payload: Vec<u8>,
+    /// When the recorder received it, ns on its clock.
+    pub log_time_ns: i64,
 }
 
 /// A metadata record for the file (the run, an agent's manifest).
@@ -149,16 +154,16 @@ pub const INTAKE_METADATA: &str = "pwf.intake";
 pub const SLOW_WRITER_ENV: &str = "PWF_TEST_SLOW_WRITER_US";
 
 /// Decodes and accounts for one payload; returns what to write, or why not.
-fn admit(stats: &mut Stats, incoming: &Incoming) -> Result<Option<(String, AnySample)>, String> {
-    let entry = stats.entry(incoming.key.clone()).or_default();
+fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySample)>, String> {
+    let entry = stats.entry(received.key.clone()).or_default();
     let verdict = (|| {
-        StreamKey::parse(&incoming.key).map_err(|e| e.to_string())?;
-        let schema = codec::schema_of_encoding(&incoming.encoding).map_err(|e| e.to_string())?;
-        let sample = AnySample::decode(schema, &incoming.payload).map_err(|e| e.to_string())?;
+        StreamKey::parse(&received.key).map_err(|e| e.to_string())?;
+        let schema = codec::schema_of_encoding(&received.encoding).map_err(|e| e.to_string())?;
+        let sample = AnySample::decode(schema, &received.payload).map_err(|e| e.to_string())?;
         Ok((schema.to_owned(), sample))
     })();
     match verdict {
-        Ok((schema, sample)) => match entry.observe(&incoming.publisher, sample.seq()) {
+        Ok((schema, sample)) => match entry.observe(&received.publisher, sample.seq()) {
             Verdict::Duplicate => Ok(None),
             Verdict::Fresh | Verdict::Recovered => Ok(Some((schema, sample))),
         },
@@ -171,7 +176,7 @@ fn admit(stats: &mut Stats, incoming: &Incoming) -> Result<Option<(String, AnySa
 
 /// What the writer thread shares with the rest of the recorder.
 struct Shared {
-    intake: Intake<Incoming>,
+    intake: Intake<Received>,
     stats: Mutex<Stats>,
     /// Why writing failed, once it has.
     failure: Mutex<Option<String>>,
@@ -190,6 +195,41 @@ impl Shared {
     }
 }
 
+/// The writer's work on one sample, the same for the recorder and for
+/// `pwf bench recorder`: decode it, account for it in `stats`, and write it
+/// (with its Foxglove views when `views`) unless it is a duplicate or
+/// malformed, which are counted and logged.
+pub fn write_received(
+    sink: &mut McapSink,
+    stats: &Mutex<Stats>,
+    received: &Received,
+    views: bool,
+) -> Result<(), crate::Error> {
+    let admitted = admit(
+        &mut stats.lock().unwrap_or_else(|e| e.into_inner()),
+        received,
+    );
+    match admitted {
+        Ok(Some((schema_name, sample))) => sink.write_sample(
+            &received.key,
+            &received.publisher,
+            &schema_name,
+            &sample,
+            &received.payload,
+            received.log_time_ns,
+            views,
+        ),
+        Ok(None) => Ok(()),
+        Err(reason) => {
+            let count = stats.lock().unwrap_or_else(|e| e.into_inner())[&received.key].malformed;
+            if count <= 10 || count % 1000 == 0 {
+                tracing::warn!("malformed payload #{count} on {}: {reason}", received.key);
+            }
+            Ok(())
+        }
+    }
+}
+
 /// Writes every sample of the intake until it is closed and drained.
 fn write_all(
     sink: &mut McapSink,
@@ -205,30 +245,10 @@ fn write_all(
         while let Ok((name, map)) = metadata.try_recv() {
             sink.add_metadata(&name, map)?;
         }
-        if let Some(incoming) = shared.intake.pop(Duration::from_millis(200)) {
-            let admitted = admit(&mut shared.stats(), &incoming);
-            match admitted {
-                Ok(Some((schema_name, sample))) => {
-                    sink.write_sample(
-                        &incoming.key,
-                        &incoming.publisher,
-                        &schema_name,
-                        &sample,
-                        &incoming.payload,
-                        incoming.log_time_ns,
-                        foxglove_views,
-                    )?;
-                    if let Some(pause) = slow_writer {
-                        std::thread::sleep(pause);
-                    }
-                }
-                Ok(None) => {}
-                Err(reason) => {
-                    let count = shared.stats()[&incoming.key].malformed;
-                    if count <= 10 || count % 1000 == 0 {
-                        tracing::warn!("malformed payload #{count} on {}: {reason}", incoming.key);
-                    }
-                }
+        if let Some(received) = shared.intake.pop(Duration::from_millis(200)) {
+            write_received(sink, &shared.stats, &received, foxglove_views)?;
+            if let Some(pause) = slow_writer {
+                std::thread::sleep(pause);
             }
         } else if shared.intake.is_drained() {
             while let Ok((name, map)) = metadata.try_recv() {
@@ -236,13 +256,12 @@ fn write_all(
             }
             return sink.add_metadata(INTAKE_METADATA, intake_metadata(&shared.intake));
         }
-        let stats = shared.stats().clone();
-        sink.tick(&stats)?;
+        sink.tick(|| shared.stats().clone())?;
     }
 }
 
 /// The intake's limits and how it fared, as a metadata record.
-fn intake_metadata(intake: &Intake<Incoming>) -> BTreeMap<String, String> {
+fn intake_metadata(intake: &Intake<Received>) -> BTreeMap<String, String> {
     let (limits, report) = (intake.limits(), intake.report());
     [
         ("max_bytes", limits.max_bytes.to_string()),
@@ -372,7 +391,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                 return;
             }
             let payload = sample.payload().to_bytes().into_owned();
-            let incoming = Incoming {
+            let received = Received {
                 key: sample.key_expr().as_str().to_owned(),
                 publisher,
                 encoding: sample.encoding().to_string(),
@@ -381,13 +400,13 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             };
             // Lossless samples wait for room: that is the back-pressure.
             let lossless = sample.congestion_control() == CongestionControl::Block;
-            if let Pushed::Dropped(incoming) = intake.intake.push(incoming, bytes, lossless) {
-                let seq = codec::peek_seq(&incoming.payload);
+            if let Pushed::Dropped(received) = intake.intake.push(received, bytes, lossless) {
+                let seq = codec::peek_seq(&received.payload);
                 let mut stats = intake.stats();
                 stats
-                    .entry(incoming.key)
+                    .entry(received.key)
                     .or_default()
-                    .dropped(&incoming.publisher, seq);
+                    .dropped(&received.publisher, seq);
             }
         })
         .await

@@ -397,8 +397,10 @@ impl McapSink {
     }
 
     /// Flushes if the flush interval has passed, and splits if the file is
-    /// over its size or duration. Call it after every write and on idle.
-    pub fn tick(&mut self, stats: &Stats) -> Result<(), Error> {
+    /// over its size or duration. Call it after every write and on idle;
+    /// `stats` (the counters the closed file keeps) is asked for only when
+    /// the file splits.
+    pub fn tick(&mut self, stats: impl FnOnce() -> Stats) -> Result<(), Error> {
         let over_size = self
             .options
             .split_bytes
@@ -408,7 +410,7 @@ impl McapSink {
             .split_duration
             .is_some_and(|d| self.file_opened.elapsed() >= d);
         if (over_size || over_time) && self.bytes_in_file > 0 {
-            return self.split(stats);
+            return self.split(&stats());
         }
         // Flushing every half interval keeps the promise of FLUSH_INTERVAL
         // when the recorder runs late: a sample written just after a flush
@@ -522,7 +524,7 @@ mod tests {
                 &[7u8; 1000],
             )
             .unwrap();
-            sink.tick(&stats).unwrap();
+            sink.tick(|| stats.clone()).unwrap();
         }
         let files = sink.finish(&stats).unwrap();
         assert!(files.len() >= 9, "{} files", files.len());

@@ -1,13 +1,14 @@
-//! `pwf bench fabric`: pwf's publish path and recorder against their
-//! baselines, measured in one run on this machine.
+//! `pwf bench fabric`: pwf's publish path against its baselines, measured
+//! in one run on this machine.
 //!
 //! - throughput through a loopback zenohd: pwf streams (CBOR envelope,
 //!   advanced publisher with history and miss detection, reliable + Block)
 //!   against raw Zenoh puts of the same payload bytes, with the ratio;
 //! - one-way 64 B latency (p50, p99) for both, paced so queues stay empty;
-//! - recorder write rate (`McapSink`) against the plain `mcap` crate writing
-//!   the same bytes with the same chunking and compression;
-//! - what the Foxglove views cost the recorder ([`super::views`]).
+//! - the simulated rig at real time: losses, CPU, memory, the recorder's lag.
+//!
+//! The recorder's write path has a benchmark of its own: `pwf bench
+//! recorder` ([`super::recorder`]).
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
@@ -25,7 +26,6 @@ use pwf_agents::runtime::{Agent, StreamSpec};
 use pwf_protocol::codec;
 use pwf_protocol::messages::{Image, ImageEncoding};
 use pwf_protocol::Sample;
-use pwf_recorder::sink::{ChunkCompression, McapSink, SinkOptions};
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
@@ -329,63 +329,6 @@ async fn latency(endpoint: &str, pwf_path: bool, n: usize) -> Result<(f64, f64)>
     Ok((percentile(&values, 0.5), percentile(&values, 0.99)))
 }
 
-fn recorder_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
-    let path = dir.join(format!("sink-{size}.mcap"));
-    let options = SinkOptions::new(ChunkCompression::Zstd);
-    let mut sink = McapSink::create(&path, options)?;
-    let payload = codec::encode(&Sample {
-        seq: 0,
-        t_ns: 0,
-        body: blob(size),
-    });
-    let stats = Default::default();
-    let started = Instant::now();
-    for i in 0..n {
-        sink.write(
-            "pwf/bench/blob/data",
-            "bench",
-            "pwf.Image/1",
-            "{}",
-            i,
-            i as i64,
-            i as i64,
-            &payload,
-        )?;
-        sink.tick(&stats)?;
-    }
-    sink.finish(&stats)?;
-    Ok(rate(n, n * payload.len() as u64, started.elapsed()))
-}
-
-fn plain_mcap_rate(dir: &Path, size: usize, n: u64) -> Result<Rate> {
-    let path = dir.join(format!("plain-{size}.mcap"));
-    let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&path)?);
-    let mut writer = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .chunk_size(Some(4 * 1024 * 1024))
-        .create(file)?;
-    let schema = writer.add_schema("pwf.Image/1", "jsonschema", b"{}")?;
-    let channel = writer.add_channel(schema, "pwf/bench/blob/data", "cbor", &Default::default())?;
-    let payload = codec::encode(&Sample {
-        seq: 0,
-        t_ns: 0,
-        body: blob(size),
-    });
-    let started = Instant::now();
-    for i in 0..n {
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: i as u32,
-            log_time: i,
-            publish_time: i,
-        };
-        writer.write_to_known_channel(&header, &payload)?;
-    }
-    writer.finish()?;
-    Ok(rate(n, n * payload.len() as u64, started.elapsed()))
-}
-
-/// Runs per measurement; the median is reported.
 const REPEATS: usize = 5;
 
 fn median(mut rates: Vec<Rate>) -> Rate {
@@ -462,27 +405,6 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
     println!();
     let dir = std::env::temp_dir().join(format!("pwf-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    println!("| recorder write, zstd chunks | plain mcap crate | pwf McapSink | pwf / plain |");
-    println!("|---|---|---|---|");
-    for (size, n) in [(100usize, scaled(500_000)), (1 << 20, scaled(500))] {
-        let (mut plain, mut ours) = (Vec::new(), Vec::new());
-        for _ in 0..REPEATS {
-            plain.push(plain_mcap_rate(&dir, size, n)?);
-            ours.push(recorder_rate(&dir, size, n)?);
-        }
-        let (plain, ours) = (median(plain), median(ours));
-        let label = if size == 100 { "100 B" } else { "1 MiB" };
-        println!(
-            "| {label} ({n} msgs) | {} | {} | {:.2}× |",
-            human_rate(plain),
-            human_rate(ours),
-            ours.msgs_s / plain.msgs_s
-        );
-    }
-    println!();
-    // What the Foxglove views cost: a short rig's recording written again.
-    simulated_rig(&dir, 2, "max").await?;
-    super::views::run(&dir, &dir.join("rig-max/lab1.mcap"), REPEATS)?;
     if args.rig_seconds > 0 {
         real_time_rig(&dir, args.rig_seconds).await?;
     }

@@ -1,8 +1,9 @@
 //! `pwf bench`: pwf against its baselines, measured in the same run.
 //!
-//! - [`fabric`]: publish paths against raw Zenoh, the recorder against the
-//!   plain `mcap` crate, and the simulated rig at real time (losses, CPU,
-//!   analyzer latency);
+//! - [`fabric`]: publish paths against raw Zenoh, and the simulated rig at
+//!   real time (losses, CPU, memory, analyzer latency);
+//! - [`recorder`]: the recorder's write path against plain disk writes and
+//!   the plain `mcap` crate, with and without views, by compression threads;
 //! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor;
 //! - [`analyzer`]: the analyzer's latency from a trial's end to its
 //!   features, on the simulated rig at real time and at full speed;
@@ -17,7 +18,7 @@ mod embed;
 mod fabric;
 mod mfcc;
 mod multihost;
-mod views;
+mod recorder;
 
 use std::path::Path;
 
@@ -28,7 +29,8 @@ use crate::rig::RigReport;
 /// Options of `pwf bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// What to measure: `fabric`, `mfcc`, `analyzer`, `embed` or `multihost`.
+    /// What to measure: `fabric`, `recorder`, `mfcc`, `analyzer`, `embed` or
+    /// `multihost`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -72,12 +74,15 @@ impl BenchArgs {
 pub async fn run(args: BenchArgs) -> Result<()> {
     match args.what.as_str() {
         "fabric" => fabric::run(&args).await,
+        "recorder" => recorder::run(&args).await,
         "mfcc" => mfcc::run(&args),
         "analyzer" => analyzer::run(&args).await,
         "embed" => embed::run(&args),
         "multihost" => multihost::run(&args).await,
         other => {
-            bail!("unknown benchmark {other:?}: try fabric, mfcc, analyzer, embed or multihost")
+            bail!(
+                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed or multihost"
+            )
         }
     }
 }
