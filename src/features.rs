@@ -32,7 +32,8 @@ use pwf_protocol::messages::{TrialFeatures, TrialKind};
 /// Options of `pwf features`.
 #[derive(Debug, clap::Args)]
 pub struct FeaturesArgs {
-    /// Recordings, in order (a split recording's files continue each other).
+    /// Recordings, in order (a split recording's files continue each other;
+    /// its first file brings the rest).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Output directory.
@@ -215,7 +216,7 @@ fn kind_name(kind: TrialKind) -> &'static str {
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let sources = args.sources.sources()?;
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
-    for file in &args.files {
+    for file in &pwf_recorder::read::with_splits(&args.files) {
         let mut first = true;
         pwf_recorder::read::for_each_message(file, |m| {
             if std::mem::take(&mut first) {

@@ -849,7 +849,10 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
         .rev()
         .find(|l| l.starts_with("complete"));
     assert!(
-        verdict.is_some_and(|l| l.contains("refused") && l.contains("pwf/lab1/forger/blob")),
+        verdict.is_some_and(|l| l.contains("refused")
+            && l.contains("pwf/lab1/forger/blob")
+            && l.contains("conflicts")
+            && l.contains("pwf/lab1/arm/state")),
         "{stdout}"
     );
     let stats = read(&out.join("lab1.mcap")).stats();
@@ -868,4 +871,60 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
     assert_eq!(genuine_arm.missed, 0, "{arm:?}");
     assert_eq!(stats["pwf/lab1/forger/color"].received, 3);
     assert_eq!(stats["pwf/lab1/forger/blob"].malformed, 1);
+}
+
+#[test]
+fn a_split_recording_is_judged_read_and_analysed_whole() {
+    let dir = scratch("split");
+    let zenohd = Zenohd::start();
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let all: &[&str] = &[
+        "recorder",
+        "arm",
+        "cam-overhead",
+        "cam-side",
+        "mic-board",
+        "mic-hand",
+        "analyzer",
+        "conductor",
+    ];
+    let rig = sim_rig_file(
+        &zenohd.endpoint,
+        None,
+        &recording,
+        &protocol_toml("apple", "1", 2, "max"),
+        &[("control", all)],
+    )
+    .replace(
+        r#"kind = "recorder","#,
+        r#"kind = "recorder", split-size-mb = 4,"#,
+    );
+    std::fs::write(&rig_file, rig).unwrap();
+    let output = run_ok(
+        pwf()
+            .args(["rig", "up", "--rig-file"])
+            .arg(&rig_file)
+            .args(["--host", "control", "--out"])
+            .arg(dir.join("control")),
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("complete: every published sample is in the recording"),
+        "{stdout}"
+    );
+
+    let files = pwf_recorder::read::split_files(&recording);
+    assert!(files.len() >= 3, "{files:?}");
+    let in_files: usize = files.iter().map(|f| read(f).messages.len()).sum();
+    let info = run_ok(pwf().arg("info").arg(&recording));
+    let info = String::from_utf8_lossy(&info.stdout);
+    assert!(info.contains(&format!("messages:  {in_files}\n")), "{info}");
+    let summary = pwf_recorder::read::summarize(&recording).unwrap();
+    let arm = &summary.stats()["pwf/lab1/arm/state"];
+    assert_eq!(arm.received, summary.channels["pwf/lab1/arm/state"].count);
+    // Features of both trials, though each file holds only part of them.
+    let features = dir.join("features");
+    pwf_features(&recording, &features);
+    assert_eq!(trials_csv(&features).len(), 2);
 }

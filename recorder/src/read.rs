@@ -61,13 +61,11 @@ fn open(path: &Path) -> Result<std::io::BufReader<std::fs::File>, Error> {
     Ok(std::io::BufReader::with_capacity(1 << 20, file))
 }
 
-/// Calls `each` with every message of a recording — every file of a split
-/// one, in order — in memory bounded by one chunk, however large the file.
+/// Calls `each` with every message of one file, in file order, in memory
+/// bounded by one chunk, however large the file. A split recording is
+/// several files: see [`with_splits`].
 pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
-    for file in split_files(path) {
-        stream(&file, |message, _| each(message), |_| {})?;
-    }
-    Ok(())
+    stream(path, |message, _| each(message), |_| {})
 }
 
 /// Every pwf message with its schema's JSON text, in file order; the
@@ -126,6 +124,19 @@ pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>
         }
     }
     Ok(out)
+}
+
+/// The files of recordings as a user names them, each once, in order: a
+/// recording's first file brings the splits after it, so naming the first
+/// is enough, and naming them all (or a folder's files) reads none twice.
+pub fn with_splits(paths: &[PathBuf]) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = Vec::new();
+    for file in paths.iter().flat_map(|p| split_files(p)) {
+        if !files.contains(&file) {
+            files.push(file);
+        }
+    }
+    files
 }
 
 /// The files of a split recording, in order: `base`, then `base-001.mcap`,

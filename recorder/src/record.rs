@@ -328,6 +328,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     let sink = McapSink::create(&args.out, args.sink_options())?;
     let agent = Agent::start(&args.connect, &args.name, "recorder", "mcap").await?;
     agent.calibrate("out", args.out.display());
+    agent.calibrate("recording", "writing");
     let rig = agent.rig().clone();
     let shared = Arc::new(Shared {
         intake: Intake::new(args.intake_limits()),
@@ -455,7 +456,11 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
-            _ = failed.notified() => break,
+            _ = failed.notified() => {
+                // Its manifest says so too, for whoever asks before it exits.
+                agent.calibrate("recording", format!("stopped: {}", shared.failure().unwrap_or_default()));
+                break;
+            }
             token = liveliness.recv_async() => {
                 let Ok(token) = token else { break };
                 if token.kind() != zenoh::sample::SampleKind::Put {

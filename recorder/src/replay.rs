@@ -96,12 +96,14 @@ fn chosen(matcher: Option<&GlobMatcher>, m: &read::Message) -> bool {
 fn topics(file: &Path, matcher: Option<&GlobMatcher>) -> Result<(BTreeMap<String, String>, u64)> {
     let mut topics = BTreeMap::new();
     let mut count = 0;
-    read::for_each_message(file, |m| {
-        if chosen(matcher, &m) {
-            count += 1;
-            topics.entry(m.topic).or_insert(m.schema);
-        }
-    })?;
+    for file in read::with_splits(&[file.to_owned()]) {
+        read::for_each_message(&file, |m| {
+            if chosen(matcher, &m) {
+                count += 1;
+                topics.entry(m.topic).or_insert(m.schema);
+            }
+        })?;
+    }
     Ok((topics, count))
 }
 
@@ -113,14 +115,17 @@ fn read_ahead(
 ) -> tokio::sync::mpsc::Receiver<Result<read::Message>> {
     let (tx, rx) = tokio::sync::mpsc::channel(READ_AHEAD);
     std::thread::spawn(move || {
-        let read = read::for_each_message(&file, |m| {
-            if chosen(matcher.as_ref(), &m) {
-                // A closed queue means the player stopped: the rest is unread.
-                let _ = tx.blocking_send(Ok(m));
+        for file in read::with_splits(&[file]) {
+            let read = read::for_each_message(&file, |m| {
+                if chosen(matcher.as_ref(), &m) {
+                    // A closed queue means the player stopped: the rest is unread.
+                    let _ = tx.blocking_send(Ok(m));
+                }
+            });
+            if let Err(e) = read {
+                let _ = tx.blocking_send(Err(e.into()));
+                return;
             }
-        });
-        if let Err(e) = read {
-            let _ = tx.blocking_send(Err(e.into()));
         }
     });
     rx

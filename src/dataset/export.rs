@@ -30,7 +30,8 @@ use super::layout::{self, ArmFile, ImageFile, Labels, MicFiles, WavFile};
 /// Options of `pwf export`.
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
-    /// Recordings, in order (a split recording's files continue each other).
+    /// Recordings, in order (a split recording's files continue each other;
+    /// its first file brings the rest).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// The dataset folder to write; it must not exist or be empty.
@@ -543,7 +544,7 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
     };
     let mut trials = Trials::whole(sources.clone());
     let mut failed: Result<()> = Ok(());
-    for file in &args.files {
+    for file in &pwf_recorder::read::with_splits(&args.files) {
         let mut first = true;
         pwf_recorder::read::for_each_message(file, |m| {
             if failed.is_err() {

@@ -133,7 +133,7 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
     let camera_suffix = format!("/{camera}/color");
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
     let mut captures = Captures::default();
-    for file in files {
+    for file in &pwf_recorder::read::with_splits(files) {
         let mut first = true;
         pwf_recorder::read::for_each_message(file, |m| {
             if std::mem::take(&mut first) {

@@ -57,6 +57,9 @@ pub struct Losses {
     pub dropped: Vec<String>,
     /// What the recorder refused: payloads that were no valid sample.
     pub refused: Vec<String>,
+    /// Keys on which two publisher instances published at once: two live
+    /// agents of one name, or a stranger on an agent's key.
+    pub conflicts: Vec<String>,
 }
 
 impl Losses {
@@ -71,6 +74,12 @@ impl Losses {
                 losses
                     .refused
                     .push(format!("{key}: {} malformed", stats.malformed));
+            }
+            if stats.conflicts > 0 {
+                losses.conflicts.push(format!(
+                    "{key}: {} publishers, interleaved {} times",
+                    stats.publishers, stats.conflicts
+                ));
             }
             let (count, lossless, held) = match published.get(key) {
                 Some(p) => (p.count, p.lossless, p.held(&stats)),
@@ -155,6 +164,7 @@ mod tests {
                 lost: vec![],
                 dropped: vec!["pwf/lab1/cam-side/color: 49/50 recorded, 1 reported missed".into()],
                 refused: vec![],
+                conflicts: vec![],
             }
         );
 
@@ -196,9 +206,16 @@ mod tests {
         for seq in 0..10 {
             stats.observe("new", seq);
         }
-        // A stranger's absurd seq on the same key opens no gap in the arm's.
+        // A stranger's absurd seq on the same key opens no gap in the arm's;
+        // its samples amid the arm's are a conflict, named.
         stats.observe("stranger", u64::MAX);
+        stats.observe("new", 10);
         let recorded: Stats = [(key, stats)].into();
-        assert_eq!(Losses::of(&published, &recorded), Losses::default());
+        let losses = Losses::of(&published, &recorded);
+        assert_eq!((losses.lost.len(), losses.dropped.len()), (0, 0));
+        assert_eq!(
+            losses.conflicts,
+            ["pwf/lab1/arm/state: 3 publishers, interleaved 1 times"]
+        );
     }
 }

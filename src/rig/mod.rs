@@ -385,6 +385,12 @@ fn judge(losses: &Losses, held: &str) -> Result<()> {
             losses.refused.join("; ")
         );
     }
+    if !losses.conflicts.is_empty() {
+        line += &format!(
+            "; conflicts, two live publishers on one key (each counted apart): {}",
+            losses.conflicts.join("; ")
+        );
+    }
     println!("{line}");
     Ok(())
 }
