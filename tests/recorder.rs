@@ -606,9 +606,15 @@ fn a_full_disk_fails_the_run_at_once_with_the_cause_and_leaves_a_recoverable_fil
     drop(disk);
 }
 
-#[test]
-fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses_nothing() {
-    let dir = scratch("slow-writer");
+/// `pwf rig up` of a rig file with the whole simulated playing rig on one
+/// host behind its own zenohd, two apple trials at `--speed max`, the
+/// recorder taking `recorder_options` (rig-file syntax) and the processes
+/// `env`; returns the recording's path and rig up's output.
+fn one_host_rig(
+    dir: &std::path::Path,
+    recorder_options: &str,
+    env: &[(&str, &str)],
+) -> (std::path::PathBuf, std::process::Output) {
     let zenohd = Zenohd::start();
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
@@ -622,7 +628,6 @@ fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses
         "analyzer",
         "conductor",
     ];
-    let queue_mb = 1;
     let rig = sim_rig_file(
         &zenohd.endpoint,
         None,
@@ -632,18 +637,29 @@ fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses
     )
     .replace(
         r#"kind = "recorder","#,
-        &format!(r#"kind = "recorder", queue-mb = {queue_mb}, queue-delay-ms = 1000,"#),
+        &format!(r#"kind = "recorder", {recorder_options}"#),
     );
     std::fs::write(&rig_file, rig).unwrap();
-    let output = run_ok(
-        pwf()
-            .args(["rig", "up", "--rig-file"])
-            .arg(&rig_file)
-            .args(["--host", "control", "--out"])
-            .arg(dir.join("control"))
-            // A writer that takes 1 ms a sample: a fraction of the rate the
-            // rig publishes at.
-            .env(pwf_recorder::record::SLOW_WRITER_ENV, "1000"),
+    let mut command = pwf();
+    command
+        .args(["rig", "up", "--rig-file"])
+        .arg(&rig_file)
+        .args(["--host", "control", "--out"])
+        .arg(dir.join("control"))
+        .envs(env.iter().copied());
+    (recording, run_ok(&mut command))
+}
+
+#[test]
+fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses_nothing() {
+    let dir = scratch("slow-writer");
+    let queue_mb = 1;
+    // A writer that takes 1 ms a sample: a fraction of the rate the rig
+    // publishes at.
+    let (recording, output) = one_host_rig(
+        &dir,
+        &format!("queue-mb = {queue_mb}, queue-delay-ms = 1000,"),
+        &[(pwf_recorder::record::SLOW_WRITER_ENV, "1000")],
     );
     let stdout = String::from_utf8_lossy(&output.stdout);
     let protocol_s: f64 = stdout
@@ -876,38 +892,7 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
 #[test]
 fn a_split_recording_is_judged_read_and_analysed_whole() {
     let dir = scratch("split");
-    let zenohd = Zenohd::start();
-    let recording = dir.join("lab1.mcap");
-    let rig_file = dir.join("rig.toml");
-    let all: &[&str] = &[
-        "recorder",
-        "arm",
-        "cam-overhead",
-        "cam-side",
-        "mic-board",
-        "mic-hand",
-        "analyzer",
-        "conductor",
-    ];
-    let rig = sim_rig_file(
-        &zenohd.endpoint,
-        None,
-        &recording,
-        &protocol_toml("apple", "1", 2, "max"),
-        &[("control", all)],
-    )
-    .replace(
-        r#"kind = "recorder","#,
-        r#"kind = "recorder", split-size-mb = 4,"#,
-    );
-    std::fs::write(&rig_file, rig).unwrap();
-    let output = run_ok(
-        pwf()
-            .args(["rig", "up", "--rig-file"])
-            .arg(&rig_file)
-            .args(["--host", "control", "--out"])
-            .arg(dir.join("control")),
-    );
+    let (recording, output) = one_host_rig(&dir, "split-size-mb = 4,", &[]);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         stdout.contains("complete: every published sample is in the recording"),
