@@ -345,21 +345,19 @@ fn no_command_overwrites_a_recording_and_rerunning_rig_up_leaves_the_first_byte_
 
     // Nor does record, recover or import, nor a split beside the output.
     let zenohd = Zenohd::start();
-    let (code, stderr) = run_status(
-        pwf()
-            .args(["record", "--out"])
-            .arg(&recording)
-            .args(on_router(&zenohd.endpoint)),
-    );
+    let record_into = |out: &std::path::Path| {
+        run_status(
+            pwf()
+                .args(["record", "--out"])
+                .arg(out)
+                .args(on_router(&zenohd.endpoint)),
+        )
+    };
+    let (code, stderr) = record_into(&recording);
     assert_eq!(code, Some(3), "{stderr}");
     let split = dir.join("split.mcap");
     std::fs::write(dir.join("split-001.mcap"), b"an older split").unwrap();
-    let (code, stderr) = run_status(
-        pwf()
-            .args(["record", "--out"])
-            .arg(&split)
-            .args(on_router(&zenohd.endpoint)),
-    );
+    let (code, stderr) = record_into(&split);
     assert_eq!(code, Some(3), "{stderr}");
     assert!(stderr.contains("split-001.mcap exists already"), "{stderr}");
     assert!(!split.exists());

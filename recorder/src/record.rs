@@ -155,7 +155,11 @@ pub const SLOW_WRITER_ENV: &str = "PWF_TEST_SLOW_WRITER_US";
 
 /// Decodes and accounts for one payload; returns what to write, or why not.
 fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySample)>, String> {
-    let entry = stats.entry(received.key.clone()).or_default();
+    // The key is copied once per stream, not once per sample.
+    if !stats.contains_key(&received.key) {
+        stats.insert(received.key.clone(), Default::default());
+    }
+    let entry = stats.get_mut(&received.key).expect("just inserted");
     let verdict = (|| {
         StreamKey::parse(&received.key).map_err(|e| e.to_string())?;
         let schema = codec::schema_of_encoding(&received.encoding).map_err(|e| e.to_string())?;

@@ -178,7 +178,7 @@ impl Input<'_> {
         let mut window_start = from;
         while window_start < self.len {
             let window = self.read(window_start, SCAN_WINDOW as u64)?;
-            for at in memchr_all(op::CHUNK, &window) {
+            for at in memchr::memchr_iter(op::CHUNK, &window) {
                 let offset = window_start + at as u64;
                 if let Some((op::CHUNK, body)) = self.frame(offset)? {
                     if let Some(records) = chunk_records(&body) {
@@ -190,13 +190,6 @@ impl Input<'_> {
         }
         Ok(None)
     }
-}
-
-fn memchr_all(byte: u8, haystack: &[u8]) -> impl Iterator<Item = usize> + '_ {
-    haystack
-        .iter()
-        .enumerate()
-        .filter_map(move |(i, &b)| (b == byte).then_some(i))
 }
 
 /// Every record of a chunk body, or `None` if any of it fails to parse,
