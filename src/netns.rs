@@ -206,6 +206,71 @@ impl Lab {
         }
     }
 
+    /// Moves host `name` off the lab's bridge onto a link of its own to the
+    /// router, on a subnet of its own, whose router end is the interface
+    /// `interface`: as a laptop that reaches the router over Wi-Fi, not
+    /// the rig's switch. Returns the router's address on that link.
+    #[allow(dead_code)]
+    pub fn give_own_link(&mut self, name: &str, interface: &str) -> Result<String> {
+        let router = self.hosts[0].netns.clone();
+        let index = self
+            .hosts
+            .iter()
+            .position(|h| h.name == name)
+            .unwrap_or_else(|| panic!("no host {name} in the lab"));
+        let host = &mut self.hosts[index];
+        let subnet = format!("10.77.{index}");
+        let router_ip = format!("{subnet}.1");
+        ip(&["-n", &router, "link", "set", &host.port, "down", "nomaster"])?;
+        ip(&["-n", &router, "link", "set", &host.port, "name", interface])?;
+        host.port = interface.to_owned();
+        ip(&[
+            "-n",
+            &router,
+            "addr",
+            "add",
+            &format!("{router_ip}/24"),
+            "dev",
+            interface,
+        ])?;
+        ip(&["-n", &router, "link", "set", interface, "up"])?;
+        host.ip = format!("{subnet}.2");
+        ip(&["-n", &host.netns, "addr", "flush", "dev", "eth0"])?;
+        ip(&[
+            "-n",
+            &host.netns,
+            "addr",
+            "add",
+            &format!("{}/24", host.ip),
+            "dev",
+            "eth0",
+        ])?;
+        Ok(router_ip)
+    }
+
+    /// Limits what the router sends to host `name` to `rate` (tc's units,
+    /// e.g. `1mbit`) with a token bucket: a slow link, as far as the
+    /// router is concerned (its queue toward the host fills).
+    #[allow(dead_code)]
+    pub fn limit_rate_to(&self, name: &str, rate: &str) -> Result<()> {
+        let port = &self.host(name).port;
+        let output = Command::new("tc")
+            .args(["-n", &self.hosts[0].netns, "qdisc", "add", "dev", port])
+            .args([
+                "root", "tbf", "rate", rate, "burst", "16kb", "latency", "100ms",
+            ])
+            .stdin(Stdio::null())
+            .output()
+            .context("running `tc`: is iproute2 installed?")?;
+        if !output.status.success() {
+            bail!(
+                "tc on {port}: {}",
+                String::from_utf8_lossy(&output.stderr).trim()
+            );
+        }
+        Ok(())
+    }
+
     /// Sets host `name`'s link `up` or down at the router: taking it down
     /// is a network partition. (The multi-host tests use it.)
     #[allow(dead_code)]

@@ -189,18 +189,7 @@ fn e_a_laptop_taps_arm_state_and_audio_live_with_pwf_tap_and_python() {
     // pwf tap's totals: every arm state and audio chunk, no gaps.
     let text = String::from_utf8_lossy(&run.tap.stdout);
     assert!(run.tap.status.success(), "{text}");
-    let totals: BTreeMap<&str, (u64, u64)> = text
-        .lines()
-        .filter_map(|line| {
-            let rest = line.strip_prefix("[total] ")?;
-            let (key, counts) = rest.split_once(": ")?;
-            let numbers: Vec<u64> = counts
-                .split(|c: char| !c.is_ascii_digit())
-                .filter_map(|n| n.parse().ok())
-                .collect();
-            Some((key, (numbers[0], numbers[1])))
-        })
-        .collect();
+    let totals = tap_totals(&text);
     let recorded = run.recording.channels();
     for key in [
         "pwf/lab1/arm/state",
@@ -227,6 +216,21 @@ fn e_a_laptop_taps_arm_state_and_audio_live_with_pwf_tap_and_python() {
             .unwrap()
             >= 200
     );
+}
+
+/// `pwf tap --stats-only`'s totals: stream → (samples, gaps).
+fn tap_totals(text: &str) -> BTreeMap<&str, (u64, u64)> {
+    text.lines()
+        .filter_map(|line| {
+            let rest = line.strip_prefix("[total] ")?;
+            let (key, counts) = rest.split_once(": ")?;
+            let numbers: Vec<u64> = counts
+                .split(|c: char| !c.is_ascii_digit())
+                .filter_map(|n| n.parse().ok())
+                .collect();
+            Some((key, (numbers[0], numbers[1])))
+        })
+        .collect()
 }
 
 /// Every agent `pwf ls` lists from the laptop, with its streams' published
@@ -472,13 +476,7 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     );
     // The cut was real: the side camera's frames stopped arriving for
     // about 3 s (receive times), though their capture times are regular.
-    let received: Vec<u64> = recording
-        .messages
-        .iter()
-        .filter(|m| m.topic == "pwf/lab1/cam-side/color")
-        .map(|m| m.log_time_ns)
-        .collect();
-    let longest_silence = received.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    let longest_silence = longest_silence_ns(&recording, "pwf/lab1/cam-side/color");
     assert!(longest_silence > 2_500_000_000, "{longest_silence} ns");
     // The cameras came back by themselves: the run completed and they
     // are listed again.
@@ -542,6 +540,142 @@ fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     );
 }
 
+/// The longest time between two samples of `topic` reaching the recorder
+/// (their receive times).
+fn longest_silence_ns(recording: &Recording, topic: &str) -> u64 {
+    let received: Vec<u64> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == topic)
+        .map(|m| m.log_time_ns)
+        .collect();
+    received.windows(2).map(|w| w[1] - w[0]).max().unwrap()
+}
+
+/// The router interface laptops reach it by, as named in
+/// deploy/zenohd-lan.json5's rule for viewers.
+const VIEWER_INTERFACE: &str = "viewers0";
+
+/// What a real-time run did with a laptop behind a 1 Mbit/s link tapping
+/// everything.
+struct SlowLaptop {
+    recording: Recording,
+    report: String,
+    /// The laptop's `pwf tap --stats-only` output.
+    tap: String,
+}
+
+/// A real-time run (1 food × 1 slice × 2 trials) across the lab, with the
+/// laptop on a link of its own, limited to 1 Mbit/s, tapping `pwf/lab1/**`
+/// from before the rig starts to after it ends, through deploy/'s
+/// zenohd-lan.json5.
+fn slow_laptop_run(test: &str) -> SlowLaptop {
+    let dir = scratch(test);
+    let _one = one_lab_at_a_time();
+    let mut lab = Lab::new(test, &HOSTS).unwrap();
+    let router_for_laptop = lab.give_own_link("laptop", VIEWER_INTERFACE).unwrap();
+    lab.limit_rate_to("laptop", "1mbit").unwrap();
+    let laptop_endpoint = format!("tcp/{router_for_laptop}:7447");
+    let zenohd = Zenohd::start_in_with(&lab, &["-l".to_owned(), laptop_endpoint.clone()]);
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let protocol = protocol_toml("apple", "1", 2, "1");
+    let text = sim_rig_file(&zenohd.endpoint, None, &recording, &protocol, &PLACEMENT);
+    std::fs::write(&rig_file, text).unwrap();
+    let tap = pwf_on(&lab, "laptop")
+        .args(["tap", "pwf/lab1/**", "--stats-only"])
+        .args(on_router(&laptop_endpoint))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let tap_pid = tap.id();
+    let tap = std::thread::spawn(move || tap.wait_with_output().unwrap());
+    let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
+    let control = start_control_host(&lab, &rig_file, &dir).join().unwrap();
+    let report = String::from_utf8_lossy(&control.stdout).into_owned();
+    assert!(
+        control.status.success(),
+        "the control host failed:\n{report}\n{}",
+        String::from_utf8_lossy(&control.stderr)
+    );
+    for host in &mut hosts {
+        assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
+    }
+    // SAFETY: kill(2) on the tap we spawned; it prints its totals on SIGINT.
+    unsafe {
+        libc::kill(tap_pid as libc::pid_t, libc::SIGINT);
+    }
+    let tap = tap.join().unwrap();
+    SlowLaptop {
+        recording: read(&recording),
+        report,
+        tap: String::from_utf8_lossy(&tap.stdout).into_owned(),
+    }
+}
+
+/// The lossless streams of the arm and microphones.
+const ARM_AND_MICS: [&str; 3] = [
+    "pwf/lab1/arm/state",
+    "pwf/lab1/mic-board/audio",
+    "pwf/lab1/mic-hand/audio",
+];
+
+/// The number after `label` in `text` (`protocol done in 21.3 s`).
+fn number_after(text: &str, label: &str) -> f64 {
+    let at = text
+        .find(label)
+        .unwrap_or_else(|| panic!("no {label:?} in:\n{text}"));
+    text[at + label.len()..]
+        .split_whitespace()
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number after {label:?} in:\n{text}"))
+}
+
+#[test]
+fn f_a_laptop_behind_a_slow_link_neither_stalls_the_rig_nor_costs_it_a_sample() {
+    // Measured without the viewer rule (zenohd given --cfg=qos/network:[]):
+    // the router waits on the laptop's full queue for every lossless
+    // sample, the arm's and microphones' samples stop reaching the
+    // recorder for up to 3 s at a time, and 21 s of rig time take 219 s;
+    // the laptop gets all of it, at its link's pace. See docs/recorder.md.
+    let run = slow_laptop_run("slowlink");
+    let report = &run.report;
+    assert!(
+        report.contains("complete: every published sample is in the recording"),
+        "{report}"
+    );
+    // The rig kept to real time: the protocol took no longer than its
+    // rig time plus the start and the drain.
+    let protocol_s = number_after(report, "protocol done in ");
+    let rig_s = number_after(report, "rig time ");
+    assert!(protocol_s < rig_s + 10.0, "{report}");
+    let totals = tap_totals(&run.tap);
+    let recorded = run.recording.channels();
+    for key in ARM_AND_MICS {
+        // The recorder heard the arm and microphones without a stall.
+        let silence_s = longest_silence_ns(&run.recording, key) as f64 * 1e-9;
+        assert!(silence_s < 1.0, "{key}: silent for {silence_s:.3} s");
+        // The link was too slow for the laptop: the router dropped what
+        // did not fit (the laptop counts the gaps), and no more than it
+        // was sent.
+        let (samples, gaps) = totals[key];
+        assert!(
+            samples > 0 && gaps > 0 && samples + gaps <= recorded[key].count,
+            "{key}: the laptop got {samples} samples with {gaps} gaps of {}:\n{}",
+            recorded[key].count,
+            run.tap
+        );
+        eprintln!(
+            "slow laptop: {key}: longest silence at the recorder {silence_s:.3} s; \
+             the laptop got {samples} of {} with {gaps} missing",
+            recorded[key].count
+        );
+    }
+    eprintln!("slow laptop: protocol {protocol_s:.1} s for {rig_s:.1} s of rig time");
+}
+
 /// `pwf ls` on the laptop with Zenoh config `config`.
 fn ls_with(lab: &Lab, config: &std::path::Path) -> Output {
     pwf_on(lab, "laptop")
@@ -585,6 +719,10 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
                 lab.router_ip(),
                 "--viewer",
                 "laptop",
+                // No host of this lab has it: zenohd only has to accept
+                // the rule beside the access control (test f runs it).
+                "--viewer-interface",
+                VIEWER_INTERFACE,
                 "--out",
             ])
             .arg(&tls),

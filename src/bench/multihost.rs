@@ -147,6 +147,7 @@ fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
             router_addresses: vec![router.clone()],
             port: 7447,
             viewers: vec!["viewer".into()],
+            viewer_interfaces: Vec::new(),
             out: tls.clone(),
             install_dir: None,
         })?;

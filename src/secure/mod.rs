@@ -45,6 +45,12 @@ pub struct CertsArgs {
     /// A read-only identity, for a laptop or a dashboard (repeatable).
     #[arg(long = "viewer", value_name = "NAME", default_value = "viewer")]
     pub viewers: Vec<String>,
+    /// A router interface viewers reach it by (Wi-Fi, a second NIC;
+    /// repeatable): what the router sends out on it is dropped when the
+    /// link is full, never waited for, so a slow laptop cannot hold the
+    /// rig back (see deploy/README.md).
+    #[arg(long = "viewer-interface", value_name = "NAME")]
+    pub viewer_interfaces: Vec<String>,
     /// Where the files are written.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -52,6 +58,23 @@ pub struct CertsArgs {
     /// them (default: OUT, made absolute).
     #[arg(long, value_name = "DIR")]
     pub install_dir: Option<PathBuf>,
+}
+
+/// The router's QoS rule for `interfaces`, which viewers reach it by:
+/// publications it sends out on them become droppable, so a viewer's full
+/// link drops what it would have received instead of stalling the router
+/// (and, behind it, the arm) for up to zenoh's `wait_before_close`. The
+/// same rule as deploy/zenohd-lan.json5's.
+fn viewers_never_block(interfaces: &[String]) -> serde_json::Value {
+    json!({
+        "network": [{
+            "id": "viewers_never_block_the_rig",
+            "interfaces": interfaces,
+            "messages": ["put", "delete"],
+            "flows": ["egress"],
+            "overwrite": { "congestion_control": "drop" },
+        }],
+    })
 }
 
 /// The role an agent of a rig file gets.
@@ -191,7 +214,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
     if listen.is_empty() {
         bail!("give the router's IP address as one --router-address: it listens on it");
     }
-    let router_config = json!({
+    let mut router_config = json!({
         "mode": "router",
         "listen": { "endpoints": listen },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
@@ -212,6 +235,9 @@ pub fn run(args: &CertsArgs) -> Result<()> {
         },
         "access_control": acl::access_control(&rig.name, &identities),
     });
+    if !args.viewer_interfaces.is_empty() {
+        router_config["qos"] = viewers_never_block(&args.viewer_interfaces);
+    }
     write(
         &args.out.join("zenohd.json5"),
         &json5(&router_config),

@@ -137,22 +137,33 @@ impl Zenohd {
     /// [`Zenohd::start_in`], the router declaring a lease of `lease_ms`
     /// (default 10 s): a link silent for that long is closed.
     pub fn start_in_with_lease(lab: &netns::Lab, lease_ms: Option<u32>) -> Self {
+        let lease = lease_ms.map(|ms| format!("--cfg=transport/link/tx/lease:{ms}"));
+        Self::start_in_with(lab, lease.as_slice())
+    }
+
+    /// [`Zenohd::start_in`] with more of zenohd's arguments: `-l` to listen
+    /// on another link too, `--cfg` to change the config.
+    pub fn start_in_with(lab: &netns::Lab, extra: &[String]) -> Self {
         let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5");
         let endpoint = format!("tcp/{}:7447", lab.router_ip());
-        let lease = lease_ms.map(|ms| format!("--cfg=transport/link/tx/lease:{ms}"));
-        let mut args = vec!["-l", &endpoint];
-        args.extend(lease.as_deref());
-        Self::spawn_in(lab, &config, &args, endpoint.clone())
+        let mut args = vec!["-l".to_owned(), endpoint.clone()];
+        args.extend_from_slice(extra);
+        Self::spawn_in(lab, &config, &args, endpoint)
     }
 
     /// Starts zenohd on the router host of `lab` with a secured config
     /// (from `pwf certs`), which listens on `tls/<router>:7447`.
     pub fn start_secured_in(lab: &netns::Lab, config: &Path) -> Self {
         let endpoint = format!("tls/{}:7447", lab.router_ip());
-        Self::spawn_in(lab, config, &[], endpoint)
+        Self::spawn_in(lab, config, &[] as &[&str], endpoint)
     }
 
-    fn spawn_in(lab: &netns::Lab, config: &Path, args: &[&str], endpoint: String) -> Self {
+    fn spawn_in(
+        lab: &netns::Lab,
+        config: &Path,
+        args: &[impl AsRef<std::ffi::OsStr>],
+        endpoint: String,
+    ) -> Self {
         let mut child = lab
             .command(lab.router_name(), "zenohd")
             .arg("-c")
