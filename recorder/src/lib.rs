@@ -3,6 +3,8 @@
 //! - [`stats`]: per-stream loss accounting from the envelope's `seq`;
 //! - [`intake`]: the bounded queue between Zenoh and the writer, which
 //!   slows lossless publishers and counts the lossy samples it drops;
+//! - [`write_path`]: what becomes of a received sample, prepared (decoded,
+//!   accounted for, its views built) on one thread and written on another;
 //! - [`sink`]: MCAP writing (one channel per key, CBOR messages with their
 //!   JSON Schema, compressed chunks flushed every second, size/time splits);
 //! - [`record`]: the recorder agent that subscribes to `pwf/<rig>/**`;
@@ -30,5 +32,6 @@ pub mod recover;
 pub mod replay;
 pub mod sink;
 pub mod stats;
+pub mod write_path;
 
 pub use error::Error;

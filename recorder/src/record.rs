@@ -4,12 +4,13 @@
 //! publishers for their history and recovers missed samples on heartbeats.
 //! Its callback puts each one in the [intake](crate::intake), a queue bounded
 //! by bytes and by delay that pushes back on lossless publishers when the
-//! writer falls behind, and drops (and counts) lossy samples instead. A
-//! dedicated writer thread decodes each payload (so malformed ones are
-//! counted, logged and kept out of the data channels), accounts for it by
-//! publisher and `seq`, and writes it with the receive time as `log_time`
-//! and the capture time as `publish_time`; zstd chunks compress on threads
-//! of their own. `@cmd` answers `Status` with per-key received counts, which
+//! writer falls behind, and drops (and counts) lossy samples instead. Behind
+//! it, the [write path](crate::write_path) decodes each payload on one
+//! thread (so malformed ones are counted, logged and kept out of the data
+//! channels), accounts for it by publisher and `seq` and builds its views,
+//! while another writes it with the receive time as `log_time` and the
+//! capture time as `publish_time`; zstd chunks compress on threads of their
+//! own. `@cmd` answers `Status` with per-key received counts, which
 //! `pwf rig up` uses to know the recording is complete.
 //!
 //! A write error (a full disk) stops the recording at once and loudly: the
@@ -31,8 +32,8 @@ use anyhow::{anyhow, Result};
 use pwf_agents::clock;
 use pwf_agents::connect::ConnectArgs;
 use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
-use pwf_protocol::codec::{self, AnySample};
-use pwf_protocol::keys::{ControlKey, RigName, StreamKey};
+use pwf_protocol::codec;
+use pwf_protocol::keys::{ControlKey, RigName};
 use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
 use pwf_protocol::time;
 use zenoh::qos::CongestionControl;
@@ -40,7 +41,8 @@ use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
 use crate::intake::{Intake, IntakeLimits, IntakeReport, Pushed};
 use crate::sink::{self, ChunkCompression, Fsync, McapSink, SinkOptions};
-use crate::stats::{self, Stats, Verdict};
+use crate::stats::{self, Stats};
+use crate::write_path::{self, Received};
 
 /// The recorder's stream of clock offsets: one `pwf.ClockOffset/1` per
 /// agent every [`clock::MEASURE_EVERY`], recorded like any other stream.
@@ -60,14 +62,21 @@ pub struct RecordArgs {
     /// compresses itself; default: one per core).
     #[arg(long)]
     pub compression_threads: Option<u32>,
+    /// Compression level: zstd 1 (fastest) to 19, or lz4's; 0 is the
+    /// library's default (zstd 3), about 1.9× slower here for a file 2.5 %
+    /// smaller.
+    #[arg(long, default_value_t = sink::DEFAULT_COMPRESSION_LEVEL)]
+    pub compression_level: u32,
     /// Start a new file after this many MB of messages.
     #[arg(long)]
     pub split_size_mb: Option<u64>,
     /// Start a new file after this many seconds.
     #[arg(long)]
     pub split_duration_s: Option<u64>,
-    /// Most payload held in memory between Zenoh and the writer, MiB. A full
-    /// queue slows lossless publishers and drops (counting) lossy samples.
+    /// Most payload held in memory between Zenoh and the disk, MiB (a
+    /// quarter of it, at most 8 MiB, between the preparing and the writing
+    /// thread). A full queue slows lossless publishers and drops (counting)
+    /// lossy samples.
     #[arg(long, default_value_t = 256)]
     pub queue_mb: usize,
     /// Longest the oldest queued sample may wait before the queue takes no
@@ -104,6 +113,7 @@ impl RecordArgs {
             compression_threads: self
                 .compression_threads
                 .unwrap_or_else(sink::default_compression_threads),
+            compression_level: self.compression_level,
             fsync: self.fsync,
             ..SinkOptions::new(self.compression)
         }
@@ -115,21 +125,6 @@ impl RecordArgs {
             max_delay: Duration::from_millis(self.queue_delay_ms),
         }
     }
-}
-
-/// A sample as Zenoh delivered it, waiting for the writer.
-#[derive(Debug, Clone)]
-pub struct Received {
-    /// Its key.
-    pub key: String,
-    /// The publisher instance: its Zenoh session id, if the sample says.
-    pub publisher: String,
-    /// Its Zenoh encoding, `application/cbor;pwf.<Type>/<major>`.
-    pub encoding: String,
-    /// The CBOR payload.
-    pub payload: Vec<u8>,
-    /// When the recorder received it, ns on its clock.
-    pub log_time_ns: i64,
 }
 
 /// A metadata record for the file (the run, an agent's manifest).
@@ -153,34 +148,11 @@ pub const INTAKE_METADATA: &str = "pwf.intake";
 /// for the tests of back-pressure. Unset in any real use.
 pub const SLOW_WRITER_ENV: &str = "PWF_TEST_SLOW_WRITER_US";
 
-/// Decodes and accounts for one payload; returns what to write, or why not.
-fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySample)>, String> {
-    // The key is copied once per stream, not once per sample.
-    if !stats.contains_key(&received.key) {
-        stats.insert(received.key.clone(), Default::default());
-    }
-    let entry = stats.get_mut(&received.key).expect("just inserted");
-    let verdict = (|| {
-        StreamKey::parse(&received.key).map_err(|e| e.to_string())?;
-        let schema = codec::schema_of_encoding(&received.encoding).map_err(|e| e.to_string())?;
-        let sample = AnySample::decode(schema, &received.payload).map_err(|e| e.to_string())?;
-        Ok((schema.to_owned(), sample))
-    })();
-    match verdict {
-        Ok((schema, sample)) => match entry.observe(&received.publisher, sample.seq()) {
-            Verdict::Duplicate => Ok(None),
-            Verdict::Fresh | Verdict::Recovered => Ok(Some((schema, sample))),
-        },
-        Err(reason) => {
-            entry.malformed();
-            Err(reason)
-        }
-    }
-}
-
 /// What the writer thread shares with the rest of the recorder.
 struct Shared {
     intake: Intake<Received>,
+    /// Limits of the queue between the preparing and the writing thread.
+    writing_stage: IntakeLimits,
     stats: Mutex<Stats>,
     /// Why writing failed, once it has.
     failure: Mutex<Option<String>>,
@@ -199,43 +171,10 @@ impl Shared {
     }
 }
 
-/// The writer's work on one sample, the same for the recorder and for
-/// `pwf bench recorder`: decode it, account for it in `stats`, and write it
-/// (with its Foxglove views when `views`) unless it is a duplicate or
-/// malformed, which are counted and logged.
-pub fn write_received(
-    sink: &mut McapSink,
-    stats: &Mutex<Stats>,
-    received: &Received,
-    views: bool,
-) -> Result<(), crate::Error> {
-    let admitted = admit(
-        &mut stats.lock().unwrap_or_else(|e| e.into_inner()),
-        received,
-    );
-    match admitted {
-        Ok(Some((schema_name, sample))) => sink.write_sample(
-            &received.key,
-            &received.publisher,
-            &schema_name,
-            &sample,
-            &received.payload,
-            received.log_time_ns,
-            views,
-        ),
-        Ok(None) => Ok(()),
-        Err(reason) => {
-            let count = stats.lock().unwrap_or_else(|e| e.into_inner())[&received.key].malformed;
-            if count <= 10 || count % 1000 == 0 {
-                tracing::warn!("malformed payload #{count} on {}: {reason}", received.key);
-            }
-            Ok(())
-        }
-    }
-}
-
-/// Writes every sample of the intake until it is closed and drained.
-fn write_all(
+/// Writes every sample of the intake until it is closed and drained,
+/// through the two stages of [`write_path`]; then the metadata still to
+/// come and the intake's report.
+fn write_everything(
     sink: &mut McapSink,
     shared: &Shared,
     metadata: &mpsc::Receiver<Metadata>,
@@ -245,23 +184,27 @@ fn write_all(
         .ok()
         .and_then(|us| us.parse().ok())
         .map(Duration::from_micros);
-    loop {
+    let between = |sink: &mut McapSink| {
         while let Ok((name, map)) = metadata.try_recv() {
             sink.add_metadata(&name, map)?;
         }
-        if let Some(received) = shared.intake.pop(Duration::from_millis(200)) {
-            write_received(sink, &shared.stats, &received, foxglove_views)?;
-            if let Some(pause) = slow_writer {
-                std::thread::sleep(pause);
-            }
-        } else if shared.intake.is_drained() {
-            while let Ok((name, map)) = metadata.try_recv() {
-                sink.add_metadata(&name, map)?;
-            }
-            return sink.add_metadata(INTAKE_METADATA, intake_metadata(&shared.intake));
+        if let Some(pause) = slow_writer {
+            std::thread::sleep(pause);
         }
-        sink.tick(|| shared.stats().clone())?;
+        sink.tick(|| shared.stats().clone())
+    };
+    write_path::write_all(
+        sink,
+        &shared.intake,
+        &shared.stats,
+        foxglove_views,
+        shared.writing_stage,
+        between,
+    )?;
+    while let Ok((name, map)) = metadata.try_recv() {
+        sink.add_metadata(&name, map)?;
     }
+    sink.add_metadata(INTAKE_METADATA, intake_metadata(&shared.intake))
 }
 
 /// The intake's limits and how it fared, as a metadata record.
@@ -289,7 +232,7 @@ fn writer_thread(
     foxglove_views: bool,
     failed: Arc<tokio::sync::Notify>,
 ) -> Result<Vec<PathBuf>> {
-    let written = write_all(&mut sink, &shared, &metadata, foxglove_views).and_then(|()| {
+    let written = write_everything(&mut sink, &shared, &metadata, foxglove_views).and_then(|()| {
         let stats = shared.stats().clone();
         sink.finish(&stats)
     });
@@ -334,8 +277,10 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     agent.calibrate("out", args.out.display());
     agent.calibrate("recording", "writing");
     let rig = agent.rig().clone();
+    let (intake_limits, writing_stage) = write_path::split_limits(args.intake_limits());
     let shared = Arc::new(Shared {
-        intake: Intake::new(args.intake_limits()),
+        intake: Intake::new(intake_limits),
+        writing_stage,
         stats: Mutex::default(),
         failure: Mutex::default(),
     });

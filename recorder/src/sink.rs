@@ -99,6 +99,9 @@ pub struct SinkOptions {
     pub split_duration: Option<Duration>,
     /// Threads compressing zstd chunks (0: the writer's own thread).
     pub compression_threads: u32,
+    /// The compressor's level ([`DEFAULT_COMPRESSION_LEVEL`]; 0 is the
+    /// library's default, zstd 3).
+    pub compression_level: u32,
     /// When the file is forced to the disk.
     pub fsync: Fsync,
 }
@@ -112,10 +115,17 @@ impl SinkOptions {
             split_bytes: None,
             split_duration: None,
             compression_threads: default_compression_threads(),
+            compression_level: DEFAULT_COMPRESSION_LEVEL,
             fsync: Fsync::Never,
         }
     }
 }
+
+/// zstd's fastest level. Most of a rig's bytes are images that are JPEG or
+/// PNG already, which no level shrinks further: against zstd's default (3)
+/// it wrote 1.9× faster, views included, for a file 2.5 % larger
+/// (docs/recorder.md).
+pub const DEFAULT_COMPRESSION_LEVEL: u32 = 1;
 
 /// One zstd thread per core: chunks compress beside the writer.
 pub fn default_compression_threads() -> u32 {
@@ -142,6 +152,59 @@ pub struct McapSink {
     file_opened: Instant,
     last_flush: Instant,
     last_sync: Instant,
+}
+
+/// A decoded pwf sample, its Foxglove views built, ready for
+/// [`McapSink::write_prepared`]. Building the views is most of the work
+/// before the writing, so it can be done on another thread
+/// ([`crate::write_path`]).
+pub struct Prepared {
+    key: String,
+    publisher: String,
+    schema_name: String,
+    seq: u64,
+    /// The capture time from the envelope: the message's publish time.
+    capture_ns: i64,
+    /// The receive time: the message's log time.
+    log_time_ns: i64,
+    payload: Vec<u8>,
+    views: Vec<View>,
+}
+
+impl Prepared {
+    /// The sample `payload` of `publisher` on channel `key`, decoded as
+    /// `sample` of schema `schema_name`, received at `log_time_ns`; with
+    /// its Foxglove views when `views`.
+    pub fn new(
+        key: String,
+        publisher: String,
+        schema_name: String,
+        sample: &AnySample,
+        payload: Vec<u8>,
+        log_time_ns: i64,
+        views: bool,
+    ) -> Self {
+        let views = if views {
+            foxglove::views(&key, sample)
+        } else {
+            Vec::new()
+        };
+        Self {
+            key,
+            publisher,
+            schema_name,
+            seq: sample.seq(),
+            capture_ns: sample.t_ns(),
+            log_time_ns,
+            payload,
+            views,
+        }
+    }
+
+    /// The bytes it holds: payload and views.
+    pub fn bytes(&self) -> usize {
+        self.payload.len() + self.views.iter().map(|v| v.data.len()).sum::<usize>()
+    }
 }
 
 /// The path of split `index` of a recording at `base` (0 is `base`).
@@ -212,6 +275,7 @@ fn open(path: &Path, options: &SinkOptions) -> Result<(Writer<BufWriter<File>>, 
         .library(concat!("pwf-recorder ", env!("CARGO_PKG_VERSION")))
         .compression(compression)
         .chunk_size(Some(4 * 1024 * 1024))
+        .compression_level(options.compression_level)
         .compression_threads(options.compression_threads)
         .create(BufWriter::with_capacity(1 << 20, file))
         .map(|writer| (writer, handle))
@@ -355,43 +419,28 @@ impl McapSink {
         self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
     }
 
-    /// Writes a pwf sample on channel `key` (`payload` is its CBOR, decoded
-    /// as `sample`, of schema `schema_name`) with its type's JSON Schema,
-    /// and with its Foxglove views when `views`: what becomes of every
-    /// sample a recording holds. The capture time is the publish time.
-    #[allow(clippy::too_many_arguments)]
-    pub fn write_sample(
-        &mut self,
-        key: &str,
-        publisher: &str,
-        schema_name: &str,
-        sample: &AnySample,
-        payload: &[u8],
-        log_time_ns: i64,
-        views: bool,
-    ) -> Result<(), Error> {
+    /// Writes a prepared pwf sample with its type's JSON Schema, and its
+    /// Foxglove views: what becomes of every sample a recording holds.
+    pub fn write_prepared(&mut self, sample: &Prepared) -> Result<(), Error> {
         let json = self
             .schema_json
-            .entry(schema_name.to_owned())
+            .entry(sample.schema_name.clone())
             .or_insert_with(|| {
-                pwf_protocol::schema::json_schema_by_name(schema_name).unwrap_or_default()
+                pwf_protocol::schema::json_schema_by_name(&sample.schema_name).unwrap_or_default()
             })
             .clone();
-        let times = (log_time_ns, sample.t_ns());
         self.write(
-            key,
-            publisher,
-            schema_name,
+            &sample.key,
+            &sample.publisher,
+            &sample.schema_name,
             &json,
-            sample.seq(),
-            times.0,
-            times.1,
-            payload,
+            sample.seq,
+            sample.log_time_ns,
+            sample.capture_ns,
+            &sample.payload,
         )?;
-        if views {
-            for view in foxglove::views(key, sample) {
-                self.write_view(&view, times.0, times.1)?;
-            }
+        for view in &sample.views {
+            self.write_view(view, sample.log_time_ns, sample.capture_ns)?;
         }
         Ok(())
     }

@@ -5,10 +5,12 @@
 //! - plain sequential writes of the same payload bytes (the disk's floor);
 //! - the plain `mcap` crate writing them with the recorder's chunking and
 //!   zstd (the format's floor);
-//! - the recorder's write path ([`pwf_recorder::record::write_received`]:
-//!   decode, account per publisher, write) without views, with 0 (inline),
-//!   1, 2 and N compression threads;
-//! - the same with the Foxglove views, and with `--fsync flush`.
+//! - the recorder's write path ([`pwf_recorder::write_path::write_all`]:
+//!   decode, account per publisher and build views on one thread, write on
+//!   another) without views, with 0 (inline), 1, 2 and N compression
+//!   threads;
+//! - the same with the Foxglove views, with `--fsync flush`, and at zstd's
+//!   default level (3) rather than the recorder's (1).
 //!
 //! Each row reports throughput of payload bytes, its ratio to both
 //! baselines, the file size, and the peak memory it took on top of the
@@ -18,11 +20,12 @@
 use std::io::Write;
 use std::path::Path;
 use std::sync::Mutex;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use pwf_recorder::record::{write_received, Received};
+use pwf_recorder::intake::{Intake, IntakeLimits};
 use pwf_recorder::sink::{self, ChunkCompression, Fsync, McapSink, SinkOptions};
+use pwf_recorder::write_path::{self, Received};
 
 use super::{median, simulated_rig, BenchArgs};
 
@@ -38,6 +41,7 @@ enum Way {
         threads: u32,
         views: bool,
         fsync: Fsync,
+        level: u32,
     },
 }
 
@@ -45,13 +49,17 @@ impl Way {
     fn label(self) -> String {
         match self {
             Way::PlainWrites => "plain sequential writes (baseline)".into(),
-            Way::PlainMcap => "plain mcap crate, zstd (baseline)".into(),
+            Way::PlainMcap => format!(
+                "plain mcap crate, zstd level {} (baseline)",
+                sink::DEFAULT_COMPRESSION_LEVEL
+            ),
             Way::Recorder {
                 threads,
                 views,
                 fsync,
+                level,
             } => format!(
-                "recorder, {}, {} compression thread{}{}",
+                "recorder, {}, {} compression thread{}{}{}",
                 if views { "views" } else { "--no-foxglove" },
                 threads,
                 if threads == 1 { "" } else { "s" },
@@ -59,13 +67,19 @@ impl Way {
                     ", --fsync flush"
                 } else {
                     ""
+                },
+                if level == sink::DEFAULT_COMPRESSION_LEVEL {
+                    String::new()
+                } else {
+                    format!(", --compression-level {level}")
                 }
             ),
         }
     }
 
-    /// Writes `samples` to `path` this way.
-    fn write(self, path: &Path, samples: &[Received]) -> Result<()> {
+    /// Writes `samples` to `path` this way; the recorder takes them from
+    /// `queued`, where they wait as Zenoh would have left them.
+    fn write(self, path: &Path, samples: &[Received], queued: Intake<Received>) -> Result<()> {
         match self {
             Way::PlainWrites => {
                 let mut out =
@@ -79,6 +93,7 @@ impl Way {
                 let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(path)?);
                 let mut writer = mcap::WriteOptions::new()
                     .compression(Some(mcap::Compression::Zstd))
+                    .compression_level(sink::DEFAULT_COMPRESSION_LEVEL)
                     .chunk_size(Some(4 * 1024 * 1024))
                     .compression_threads(sink::default_compression_threads())
                     .create(file)?;
@@ -108,24 +123,52 @@ impl Way {
                 threads,
                 views,
                 fsync,
+                level,
             } => {
                 let options = SinkOptions {
                     compression_threads: threads,
+                    compression_level: level,
                     fsync,
                     ..SinkOptions::new(ChunkCompression::Zstd)
                 };
                 let mut sink = McapSink::create(path, options)?;
                 let stats = Mutex::default();
-                for s in samples {
-                    write_received(&mut sink, &stats, s, views)?;
-                    sink.tick(|| stats.lock().expect("stats").clone())?;
-                }
+                write_path::write_all(
+                    &mut sink,
+                    &queued,
+                    &stats,
+                    views,
+                    writing_stage(),
+                    |sink| sink.tick(|| stats.lock().expect("stats").clone()),
+                )?;
                 let stats = stats.into_inner().expect("stats");
                 sink.finish(&stats)?;
             }
         }
         Ok(())
     }
+}
+
+/// The recorder's writing stage at its default `--queue-mb`.
+fn writing_stage() -> IntakeLimits {
+    write_path::split_limits(IntakeLimits {
+        max_bytes: 256 << 20,
+        max_delay: Duration::from_secs(1),
+    })
+    .1
+}
+
+/// A closed intake holding a copy of every sample, for the writer to drain.
+fn queued(samples: &[Received]) -> Intake<Received> {
+    let intake = Intake::new(IntakeLimits {
+        max_bytes: usize::MAX,
+        max_delay: Duration::MAX,
+    });
+    for s in samples {
+        intake.push(s.clone(), s.payload.len(), true);
+    }
+    intake.close();
+    intake
 }
 
 /// Resets this process's peak resident set to what it holds now.
@@ -162,10 +205,11 @@ fn measure(way: Way, path: &Path, samples: &[Received]) -> Result<Row> {
     let (mut times, mut peak_extra, mut file_bytes) = (Vec::new(), 0.0f64, 0);
     for _ in 0..REPEATS {
         let _ = std::fs::remove_file(path);
+        let queued = queued(samples);
         reset_peak_memory()?;
         let (before, _) = memory_mib()?;
         let started = Instant::now();
-        way.write(path, samples)?;
+        way.write(path, samples, queued)?;
         times.push(started.elapsed().as_secs_f64());
         let (_, peak) = memory_mib()?;
         peak_extra = peak_extra.max(peak - before);
@@ -197,19 +241,27 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
     })?;
     let bytes: u64 = samples.iter().map(|s| s.payload.len() as u64).sum();
     let n = sink::default_compression_threads();
-    let recorder = |threads, views, fsync| Way::Recorder {
+    let recorder = |threads, views, fsync, level| Way::Recorder {
         threads,
         views,
         fsync,
+        level,
     };
+    let level = sink::DEFAULT_COMPRESSION_LEVEL;
     let mut ways = vec![Way::PlainWrites, Way::PlainMcap];
     let mut threads = vec![0, 1, 2];
     if n > 2 {
         threads.push(n);
     }
-    ways.extend(threads.iter().map(|&t| recorder(t, false, Fsync::Never)));
-    ways.push(recorder(n, true, Fsync::Never));
-    ways.push(recorder(n, true, Fsync::EveryFlush));
+    ways.extend(
+        threads
+            .iter()
+            .map(|&t| recorder(t, false, Fsync::Never, level)),
+    );
+    ways.push(recorder(n, true, Fsync::Never, level));
+    ways.push(recorder(n, true, Fsync::EveryFlush, level));
+    // zstd's own default level, for the choice of the recorder's.
+    ways.push(recorder(n, true, Fsync::Never, 0));
 
     let path = dir.join("bench.mcap");
     let mut rows = Vec::new();

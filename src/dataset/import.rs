@@ -21,7 +21,7 @@ use pwf_protocol::messages::{
     Action, AudioChunk, Event, EventKind, Image, ImageEncoding, Message, SampleFormat,
 };
 use pwf_protocol::Sample;
-use pwf_recorder::sink::{ChunkCompression, McapSink, SinkOptions};
+use pwf_recorder::sink::{ChunkCompression, McapSink, Prepared, SinkOptions};
 use pwf_recorder::stats::Stats;
 
 use super::layout::{self, Labels, MicFiles};
@@ -80,15 +80,15 @@ impl Writer {
         let sample = Sample { seq, t_ns, body };
         let payload = codec::encode(&sample);
         let sample = AnySample::from(sample);
-        self.sink.write_sample(
-            key,
-            IMPORTER,
-            &T::wire_schema(),
+        self.sink.write_prepared(&Prepared::new(
+            key.to_owned(),
+            IMPORTER.to_owned(),
+            T::wire_schema(),
             &sample,
-            &payload,
+            payload,
             t_ns,
             self.views,
-        )?;
+        ))?;
         Ok(())
     }
 

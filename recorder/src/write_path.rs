@@ -1,0 +1,264 @@
+//! What becomes of a received sample, in two stages on two threads.
+//!
+//! - **Preparing**: decode the CBOR (a malformed payload is counted and
+//!   logged, never written to a data channel), account for it by publisher
+//!   and `seq` (a duplicate goes no further), and build its Foxglove views
+//!   (a depth PNG is decoded into a raw image, arm state becomes joint
+//!   transforms).
+//! - **Writing**: the MCAP records, the zstd chunks (compressed on threads
+//!   of the mcap crate's own), the flushes and the splits.
+//!
+//! The two run side by side, joined by a small [`Intake`] that waits when
+//! full, so a core prepares the next samples while another writes. The
+//! recorder ([`crate::record`]) and `pwf bench recorder` both go through
+//! [`write_all`], so the benchmark measures what the recorder does.
+//!
+//! The counters are updated when a sample is prepared, a little ahead of
+//! the writing: a split's counters can include the few samples (at most
+//! [`WRITING_STAGE_MAX_BYTES`]) that land in the next file. The counters
+//! of the last file, which `pwf info` and `rig up` judge by, are written
+//! once everything is.
+
+use std::sync::Mutex;
+use std::time::Duration;
+
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::keys::StreamKey;
+
+use crate::intake::{Intake, IntakeLimits, Pushed};
+use crate::sink::{McapSink, Prepared};
+use crate::stats::{Stats, Verdict};
+use crate::Error;
+
+/// A sample as Zenoh delivered it, waiting for the writer.
+#[derive(Debug, Clone)]
+pub struct Received {
+    /// Its key.
+    pub key: String,
+    /// The publisher instance: its Zenoh session id, if the sample says.
+    pub publisher: String,
+    /// Its Zenoh encoding, `application/cbor;pwf.<Type>/<major>`.
+    pub encoding: String,
+    /// The CBOR payload.
+    pub payload: Vec<u8>,
+    /// When the recorder received it, ns on its clock.
+    pub log_time_ns: i64,
+}
+
+/// Most payload (views included) prepared and waiting to be written. Small:
+/// it only has to keep the writing thread busy while the next samples are
+/// prepared; the recorder's memory bound is the intake's.
+pub const WRITING_STAGE_MAX_BYTES: usize = 8 << 20;
+
+/// How long a stage waits for work before it looks around (for a flush, a
+/// closed intake).
+const IDLE_POLL: Duration = Duration::from_millis(200);
+
+/// Decodes and accounts for one payload; returns what to write, or why not.
+fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySample)>, String> {
+    // The key is copied once per stream, not once per sample.
+    if !stats.contains_key(&received.key) {
+        stats.insert(received.key.clone(), Default::default());
+    }
+    let entry = stats.get_mut(&received.key).expect("just inserted");
+    let verdict = (|| {
+        StreamKey::parse(&received.key).map_err(|e| e.to_string())?;
+        let schema = codec::schema_of_encoding(&received.encoding).map_err(|e| e.to_string())?;
+        let sample = AnySample::decode(schema, &received.payload).map_err(|e| e.to_string())?;
+        Ok((schema.to_owned(), sample))
+    })();
+    match verdict {
+        Ok((schema, sample)) => match entry.observe(&received.publisher, sample.seq()) {
+            Verdict::Duplicate => Ok(None),
+            Verdict::Fresh | Verdict::Recovered => Ok(Some((schema, sample))),
+        },
+        Err(reason) => {
+            entry.malformed();
+            Err(reason)
+        }
+    }
+}
+
+/// The preparing stage's work on one sample: `None` for a duplicate or a
+/// malformed payload, which are counted in `stats` (and the latter logged).
+pub fn prepare(stats: &Mutex<Stats>, received: Received, views: bool) -> Option<Prepared> {
+    let admitted = admit(
+        &mut stats.lock().unwrap_or_else(|e| e.into_inner()),
+        &received,
+    );
+    match admitted {
+        Ok(Some((schema_name, sample))) => Some(Prepared::new(
+            received.key,
+            received.publisher,
+            schema_name,
+            &sample,
+            received.payload,
+            received.log_time_ns,
+            views,
+        )),
+        Ok(None) => None,
+        Err(reason) => {
+            let count = stats.lock().unwrap_or_else(|e| e.into_inner())[&received.key].malformed;
+            if count <= 10 || count % 1000 == 0 {
+                tracing::warn!("malformed payload #{count} on {}: {reason}", received.key);
+            }
+            None
+        }
+    }
+}
+
+/// The limits of the queue into the writer, and of the writing stage
+/// behind it, for a recorder allowed `total` bytes between Zenoh and the
+/// disk: the writing stage takes a quarter, at most
+/// [`WRITING_STAGE_MAX_BYTES`], and the intake the rest.
+pub fn split_limits(total: IntakeLimits) -> (IntakeLimits, IntakeLimits) {
+    let writing = (total.max_bytes / 4).min(WRITING_STAGE_MAX_BYTES);
+    let intake = IntakeLimits {
+        max_bytes: total.max_bytes - writing,
+        ..total
+    };
+    let writing = IntakeLimits {
+        max_bytes: writing,
+        // Bounded by bytes alone: the intake bounds the delay.
+        max_delay: Duration::MAX,
+    };
+    (intake, writing)
+}
+
+/// Writes every sample of `intake` to `sink`, until the intake is closed
+/// and drained: this thread writes while another prepares, the two joined
+/// by a queue of `writing_stage` limits. `between` runs on this thread
+/// after each sample and when idle (metadata, the sink's flushes and
+/// splits).
+///
+/// On a write error both queues are closed, releasing whoever waits to
+/// push, and the error is returned.
+pub fn write_all(
+    sink: &mut McapSink,
+    intake: &Intake<Received>,
+    stats: &Mutex<Stats>,
+    views: bool,
+    writing_stage: IntakeLimits,
+    mut between: impl FnMut(&mut McapSink) -> Result<(), Error>,
+) -> Result<(), Error> {
+    let prepared: Intake<Prepared> = Intake::new(writing_stage);
+    std::thread::scope(|scope| {
+        std::thread::Builder::new()
+            .name("mcap-prepare".into())
+            .spawn_scoped(scope, || prepare_all(intake, &prepared, stats, views))
+            .map_err(|source| Error::Io {
+                path: "(the preparing thread)".into(),
+                source,
+            })?;
+        let written = (|| loop {
+            if let Some(sample) = prepared.pop(IDLE_POLL) {
+                sink.write_prepared(&sample)?;
+            } else if prepared.is_drained() {
+                return Ok(());
+            }
+            between(sink)?;
+        })();
+        if written.is_err() {
+            intake.close();
+            prepared.close();
+        }
+        written
+    })
+}
+
+/// The preparing stage: every sample of `intake` into `prepared`, which is
+/// closed once the intake is drained.
+fn prepare_all(
+    intake: &Intake<Received>,
+    prepared: &Intake<Prepared>,
+    stats: &Mutex<Stats>,
+    views: bool,
+) {
+    loop {
+        if let Some(received) = intake.pop(IDLE_POLL) {
+            if let Some(sample) = prepare(stats, received, views) {
+                let bytes = sample.bytes();
+                if let Pushed::Closed = prepared.push(sample, bytes, true) {
+                    return;
+                }
+            }
+        } else if intake.is_drained() {
+            prepared.close();
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sink::{ChunkCompression, SinkOptions};
+    use pwf_protocol::messages::{Event, EventKind, Message};
+    use pwf_protocol::Sample;
+
+    fn event(seq: u64) -> Received {
+        let body = Event {
+            kind: EventKind::TrialStart,
+            trial: None,
+            action: None,
+            detail: None,
+        };
+        Received {
+            key: "pwf/lab1/conductor/events".into(),
+            publisher: "p".into(),
+            encoding: format!("{};{}", codec::ENCODING, Event::wire_schema()),
+            payload: codec::encode(&Sample {
+                seq,
+                t_ns: seq as i64,
+                body,
+            }),
+            log_time_ns: seq as i64,
+        }
+    }
+
+    #[test]
+    fn every_queued_sample_is_written_once_through_both_stages() {
+        let path = std::env::temp_dir().join(format!("pwf-write-path-{}.mcap", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let (intake_limits, writing_stage) = split_limits(IntakeLimits {
+            max_bytes: 4096,
+            max_delay: Duration::from_secs(1),
+        });
+        assert_eq!(
+            (intake_limits.max_bytes, writing_stage.max_bytes),
+            (3072, 1024)
+        );
+        let intake = Intake::new(intake_limits);
+        let stats = Mutex::default();
+        let mut sink = McapSink::create(&path, SinkOptions::new(ChunkCompression::Lz4)).unwrap();
+        std::thread::scope(|scope| {
+            // Far more than both queues hold: the pusher waits for the stages.
+            scope.spawn(|| {
+                for seq in (0..500).chain([7]) {
+                    let sample = event(seq);
+                    let bytes = sample.payload.len();
+                    assert!(matches!(intake.push(sample, bytes, true), Pushed::Queued));
+                }
+                let mut garbage = event(500);
+                garbage.payload = b"not cbor".to_vec();
+                intake.push(garbage, 8, true);
+                intake.close();
+            });
+            write_all(&mut sink, &intake, &stats, true, writing_stage, |_| Ok(())).unwrap();
+        });
+        let stats = stats.into_inner().unwrap();
+        sink.finish(&stats).unwrap();
+        let s = &stats["pwf/lab1/conductor/events"];
+        assert_eq!((s.received, s.duplicates, s.malformed), (500, 1, 1));
+        let recording = crate::read::read(&path).unwrap();
+        let mut seqs: Vec<u32> = recording
+            .messages
+            .iter()
+            .filter(|m| m.topic == "pwf/lab1/conductor/events")
+            .map(|m| m.sequence)
+            .collect();
+        seqs.sort_unstable();
+        assert_eq!(seqs, (0..500).collect::<Vec<_>>());
+        std::fs::remove_file(&path).unwrap();
+    }
+}
