@@ -16,6 +16,7 @@ mod embed;
 mod eval;
 mod fabric;
 mod foxglove;
+mod handlers_fuzz;
 mod interop;
 mod microphone;
 mod multihost;

@@ -1,7 +1,7 @@
 //! Decoding hostile bytes never panics: 1,000,000+ random and mutated inputs,
 //! each decoded as every sample type, must return `Ok` or `Err`.
 
-#[allow(dead_code)] // shared with round_trip.rs, which uses every example
+#[allow(dead_code)] // shared with round_trip.rs and the root's handler fuzz
 mod examples;
 
 use pwf_protocol::codec::{self, AnySample};
@@ -26,33 +26,6 @@ fn valid_encodings() -> Vec<Vec<u8>> {
     ]
 }
 
-fn mutate(rng: &mut ChaCha8Rng, seed: &[u8]) -> Vec<u8> {
-    let mut bytes = seed.to_vec();
-    for _ in 0..rng.random_range(1..=4) {
-        match rng.random_range(0..5) {
-            0 if !bytes.is_empty() => {
-                let i = rng.random_range(0..bytes.len());
-                bytes[i] ^= 1 << rng.random_range(0..8);
-            }
-            1 if !bytes.is_empty() => {
-                let i = rng.random_range(0..bytes.len());
-                bytes[i] = rng.random();
-            }
-            2 => bytes.truncate(rng.random_range(0..=bytes.len())),
-            3 => {
-                let i = rng.random_range(0..=bytes.len());
-                bytes.insert(i, rng.random());
-            }
-            _ => {
-                // A huge definite length: tries to make the decoder allocate.
-                let i = rng.random_range(0..=bytes.len());
-                bytes.splice(i..i, [0x5b, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xf0]);
-            }
-        }
-    }
-    bytes
-}
-
 #[test]
 fn decoding_a_million_random_and_mutated_inputs_never_panics() {
     let schemas: Vec<String> = schema::all().into_iter().map(|(name, _)| name).collect();
@@ -65,7 +38,7 @@ fn decoding_a_million_random_and_mutated_inputs_never_panics() {
             (0..len).map(|_| rng.random()).collect()
         } else {
             let seed = &seeds[rng.random_range(0..seeds.len())];
-            mutate(&mut rng, seed)
+            examples::mutate(&mut rng, seed)
         };
         for schema in &schemas {
             match AnySample::decode(schema, &input) {

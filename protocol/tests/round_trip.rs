@@ -1,6 +1,7 @@
 //! Every message type survives encode → decode unchanged, binary fields go
 //! on the wire as CBOR byte strings, and readers skip fields they do not know.
 
+#[allow(dead_code)] // shared with decode_fuzz.rs, which mutates them
 mod examples;
 
 use pwf_protocol::codec::{self, AnySample};

@@ -1,4 +1,6 @@
-//! One realistic value of every message type, shared by the protocol tests.
+//! One realistic value of every message type, and hostile edits of their
+//! bytes, shared by the protocol tests and the root's handler fuzz
+//! (`tests/handlers_fuzz.rs`, which includes this file by path).
 
 use pwf_protocol::messages::*;
 use pwf_protocol::Sample;
@@ -212,4 +214,34 @@ pub fn clock_offset() -> Sample<ClockOffset> {
             exchanges: 8,
         },
     }
+}
+
+/// `seed` with 1 to 4 hostile edits: flipped bits, random bytes, a cut,
+/// an inserted byte, or a huge CBOR length that tries to make a decoder
+/// allocate.
+pub fn mutate(rng: &mut impl rand::Rng, seed: &[u8]) -> Vec<u8> {
+    let mut bytes = seed.to_vec();
+    for _ in 0..rng.random_range(1..=4) {
+        match rng.random_range(0..5) {
+            0 if !bytes.is_empty() => {
+                let i = rng.random_range(0..bytes.len());
+                bytes[i] ^= 1 << rng.random_range(0..8);
+            }
+            1 if !bytes.is_empty() => {
+                let i = rng.random_range(0..bytes.len());
+                bytes[i] = rng.random();
+            }
+            2 => bytes.truncate(rng.random_range(0..=bytes.len())),
+            3 => {
+                let i = rng.random_range(0..=bytes.len());
+                bytes.insert(i, rng.random());
+            }
+            _ => {
+                // A huge definite length: tries to make the decoder allocate.
+                let i = rng.random_range(0..=bytes.len());
+                bytes.splice(i..i, [0x5b, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xf0]);
+            }
+        }
+    }
+    bytes
 }
