@@ -216,14 +216,6 @@ impl<T> Intake<T> {
     pub fn limits(&self) -> IntakeLimits {
         self.limits
     }
-
-    /// How long the oldest queued sample has waited (zero when empty).
-    pub fn delay(&self) -> Duration {
-        self.lock()
-            .items
-            .front()
-            .map_or(Duration::ZERO, |q| q.since.elapsed())
-    }
 }
 
 #[cfg(test)]
@@ -275,7 +267,6 @@ mod tests {
         assert_eq!(intake.push(1, 1, true), Pushed::Queued);
         assert_eq!(intake.push(2, 1, true), Pushed::Queued);
         std::thread::sleep(Duration::from_millis(60));
-        assert!(intake.delay() >= Duration::from_millis(50));
         assert_eq!(intake.push(3, 1, false), Pushed::Queued, "a lossy one fits");
         let pusher = {
             let intake = intake.clone();
