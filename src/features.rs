@@ -222,7 +222,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
             if std::mem::take(&mut first) {
                 offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
             }
-            offline.message(&m.topic, &m.schema, &m.data);
+            offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
         })?;
     }
     if let (n @ 1.., Some(first)) = offline.refused() {

@@ -72,7 +72,7 @@ fn a_rig_split_over_two_hosts_records_completely() {
 
 #[test]
 fn the_shipped_rig_files_start_every_host() {
-    let deploy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/rigs");
+    let deploy = source_tree().join("deploy/rigs");
     let mut checked = 0;
     for entry in std::fs::read_dir(&deploy).unwrap() {
         let path = entry.unwrap().path();

@@ -208,7 +208,7 @@ fn mutated_trials_through_the_analyzers_collector_and_features_never_panic() {
             let payload = examples::mutate(&mut rng, &bytes);
             if let Ok(sample) = AnySample::decode(&schema, &payload) {
                 collector
-                    .feed(&source, sample)
+                    .feed(&source, "peer", sample)
                     .unwrap_or_else(|e| panic!("{key}: {e}"));
                 fed += 1;
             }

@@ -1,12 +1,17 @@
 //! The shipped slicing demonstrations are exactly what their script writes:
 //! nobody edited them by hand, and anyone can make them again.
 
-use std::path::Path;
 use std::process::Command;
 
 #[test]
 fn the_shipped_demonstrations_are_what_the_script_writes() {
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/demonstrations");
+    // At run time, as `cargo test` says: clones share one target directory,
+    // and the compile-time path is the clone's that built the binary.
+    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(
+        || env!("CARGO_MANIFEST_DIR").into(),
+        std::path::PathBuf::from,
+    );
+    let shipped = manifest_dir.join("data/demonstrations");
     let out = std::env::temp_dir().join(format!("pwf-demonstrations-{}", std::process::id()));
     let status = Command::new("python3")
         .arg(shipped.join("make_demonstrations.py"))

@@ -72,6 +72,8 @@ pub struct AnalyzerArgs {
 /// One received payload, on its way from a subscriber callback to the loop.
 struct Received {
     source: Source,
+    /// The publisher instance: its Zenoh session id, if the sample says.
+    publisher: String,
     key: String,
     encoding: String,
     payload: Vec<u8>,
@@ -271,7 +273,8 @@ impl Analyzer {
                         live.take_paired(paired);
                     }
                 }
-                self.collector.feed(&received.source, sample)
+                self.collector
+                    .feed(&received.source, &received.publisher, sample)
             });
         if let Err(e) = fed {
             self.malformed += 1;
@@ -424,6 +427,10 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
             subscribe(&agent, &key, move |sample| {
                 let _ = tx.send(Received {
                     source: source.clone(),
+                    publisher: sample
+                        .source_info()
+                        .map(|info| info.source_id().zid().to_string())
+                        .unwrap_or_default(),
                     key: sample.key_expr().as_str().to_owned(),
                     encoding: sample.encoding().to_string(),
                     payload: sample.payload().to_bytes().into_owned(),

@@ -63,9 +63,16 @@ impl Trials {
         unfinished
     }
 
-    /// Takes one recorded message (channels that are not sources are
-    /// skipped) and returns the trials it completed.
-    pub fn message(&mut self, topic: &str, schema: &str, data: &[u8]) -> Vec<TrialData> {
+    /// Takes one recorded message of publisher instance `publisher`
+    /// (channels that are not sources are skipped) and returns the trials
+    /// it completed.
+    pub fn message(
+        &mut self,
+        topic: &str,
+        publisher: &str,
+        schema: &str,
+        data: &[u8],
+    ) -> Vec<TrialData> {
         let Some(source) = self.sources.route(topic) else {
             return Vec::new();
         };
@@ -73,7 +80,7 @@ impl Trials {
             .map_err(|e| e.to_string())
             .and_then(|sample| {
                 self.latest_capture_ns = self.latest_capture_ns.max(sample.t_ns());
-                self.collector.feed(&source, sample)
+                self.collector.feed(&source, publisher, sample)
             });
         if let Err(reason) = fed {
             self.refused.0 += 1;
@@ -133,8 +140,8 @@ impl Offline {
     }
 
     /// Takes one recorded message; channels that are not sources are skipped.
-    pub fn message(&mut self, topic: &str, schema: &str, data: &[u8]) {
-        let complete = self.trials.message(topic, schema, data);
+    pub fn message(&mut self, topic: &str, publisher: &str, schema: &str, data: &[u8]) {
+        let complete = self.trials.message(topic, publisher, schema, data);
         self.compute(complete);
     }
 

@@ -12,8 +12,12 @@
 //! `pwf features` on the recording compute the same features.
 //!
 //! Memory is bounded: samples before the last handed-out trial are dropped,
-//! and each source keeps at most [`MAX_BUFFER_NS`] behind its newest sample
-//! (a rig without a conductor never ends a trial).
+//! and each publisher instance of a source keeps at most [`MAX_BUFFER_NS`]
+//! behind its newest sample (a rig without a conductor never ends a
+//! trial), for at most [`MAX_INSTANCES`] instances. Kept per instance, the
+//! samples of an agent restarted mid-trial are read beside the first
+//! instance's, and a forged sample stamped far ahead neither pushes a
+//! genuine one out nor makes a trial look complete.
 
 use std::collections::{BTreeMap, VecDeque};
 
@@ -139,56 +143,120 @@ impl PendingTrial {
     }
 }
 
-/// Samples of one source, kept in capture order.
+/// Samples of one source, kept in capture order per publisher instance
+/// (its Zenoh session id, or the recording's `pwf.publisher`).
+///
+/// Each instance is trimmed and covers time on its own, so a peer that
+/// publishes on a source's key (a restarted agent, or a forger stamping a
+/// sample far in the future) never makes the collector drop another
+/// instance's samples. A trial reads the samples of every instance.
 #[derive(Debug)]
 struct Buffer<T> {
+    instances: BTreeMap<String, Instance<T>>,
+}
+
+/// One publisher instance's samples of a source.
+#[derive(Debug)]
+struct Instance<T> {
     samples: VecDeque<Sample<T>>,
-    /// Capture time up to which this source has delivered, ns.
+    /// Capture time up to which this instance has delivered, ns.
     covered_ns: i64,
 }
+
+/// Most publisher instances a source keeps samples of at once: a restarted
+/// agent is one more, and instances whose samples are all done with go.
+pub const MAX_INSTANCES: usize = 16;
 
 impl<T: Clone> Buffer<T> {
     fn new() -> Self {
         Self {
-            samples: VecDeque::new(),
-            covered_ns: i64::MIN,
+            instances: BTreeMap::new(),
         }
     }
 
     /// Inserts in capture order; a sample seen before (same `seq` and time,
-    /// as after recovery or a replayed duplicate) is ignored.
-    fn insert(&mut self, sample: Sample<T>, covers_until_ns: i64) {
-        let at = self
-            .samples
-            .partition_point(|s| (s.t_ns, s.seq) < (sample.t_ns, sample.seq));
-        if self
-            .samples
+    /// as after recovery or a replayed duplicate) is ignored. A new
+    /// instance past [`MAX_INSTANCES`] is refused with the reason.
+    fn insert(
+        &mut self,
+        publisher: &str,
+        sample: Sample<T>,
+        covers_until_ns: i64,
+    ) -> Result<(), String> {
+        if !self.instances.contains_key(publisher) {
+            if self.instances.len() >= MAX_INSTANCES {
+                return Err(format!(
+                    "a sample of a publisher beyond the {MAX_INSTANCES} this source already has"
+                ));
+            }
+            self.instances.insert(
+                publisher.to_owned(),
+                Instance {
+                    samples: VecDeque::new(),
+                    covered_ns: i64::MIN,
+                },
+            );
+        }
+        let instance = self.instances.get_mut(publisher).expect("just inserted");
+        let samples = &mut instance.samples;
+        let at = samples.partition_point(|s| (s.t_ns, s.seq) < (sample.t_ns, sample.seq));
+        if samples
             .get(at)
             .is_some_and(|s| s.t_ns == sample.t_ns && s.seq == sample.seq)
         {
-            return;
+            return Ok(());
         }
-        self.samples.insert(at, sample);
-        self.covered_ns = self.covered_ns.max(covers_until_ns);
-        // Each source keeps at most MAX_BUFFER_NS of its own past.
-        let newest = self.samples.back().map_or(i64::MIN, |s| s.t_ns);
-        self.drop_before(newest.saturating_sub(MAX_BUFFER_NS));
+        samples.insert(at, sample);
+        instance.covered_ns = instance.covered_ns.max(covers_until_ns);
+        // Each instance keeps at most MAX_BUFFER_NS of its own past.
+        let newest = samples.back().map_or(i64::MIN, |s| s.t_ns);
+        let keep_from = newest.saturating_sub(MAX_BUFFER_NS);
+        while samples.front().is_some_and(|s| s.t_ns < keep_from) {
+            samples.pop_front();
+        }
+        Ok(())
     }
 
-    /// Samples with capture time in `[from_ns, until_ns]`.
+    /// Samples of every instance with capture time in `[from_ns, until_ns]`,
+    /// in capture order.
     fn between(&self, from_ns: i64, until_ns: i64) -> Vec<Sample<T>> {
-        let first = self.samples.partition_point(|s| s.t_ns < from_ns);
-        self.samples
-            .range(first..)
-            .take_while(|s| s.t_ns <= until_ns)
-            .cloned()
-            .collect()
+        let mut out: Vec<Sample<T>> = self
+            .instances
+            .values()
+            .flat_map(|instance| {
+                let first = instance.samples.partition_point(|s| s.t_ns < from_ns);
+                instance
+                    .samples
+                    .range(first..)
+                    .take_while(|s| s.t_ns <= until_ns)
+                    .cloned()
+            })
+            .collect();
+        if self.instances.len() > 1 {
+            out.sort_by_key(|s| (s.t_ns, s.seq));
+        }
+        out
     }
 
+    /// Whether the source has delivered past `until_ns`: some instance has,
+    /// one that also holds a sample from before it (a forged sample stamped
+    /// far ahead, alone, covers nothing).
+    fn covers(&self, until_ns: i64) -> bool {
+        self.instances.values().any(|instance| {
+            instance.covered_ns >= until_ns
+                && instance.samples.front().is_some_and(|s| s.t_ns <= until_ns)
+        })
+    }
+
+    /// Drops every instance's samples captured before `t_ns`, and the
+    /// instances left with none.
     fn drop_before(&mut self, t_ns: i64) {
-        while self.samples.front().is_some_and(|s| s.t_ns < t_ns) {
-            self.samples.pop_front();
+        for instance in self.instances.values_mut() {
+            while instance.samples.front().is_some_and(|s| s.t_ns < t_ns) {
+                instance.samples.pop_front();
+            }
         }
+        self.instances.retain(|_, i| !i.samples.is_empty());
     }
 }
 
@@ -307,56 +375,67 @@ impl Collector {
         }
     }
 
-    /// Takes one arm state.
-    pub fn arm(&mut self, sample: Sample<ArmState>) {
-        if sample.t_ns >= self.done_until_ns {
-            let t = sample.t_ns;
-            self.arm.insert(sample, t);
+    /// Takes one arm state of publisher instance `publisher`.
+    pub fn arm(&mut self, publisher: &str, sample: Sample<ArmState>) -> Result<(), String> {
+        if sample.t_ns < self.done_until_ns {
+            return Ok(());
         }
+        let t = sample.t_ns;
+        self.arm.insert(publisher, sample, t)
     }
 
-    /// Takes one audio chunk of microphone `mic`; other microphones'
-    /// chunks are ignored.
-    pub fn audio(&mut self, mic: &str, sample: Sample<AudioChunk>) {
+    /// Takes one audio chunk of microphone `mic` from publisher instance
+    /// `publisher`; other microphones' chunks are ignored.
+    pub fn audio(
+        &mut self,
+        mic: &str,
+        publisher: &str,
+        sample: Sample<AudioChunk>,
+    ) -> Result<(), String> {
         let Some(buffer) = self.audio.get_mut(mic) else {
-            return;
+            return Ok(());
         };
-        if sample.t_ns + MAX_CHUNK_NS < self.done_until_ns {
-            return;
+        if sample.t_ns.saturating_add(MAX_CHUNK_NS) < self.done_until_ns {
+            return Ok(());
         }
         let rate = i64::from(sample.body.sample_rate_hz.max(1));
-        let end = sample.t_ns + sample.body.frames() as i64 * 1_000_000_000 / rate;
-        buffer.insert(sample, end);
+        let length_ns = (sample.body.frames() as i64).saturating_mul(1_000_000_000) / rate;
+        let end = sample.t_ns.saturating_add(length_ns);
+        buffer.insert(publisher, sample, end)
     }
 
-    /// Takes a decoded sample from `source`; a sample of another type than
-    /// the source carries is refused with the reason.
-    pub fn feed(&mut self, source: &Source, sample: AnySample) -> Result<(), String> {
+    /// Takes a decoded sample of publisher instance `publisher` from
+    /// `source`; a sample of another type than the source carries is
+    /// refused with the reason.
+    pub fn feed(
+        &mut self,
+        source: &Source,
+        publisher: &str,
+        sample: AnySample,
+    ) -> Result<(), String> {
         match (source, sample) {
-            (Source::Events, AnySample::Event(s)) => self.event(&s),
-            (Source::Arm, AnySample::ArmState(s)) => self.arm(s),
-            (Source::Mic(mic), AnySample::AudioChunk(s)) => self.audio(mic, s),
-            (source, other) => {
-                return Err(format!(
-                    "a {} sample where {source:?} data belongs",
-                    other.type_name()
-                ))
+            (Source::Events, AnySample::Event(s)) => {
+                self.event(&s);
+                Ok(())
             }
+            (Source::Arm, AnySample::ArmState(s)) => self.arm(publisher, s),
+            (Source::Mic(mic), AnySample::AudioChunk(s)) => self.audio(mic, publisher, s),
+            (source, other) => Err(format!(
+                "a {} sample where {source:?} data belongs",
+                other.type_name()
+            )),
         }
-        Ok(())
     }
 
-    /// Capture time up to which every source a trial of `kind` reads has
-    /// delivered, ns.
-    fn covered_ns(&self, kind: TrialKind) -> i64 {
-        let arm = (kind == TrialKind::Play).then_some(self.arm.covered_ns);
-        self.sources
+    /// Whether every source a trial of `kind` reads has delivered past
+    /// `until_ns`.
+    fn covers(&self, kind: TrialKind, until_ns: i64) -> bool {
+        let arm = kind != TrialKind::Play || self.arm.covers(until_ns);
+        arm && self
+            .sources
             .mics_of(kind)
             .iter()
-            .map(|mic| self.audio[mic].covered_ns)
-            .chain(arm)
-            .min()
-            .unwrap_or(i64::MAX)
+            .all(|mic| self.audio[mic].covers(until_ns))
     }
 
     /// Whether the trial can be handed out: every source it reads has
@@ -372,7 +451,7 @@ impl Collector {
             .cut_trial
             .as_ref()
             .is_some_and(|cut| self.pending.iter().any(|p| p.trial.id == *cut));
-        !cut_pending && self.covered_ns(pending.trial.kind) >= until
+        !cut_pending && self.covers(pending.trial.kind, until)
     }
 
     /// The arm states in `[from_ns, until_ns]` a trial of `kind` reads: none
@@ -412,14 +491,14 @@ impl Collector {
             if pending.end_ns.is_some() {
                 continue;
             }
-            let (kind, covered) = (pending.trial.kind, self.covered_ns(pending.trial.kind));
+            let kind = pending.trial.kind;
             let ready: Vec<ActionWindow> = pending
                 .windows
                 .iter()
                 .filter(|w| {
                     feature_actions(kind).contains(&w.action)
                         && !pending.ahead.contains(&w.action)
-                        && covered >= w.end_ns
+                        && self.covers(kind, w.end_ns)
                 })
                 .cloned()
                 .collect();
@@ -532,6 +611,8 @@ pub(crate) mod tests {
     use pwf_protocol::messages::{Hardness, Juiciness, SampleFormat};
 
     const MS: i64 = 1_000_000;
+    /// The publisher instance of the tests' samples.
+    const P: &str = "p";
 
     /// A raw apple trial of id `id`, for tests.
     pub(crate) fn trial(id: &str) -> Trial {
@@ -637,12 +718,12 @@ pub(crate) mod tests {
             c.event(&e);
         }
         for seq in 0..=500 {
-            c.arm(arm(seq));
+            c.arm(P, arm(seq)).unwrap();
         }
         assert!(c.take_complete().is_empty(), "no audio yet");
         assert_eq!(c.waiting(), ["a"]);
         for n in 0..50 {
-            c.audio("mic", chunk(n));
+            c.audio("mic", P, chunk(n)).unwrap();
         }
         let done = c.take_complete();
         assert_eq!(done.len(), 1);
@@ -671,16 +752,16 @@ pub(crate) mod tests {
             c.event(e);
         }
         for seq in 0..=900 {
-            c.arm(arm(seq));
+            c.arm(P, arm(seq)).unwrap();
         }
         for n in 0..90 {
-            c.audio("mic-board", chunk(n));
-            c.audio("mic-hand", chunk(n));
+            c.audio("mic-board", P, chunk(n)).unwrap();
+            c.audio("mic-hand", P, chunk(n)).unwrap();
         }
         // The play's sources are all in, but its slice's cut is not.
         assert!(c.take_complete().is_empty());
         for n in 0..20 {
-            c.audio("mic-knife", chunk(n));
+            c.audio("mic-knife", P, chunk(n)).unwrap();
         }
         let done = c.take_complete();
         let ids: Vec<&str> = done.iter().map(|t| t.trial.id.as_str()).collect();
@@ -704,10 +785,10 @@ pub(crate) mod tests {
             c.event(e);
         }
         for seq in 0..=600 {
-            c.arm(arm(seq));
+            c.arm(P, arm(seq)).unwrap();
         }
         for n in 0..60 {
-            c.audio("mic", chunk(n));
+            c.audio("mic", P, chunk(n)).unwrap();
         }
         assert_eq!(c.take_complete_windows().len(), 3, "worked ahead on");
         c.event(end);
@@ -721,9 +802,9 @@ pub(crate) mod tests {
         for seq in 0..2000 {
             let mut s = arm(seq);
             s.t_ns = seq as i64 * 100 * MS;
-            c.arm(s);
+            c.arm(P, s).unwrap();
         }
-        let kept = &c.arm.samples;
+        let kept = &c.arm.instances[P].samples;
         assert_eq!(
             kept.back().unwrap().t_ns - kept.front().unwrap().t_ns,
             MAX_BUFFER_NS
@@ -742,7 +823,7 @@ pub(crate) mod tests {
             }
         }
         for seq in (0..=600).chain(0..=600) {
-            c.arm(arm(seq));
+            c.arm(P, arm(seq)).unwrap();
         }
         let t = c.take_complete().pop().unwrap();
         assert_eq!(t.windows.len(), 5);
@@ -762,7 +843,7 @@ pub(crate) mod tests {
             c.event(&e);
         }
         for seq in 0..=1600 {
-            c.arm(arm(seq));
+            c.arm(P, arm(seq)).unwrap();
         }
         let done = c.take_complete();
         let ids: Vec<&str> = done.iter().map(|t| t.trial.id.as_str()).collect();
@@ -772,5 +853,51 @@ pub(crate) mod tests {
             "its TrialEnd event never arrived"
         );
         assert!(done[1].problems.is_empty());
+    }
+
+    #[test]
+    fn a_forged_sample_far_ahead_drops_no_genuine_sample_and_covers_nothing() {
+        let mut c = Collector::new(sources(&[], &[]));
+        // A forger's arm state a year ahead, before the genuine ones.
+        let mut forged = arm(0);
+        forged.t_ns = 365 * 24 * 3600 * 1000 * MS;
+        c.arm("forger", forged).unwrap();
+        let events = trial_events(0, "a");
+        for e in &events {
+            c.event(e);
+        }
+        assert!(c.take_complete().is_empty(), "the forger covers nothing");
+        for seq in 0..=600 {
+            c.arm(P, arm(seq)).unwrap();
+        }
+        let t = c
+            .take_complete()
+            .pop()
+            .expect("complete with the genuine arm");
+        assert_eq!(t.arm.len(), 601, "every genuine state kept");
+    }
+
+    #[test]
+    fn a_restarted_publisher_is_read_beside_the_first() {
+        let mut c = Collector::new(sources(&[], &[]));
+        for e in trial_events(0, "a") {
+            c.event(&e);
+        }
+        // The first instance dies at 300 ms; the second counts from 0 again.
+        for seq in 0..300 {
+            c.arm(P, arm(seq)).unwrap();
+        }
+        for seq in 300..=600 {
+            let mut s = arm(seq);
+            s.seq -= 300;
+            c.arm("restarted", s).unwrap();
+        }
+        let t = c.take_complete().pop().unwrap();
+        let times: Vec<i64> = t.arm.iter().map(|s| s.t_ns).collect();
+        assert_eq!(times, (0..=600).map(|ms| ms * MS).collect::<Vec<_>>());
+        assert!(
+            !c.arm.instances.contains_key(P),
+            "the first instance is done with"
+        );
     }
 }

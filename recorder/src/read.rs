@@ -17,6 +17,9 @@ pub struct Message {
     pub topic: String,
     /// Schema name, `pwf.<Type>/<major>`.
     pub schema: String,
+    /// The publisher instance (the channel's `pwf.publisher`; empty for a
+    /// file that does not say).
+    pub publisher: String,
     /// MCAP sequence (the low 32 bits of `seq`).
     pub sequence: u32,
     /// Receive time, ns.
@@ -86,6 +89,12 @@ fn stream(
             Message {
                 topic: message.channel.topic.clone(),
                 schema: schema.map(|s| s.name.clone()).unwrap_or_default(),
+                publisher: message
+                    .channel
+                    .metadata
+                    .get(sink::PUBLISHER_METADATA)
+                    .cloned()
+                    .unwrap_or_default(),
                 sequence: message.sequence,
                 log_time_ns: message.log_time,
                 publish_time_ns: message.publish_time,

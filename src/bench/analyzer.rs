@@ -28,7 +28,7 @@ fn offline_seconds_per_trial(recording: &Path) -> Result<f64> {
     let started = Instant::now();
     let mut offline = Offline::new(sources, FeatureConfig::default());
     pwf_recorder::read::for_each_message(recording, |m| {
-        offline.message(&m.topic, &m.schema, &m.data)
+        offline.message(&m.topic, &m.publisher, &m.schema, &m.data)
     })?;
     let trials = offline.finish().len().max(1);
     Ok(started.elapsed().as_secs_f64() / trials as f64)

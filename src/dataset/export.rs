@@ -558,7 +558,7 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
             export.message(&m.topic, &m.schema, &m.data, t_ns);
             export
                 .waiting
-                .extend(trials.message(&m.topic, &m.schema, &m.data));
+                .extend(trials.message(&m.topic, &m.publisher, &m.schema, &m.data));
             failed = export.write_ready(false);
         })?;
         std::mem::replace(&mut failed, Ok(()))?;

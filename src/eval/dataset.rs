@@ -139,7 +139,7 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
             if std::mem::take(&mut first) {
                 offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
             }
-            offline.message(&m.topic, &m.schema, &m.data);
+            offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
             captures.message(&m.topic, &camera_suffix, &m.schema, &m.data);
         })?;
     }

@@ -88,7 +88,7 @@ impl Zenohd {
     /// exits, and a connect would reach the other process. A zenohd that is
     /// not still running once its port answers is retried on a new port.
     pub fn start() -> Self {
-        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-loopback.json5");
+        let config = source_tree().join("deploy/zenohd-loopback.json5");
         for _attempt in 0..5 {
             let port = free_port();
             let mut child = Command::new("zenohd")
@@ -144,7 +144,7 @@ impl Zenohd {
     /// [`Zenohd::start_in`] with more of zenohd's arguments: `-l` to listen
     /// on another link too, `--cfg` to change the config.
     pub fn start_in_with(lab: &netns::Lab, extra: &[String]) -> Self {
-        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/zenohd-lan.json5");
+        let config = source_tree().join("deploy/zenohd-lan.json5");
         let endpoint = format!("tcp/{}:7447", lab.router_ip());
         let mut args = vec!["-l".to_owned(), endpoint.clone()];
         args.extend_from_slice(extra);
@@ -225,11 +225,17 @@ pub fn python() -> PathBuf {
     python
 }
 
+/// The package's source tree, as `cargo test` says when it runs the test:
+/// the compile-time path is that of whichever clone built the binary, and
+/// clones share one target directory.
+pub fn source_tree() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
+}
+
 /// A Python test script of `tests/python/`.
 pub fn python_script(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/python")
-        .join(name)
+    source_tree().join("tests/python").join(name)
 }
 
 /// Reads a recording, failing the test if it is not a complete MCAP file.

@@ -25,7 +25,9 @@ pub fn python_with(module: &str) -> PathBuf {
 
 /// A script of the root `tests/python/`.
 pub fn script(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    // At run time, as `cargo test` says: clones share one target directory.
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
         .join("../tests/python")
         .join(name)
 }
