@@ -1,7 +1,9 @@
 //! pwf's multi-process tests, one module per area, in one test binary:
 //! each binary links zenoh and burn, so one link instead of fifteen takes
 //! minutes off a cold build. Run one area with
-//! `cargo test --test integration multihost::`.
+//! `cargo test --workspace --all-features --test integration multihost::`
+//! (the binary is built only with the `multi-process-tests` feature, which
+//! `--all-features` turns on: plain `cargo test` skips this tier).
 
 mod common;
 
