@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use pwf_agents::connect::ConnectArgs;
-use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::codec::{self, Decoded};
 use pwf_protocol::keys::AgentName;
 use pwf_protocol::messages::AgentInfo;
 
@@ -205,7 +205,8 @@ pub async fn tap(args: TapArgs) -> Result<()> {
                 let encoding = sample.encoding().to_string();
                 let schema = codec::schema_of_encoding(&encoding).unwrap_or_default().to_owned();
                 let stream = streams.entry(key.clone()).or_default();
-                match AnySample::decode(&schema, &sample.payload().to_bytes()) {
+                let payload = sample.payload().to_bytes();
+                match codec::decode_any(&schema, &payload) {
                     Ok(decoded) => {
                         stream.count += 1;
                         stream.window_count += 1;
@@ -214,7 +215,11 @@ pub async fn tap(args: TapArgs) -> Result<()> {
                         }
                         stream.next_seq = Some(decoded.seq() + 1);
                         if !args.stats_only {
-                            writeln!(out, "{key} #{} t={} {}", decoded.seq(), decoded.t_ns(), decoded.summary())?;
+                            let summary = match &decoded {
+                                Decoded::Known(sample) => sample.summary(),
+                                Decoded::Opaque(_) => format!("{schema}, {} bytes", payload.len()),
+                            };
+                            writeln!(out, "{key} #{} t={} {summary}", decoded.seq(), decoded.t_ns())?;
                         }
                     }
                     Err(e) => {

@@ -114,6 +114,83 @@ fn recorder_counts_injected_malformed_payloads_exactly_and_keeps_recording() {
 }
 
 #[test]
+fn a_message_type_pwf_does_not_know_is_recorded_whole_and_listed() {
+    // A lab's force-torque sensor, with a type of its own.
+    #[derive(serde::Serialize)]
+    struct Wrench {
+        force_n: [f64; 3],
+        torque_nm: [f64; 3],
+    }
+    let dir = scratch("any-type");
+    let zenohd = Zenohd::start();
+    let out = dir.join("wrench.mcap");
+    let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the recorder", || status(&session, "recorder").is_some());
+    let key = "pwf/lab1/ft-sensor/wrench";
+    let payloads: Vec<Vec<u8>> = (0..20u64)
+        .map(|seq| {
+            codec::encode(&Sample {
+                seq,
+                t_ns: 1_000 + seq as i64,
+                body: Wrench {
+                    force_n: [0.1, -0.2, 9.8 + seq as f64],
+                    torque_nm: [0.0; 3],
+                },
+            })
+        })
+        .collect();
+    for payload in &payloads {
+        zenoh::Wait::wait(
+            session
+                .put(key, payload.clone())
+                .encoding(Encoding::APPLICATION_CBOR.with_schema("pwf.Wrench/1"))
+                .congestion_control(zenoh::qos::CongestionControl::Block),
+        )
+        .unwrap();
+    }
+    // The same key with another type is refused: one key, one type.
+    zenoh::Wait::wait(
+        session
+            .put(key, arm_sample(20))
+            .encoding(encoding_of::<ArmState>()),
+    )
+    .unwrap();
+    wait_until("the wrenches", || {
+        status(&session, "recorder").and_then(|c| c.get(key).copied()) == Some(20)
+    });
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+
+    let recording = read(&out);
+    let stats = &recording.stats()[key];
+    assert_eq!(
+        (stats.received, stats.missed, stats.malformed),
+        (20, 0, 1),
+        "{stats:?}"
+    );
+    assert_eq!(stats.schema.as_deref(), Some("pwf.Wrench/1"));
+    let recorded: Vec<&Vec<u8>> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == key)
+        .map(|m| &m.data)
+        .collect();
+    assert_eq!(
+        recorded,
+        payloads.iter().collect::<Vec<_>>(),
+        "written as sent"
+    );
+    assert_eq!(recording.channels()[key].schema, "pwf.Wrench/1");
+    let info = run_ok(pwf().arg("info").arg(&out));
+    let info = String::from_utf8_lossy(&info.stdout);
+    assert!(
+        info.lines()
+            .any(|l| l.contains(key) && l.contains("pwf.Wrench/1")),
+        "{info}"
+    );
+}
+
+#[test]
 fn recover_rebuilds_a_file_cut_by_kill_9_with_everything_up_to_a_second_before() {
     let dir = scratch("recover");
     let zenohd = Zenohd::start();

@@ -48,16 +48,82 @@ fn decode_value<V: DeserializeOwned>(bytes: &[u8], type_name: &'static str) -> R
     })
 }
 
-/// The `seq` of a sample of any type, without keeping its body: what the
-/// recorder needs of a sample it drops, to count it as missed.
-pub fn peek_seq(bytes: &[u8]) -> Option<u64> {
+/// The envelope of a sample of any type: `seq` and `t_ns`, its body
+/// present but not kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Header {
+    /// Per-stream sequence number.
+    pub seq: u64,
+    /// Capture time, ns since the UNIX epoch on the agent's clock.
+    pub t_ns: i64,
+}
+
+/// The envelope of `bytes`, whatever the body's type: what a reader needs
+/// of a sample whose type it does not know.
+pub fn peek_header(bytes: &[u8]) -> Result<Header, Error> {
     #[derive(serde::Deserialize)]
     struct Envelope {
         seq: u64,
+        t_ns: i64,
+        // Present, of any type, and skipped.
+        #[allow(dead_code)]
+        body: serde::de::IgnoredAny,
     }
-    ciborium::from_reader::<Envelope, _>(bytes)
-        .ok()
-        .map(|e| e.seq)
+    let envelope: Envelope = decode_value(bytes, "pwf sample envelope")?;
+    Ok(Header {
+        seq: envelope.seq,
+        t_ns: envelope.t_ns,
+    })
+}
+
+/// The `seq` of a sample of any type, without keeping its body: what the
+/// recorder needs of a sample it drops, to count it as missed.
+pub fn peek_seq(bytes: &[u8]) -> Option<u64> {
+    peek_header(bytes).ok().map(|h| h.seq)
+}
+
+/// A sample as far as this build can read it.
+// Matched as soon as it is made: boxing the large variant would allocate
+// for every sample a recorder takes, to shrink a value that lives briefly.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decoded {
+    /// Of a type this build knows: the whole sample.
+    Known(AnySample),
+    /// Of a type (or major version) it does not know, from a third party's
+    /// agent: its envelope, which is all pwf itself needs of it.
+    Opaque(Header),
+}
+
+impl Decoded {
+    /// The sample's sequence number.
+    pub fn seq(&self) -> u64 {
+        match self {
+            Decoded::Known(sample) => sample.seq(),
+            Decoded::Opaque(header) => header.seq,
+        }
+    }
+
+    /// The sample's capture time, ns.
+    pub fn t_ns(&self) -> i64 {
+        match self {
+            Decoded::Known(sample) => sample.t_ns(),
+            Decoded::Opaque(header) => header.t_ns,
+        }
+    }
+}
+
+/// Decodes `bytes` of schema `schema` (`pwf.<Type>/<major>`): wholly if
+/// this build knows the type, else its envelope alone. Undecodable bytes
+/// are an error, an unknown type is not: any pwf message type is data.
+pub fn decode_any(schema: &str, bytes: &[u8]) -> Result<Decoded, Error> {
+    match AnySample::decode(schema, bytes) {
+        Ok(sample) => Ok(Decoded::Known(sample)),
+        Err(Error::UnknownType { .. } | Error::UnsupportedVersion { .. }) => {
+            peek_header(bytes).map(Decoded::Opaque)
+        }
+        Err(other) => Err(other),
+    }
 }
 
 /// The schema name inside a Zenoh encoding `application/cbor;pwf.<Type>/<major>`.
@@ -280,6 +346,33 @@ fn millimetres(m: Option<f64>) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_sample_of_a_type_this_build_does_not_know_is_its_envelope() {
+        #[derive(serde::Serialize)]
+        struct Wrench {
+            force_n: [f64; 3],
+        }
+        let bytes = encode(&Sample {
+            seq: 7,
+            t_ns: 11,
+            body: Wrench {
+                force_n: [0.0, 0.0, 9.8],
+            },
+        });
+        let opaque = decode_any("pwf.Wrench/1", &bytes).unwrap();
+        assert_eq!((opaque.seq(), opaque.t_ns()), (7, 11));
+        assert!(matches!(opaque, Decoded::Opaque(_)));
+        // A known type at a major this build cannot read: its envelope too.
+        assert!(matches!(
+            decode_any("pwf.ArmState/9", &bytes),
+            Ok(Decoded::Opaque(_))
+        ));
+        // Undecodable stays an error, and so does a name that is no schema.
+        assert!(decode_any("pwf.Wrench/1", b"not cbor").is_err());
+        assert!(decode_any("pwf.Wrench/1", &encode(&(1, 2))).is_err());
+        assert!(decode_any("Wrench", &bytes).is_err());
+    }
+
     use super::*;
 
     #[test]

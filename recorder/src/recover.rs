@@ -20,7 +20,7 @@ use std::path::Path;
 use mcap::read::parse_record;
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use pwf_protocol::codec::AnySample;
+use pwf_protocol::codec;
 
 use crate::foxglove::View;
 use crate::sink::{
@@ -113,9 +113,7 @@ impl Rebuild {
                     return self.sink.write_view(&view, times.0, times.1);
                 };
                 let schema_json = String::from_utf8_lossy(&schema);
-                let seq = AnySample::decode(&schema_name, &data)
-                    .map(|s| s.seq())
-                    .unwrap_or(u64::from(header.sequence));
+                let seq = codec::peek_seq(&data).unwrap_or(u64::from(header.sequence));
                 self.stats
                     .entry(topic.clone())
                     .or_default()

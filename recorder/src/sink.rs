@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 
 use mcap::{records::MessageHeader, Compression, WriteOptions, Writer};
 
-use pwf_protocol::codec::AnySample;
+use pwf_protocol::codec::{AnySample, Header};
 
 use crate::foxglove::{self, View};
 use crate::stats::Stats;
@@ -201,10 +201,49 @@ impl Prepared {
         }
     }
 
+    /// A sample of a type this build does not know (a third party's), by
+    /// its envelope `header`: written as it came, with no views.
+    pub fn opaque(
+        key: String,
+        publisher: String,
+        schema_name: String,
+        header: Header,
+        payload: Vec<u8>,
+        log_time_ns: i64,
+    ) -> Self {
+        Self {
+            key,
+            publisher,
+            schema_name,
+            seq: header.seq,
+            capture_ns: header.t_ns,
+            log_time_ns,
+            payload,
+            views: Vec::new(),
+        }
+    }
+
     /// The bytes it holds: payload and views.
     pub fn bytes(&self) -> usize {
         self.payload.len() + self.views.iter().map(|v| v.data.len()).sum::<usize>()
     }
+}
+
+/// The JSON Schema of a type this build does not know: pwf's envelope,
+/// the body left open.
+fn envelope_schema(schema_name: &str) -> String {
+    serde_json::json!({
+        "title": schema_name,
+        "description": "a pwf sample of a type this recorder does not know: its envelope",
+        "type": "object",
+        "required": ["seq", "t_ns", "body"],
+        "properties": {
+            "seq": { "type": "integer", "minimum": 0 },
+            "t_ns": { "type": "integer" },
+            "body": {},
+        },
+    })
+    .to_string()
 }
 
 /// The path of split `index` of a recording at `base` (0 is `base`).
@@ -426,7 +465,8 @@ impl McapSink {
             .schema_json
             .entry(sample.schema_name.clone())
             .or_insert_with(|| {
-                pwf_protocol::schema::json_schema_by_name(&sample.schema_name).unwrap_or_default()
+                pwf_protocol::schema::json_schema_by_name(&sample.schema_name)
+                    .unwrap_or_else(|| envelope_schema(&sample.schema_name))
             })
             .clone();
         self.write(

@@ -46,6 +46,11 @@ pub struct StreamStats {
     /// published: two live publishers on one key.
     #[serde(default)]
     pub conflicts: u64,
+    /// The stream's schema, `pwf.<Type>/<major>`, from its first valid
+    /// sample: one key carries one type, and a sample of another is
+    /// malformed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schema: Option<String>,
     /// Per publisher instance, in the order they first published.
     #[serde(skip)]
     instances: Vec<(String, Sequence)>,

@@ -22,7 +22,7 @@
 use std::sync::Mutex;
 use std::time::Duration;
 
-use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::codec::{self, Decoded};
 use pwf_protocol::keys::StreamKey;
 
 use crate::intake::{Intake, IntakeLimits, Pushed};
@@ -55,7 +55,9 @@ pub const WRITING_STAGE_MAX_BYTES: usize = 8 << 20;
 const IDLE_POLL: Duration = Duration::from_millis(200);
 
 /// Decodes and accounts for one payload; returns what to write, or why not.
-fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySample)>, String> {
+/// A type this build does not know is recorded by its envelope; a sample
+/// of another type than its key's first is malformed.
+fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, Decoded)>, String> {
     // The key is copied once per stream, not once per sample.
     if !stats.contains_key(&received.key) {
         stats.insert(received.key.clone(), Default::default());
@@ -64,8 +66,17 @@ fn admit(stats: &mut Stats, received: &Received) -> Result<Option<(String, AnySa
     let verdict = (|| {
         StreamKey::parse(&received.key).map_err(|e| e.to_string())?;
         let schema = codec::schema_of_encoding(&received.encoding).map_err(|e| e.to_string())?;
-        let sample = AnySample::decode(schema, &received.payload).map_err(|e| e.to_string())?;
-        Ok((schema.to_owned(), sample))
+        let sample = codec::decode_any(schema, &received.payload).map_err(|e| e.to_string())?;
+        match &entry.schema {
+            Some(first) if first != schema => {
+                Err(format!("a {schema} sample on a stream of {first}"))
+            }
+            Some(_) => Ok((schema.to_owned(), sample)),
+            None => {
+                entry.schema = Some(schema.to_owned());
+                Ok((schema.to_owned(), sample))
+            }
+        }
     })();
     match verdict {
         Ok((schema, sample)) => match entry.observe(&received.publisher, sample.seq()) {
@@ -87,7 +98,7 @@ pub fn prepare(stats: &Mutex<Stats>, received: Received, views: bool) -> Option<
         &received,
     );
     match admitted {
-        Ok(Some((schema_name, sample))) => Some(Prepared::new(
+        Ok(Some((schema_name, Decoded::Known(sample)))) => Some(Prepared::new(
             received.key,
             received.publisher,
             schema_name,
@@ -95,6 +106,14 @@ pub fn prepare(stats: &Mutex<Stats>, received: Received, views: bool) -> Option<
             received.payload,
             received.log_time_ns,
             views,
+        )),
+        Ok(Some((schema_name, Decoded::Opaque(header)))) => Some(Prepared::opaque(
+            received.key,
+            received.publisher,
+            schema_name,
+            header,
+            received.payload,
+            received.log_time_ns,
         )),
         Ok(None) => None,
         Err(reason) => {
