@@ -18,6 +18,7 @@
 //! agent restarted mid-run is two channels whose sequences each count from
 //! 0, and recovery keeps them apart.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{File, OpenOptions};
 use std::io::BufWriter;
@@ -142,10 +143,9 @@ pub struct McapSink {
     path: PathBuf,
     files: Vec<PathBuf>,
     schemas: HashMap<String, u16>,
-    /// Channel id by topic and publisher.
-    channels: HashMap<(String, String), u16>,
-    /// JSON Schema text by schema name, generated once per type.
-    schema_json: HashMap<String, String>,
+    /// Channel id by topic, then publisher ("" for views): looked up for
+    /// every sample without building a key.
+    channels: HashMap<String, HashMap<String, u16>>,
     /// Metadata repeated at the start of every split file.
     metadata: Vec<(String, BTreeMap<String, String>)>,
     bytes_in_file: u64,
@@ -339,7 +339,6 @@ impl McapSink {
             files: vec![base.to_owned()],
             schemas: HashMap::new(),
             channels: HashMap::new(),
-            schema_json: HashMap::new(),
             metadata: Vec::new(),
             bytes_in_file: 0,
             file_opened: Instant::now(),
@@ -365,26 +364,27 @@ impl McapSink {
             .map_err(Error::mcap(&self.path))
     }
 
-    /// The channel of `topic` from `publisher` (`None` for views), added
-    /// with its schema on first use.
-    fn channel(
+    /// The channel of `topic` from `publisher` (`None` for views), added on
+    /// first use with the schema `schema` gives (name, encoding, data): it
+    /// is asked for only then, not for every sample.
+    fn channel<'a>(
         &mut self,
         topic: &str,
         publisher: Option<&str>,
-        schema: (&str, &str, &[u8]),
         message_encoding: &str,
+        schema: impl FnOnce() -> (&'a str, &'a str, Cow<'a, [u8]>),
     ) -> Result<u16, Error> {
-        let id = (topic.to_owned(), publisher.unwrap_or_default().to_owned());
-        if let Some(&id) = self.channels.get(&id) {
+        let publisher_id = publisher.unwrap_or_default();
+        if let Some(&id) = self.channels.get(topic).and_then(|p| p.get(publisher_id)) {
             return Ok(id);
         }
-        let (schema_name, schema_encoding, schema_data) = schema;
+        let (schema_name, schema_encoding, schema_data) = schema();
         let schema_id = match self.schemas.get(schema_name) {
             Some(&id) => id,
             None => {
                 let id = self
                     .writer
-                    .add_schema(schema_name, schema_encoding, schema_data)
+                    .add_schema(schema_name, schema_encoding, &schema_data)
                     .map_err(Error::mcap(&self.path))?;
                 self.schemas.insert(schema_name.to_owned(), id);
                 id
@@ -397,7 +397,10 @@ impl McapSink {
             .writer
             .add_channel(schema_id, topic, message_encoding, &metadata)
             .map_err(Error::mcap(&self.path))?;
-        self.channels.insert(id, channel_id);
+        self.channels
+            .entry(topic.to_owned())
+            .or_default()
+            .insert(publisher_id.to_owned(), channel_id);
         Ok(channel_id)
     }
 
@@ -429,8 +432,13 @@ impl McapSink {
         log_time_ns: i64,
         publish_time_ns: i64,
     ) -> Result<(), Error> {
-        let schema = (view.schema_name.as_str(), VIEW_ENCODING, &view.schema[..]);
-        let channel_id = self.channel(&view.topic, None, schema, VIEW_ENCODING)?;
+        let channel_id = self.channel(&view.topic, None, VIEW_ENCODING, || {
+            (
+                view.schema_name.as_str(),
+                VIEW_ENCODING,
+                Cow::Borrowed(&view.schema[..]),
+            )
+        })?;
         self.write_message(channel_id, 0, (log_time_ns, publish_time_ns), &view.data)
     }
 
@@ -448,12 +456,13 @@ impl McapSink {
         publish_time_ns: i64,
         data: &[u8],
     ) -> Result<(), Error> {
-        let schema = (
-            schema_name,
-            pwf_protocol::schema::ENCODING,
-            schema_json.as_bytes(),
-        );
-        let channel_id = self.channel(key, Some(publisher), schema, MESSAGE_ENCODING)?;
+        let channel_id = self.channel(key, Some(publisher), MESSAGE_ENCODING, || {
+            (
+                schema_name,
+                pwf_protocol::schema::ENCODING,
+                Cow::Borrowed(schema_json.as_bytes()),
+            )
+        })?;
         // MCAP sequences are 32-bit; the full seq is in the payload.
         self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
     }
@@ -461,24 +470,24 @@ impl McapSink {
     /// Writes a prepared pwf sample with its type's JSON Schema, and its
     /// Foxglove views: what becomes of every sample a recording holds.
     pub fn write_prepared(&mut self, sample: &Prepared) -> Result<(), Error> {
-        let json = self
-            .schema_json
-            .entry(sample.schema_name.clone())
-            .or_insert_with(|| {
-                pwf_protocol::schema::json_schema_by_name(&sample.schema_name)
-                    .unwrap_or_else(|| envelope_schema(&sample.schema_name))
-            })
-            .clone();
-        self.write(
+        let name = sample.schema_name.as_str();
+        let channel_id = self.channel(
             &sample.key,
-            &sample.publisher,
-            &sample.schema_name,
-            &json,
-            sample.seq,
-            sample.log_time_ns,
-            sample.capture_ns,
-            &sample.payload,
+            Some(&sample.publisher),
+            MESSAGE_ENCODING,
+            || {
+                let json = pwf_protocol::schema::json_schema_by_name(name)
+                    .unwrap_or_else(|| envelope_schema(name));
+                (
+                    name,
+                    pwf_protocol::schema::ENCODING,
+                    Cow::Owned(json.into_bytes()),
+                )
+            },
         )?;
+        // MCAP sequences are 32-bit; the full seq is in the payload.
+        let times = (sample.log_time_ns, sample.capture_ns);
+        self.write_message(channel_id, sample.seq as u32, times, &sample.payload)?;
         for view in &sample.views {
             self.write_view(view, sample.log_time_ns, sample.capture_ns)?;
         }
