@@ -52,6 +52,11 @@ fn ip(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
+/// Gives `dev` in namespace `netns` the address `cidr` (`10.77.0.1/24`).
+fn add_address(netns: &str, cidr: String, dev: &str) -> Result<()> {
+    ip(&["-n", netns, "addr", "add", &cidr, "dev", dev])
+}
+
 /// Deletes namespaces left by lab tests whose process is gone (killed
 /// before it could clean up), so they never pile up.
 fn sweep_stale() {
@@ -109,15 +114,7 @@ impl Lab {
         }
         let router = &lab.hosts[0].netns;
         ip(&["-n", router, "link", "add", "br0", "type", "bridge"])?;
-        ip(&[
-            "-n",
-            router,
-            "addr",
-            "add",
-            &format!("{SUBNET}.1/24"),
-            "dev",
-            "br0",
-        ])?;
+        add_address(router, format!("{SUBNET}.1/24"), "br0")?;
         ip(&["-n", router, "link", "set", "br0", "up"])?;
         for host in &lab.hosts[1..] {
             ip(&[
@@ -137,15 +134,7 @@ impl Lab {
             ip(&[
                 "-n", router, "link", "set", &host.port, "master", "br0", "up",
             ])?;
-            ip(&[
-                "-n",
-                &host.netns,
-                "addr",
-                "add",
-                &format!("{}/24", host.ip),
-                "dev",
-                "eth0",
-            ])?;
+            add_address(&host.netns, format!("{}/24", host.ip), "eth0")?;
             ip(&["-n", &host.netns, "link", "set", "eth0", "up"])?;
         }
         Ok(lab)
@@ -224,27 +213,11 @@ impl Lab {
         ip(&["-n", &router, "link", "set", &host.port, "down", "nomaster"])?;
         ip(&["-n", &router, "link", "set", &host.port, "name", interface])?;
         host.port = interface.to_owned();
-        ip(&[
-            "-n",
-            &router,
-            "addr",
-            "add",
-            &format!("{router_ip}/24"),
-            "dev",
-            interface,
-        ])?;
+        add_address(&router, format!("{router_ip}/24"), interface)?;
         ip(&["-n", &router, "link", "set", interface, "up"])?;
         host.ip = format!("{subnet}.2");
         ip(&["-n", &host.netns, "addr", "flush", "dev", "eth0"])?;
-        ip(&[
-            "-n",
-            &host.netns,
-            "addr",
-            "add",
-            &format!("{}/24", host.ip),
-            "dev",
-            "eth0",
-        ])?;
+        add_address(&host.netns, format!("{}/24", host.ip), "eth0")?;
         Ok(router_ip)
     }
 

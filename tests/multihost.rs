@@ -73,6 +73,36 @@ fn start_control_host(
     std::thread::spawn(move || control.wait_with_output().unwrap())
 }
 
+/// `pwf tap 'pwf/lab1/**' --stats-only` on the laptop, through `endpoint`.
+struct LaptopTap {
+    pid: u32,
+    output: std::thread::JoinHandle<Output>,
+}
+
+impl LaptopTap {
+    fn start(lab: &Lab, endpoint: &str) -> Self {
+        let tap = pwf_on(lab, "laptop")
+            .args(["tap", "pwf/lab1/**", "--stats-only"])
+            .args(on_router(endpoint))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = tap.id();
+        let output = std::thread::spawn(move || tap.wait_with_output().unwrap());
+        Self { pid, output }
+    }
+
+    /// Stops the tap with SIGINT, on which it prints its totals.
+    fn stop(self) -> Output {
+        // SAFETY: kill(2) on the tap we spawned.
+        unsafe {
+            libc::kill(self.pid as libc::pid_t, libc::SIGINT);
+        }
+        self.output.join().unwrap()
+    }
+}
+
 /// One full protocol run across the lab, with a laptop tapping it live.
 struct Run {
     _dir: Scratch,
@@ -107,15 +137,7 @@ fn full_run() -> &'static Run {
         .unwrap();
 
         // The laptop taps before anything runs: pwf tap and Python.
-        let tap = pwf_on(&lab, "laptop")
-            .args(["tap", "pwf/lab1/**", "--stats-only"])
-            .args(on_router(&zenohd.endpoint))
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let tap_pid = tap.id();
-        let tap = std::thread::spawn(move || tap.wait_with_output().unwrap());
+        let tap = LaptopTap::start(&lab, &zenohd.endpoint);
         let mut python = lab
             .command("laptop", python())
             .arg(python_script("tap_live.py"))
@@ -136,11 +158,7 @@ fn full_run() -> &'static Run {
         for host in &mut hosts {
             assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
         }
-        // SAFETY: kill(2) on the tap we spawned; it prints its totals on SIGINT.
-        unsafe {
-            libc::kill(tap_pid as libc::pid_t, libc::SIGINT);
-        }
-        let tap = tap.join().unwrap();
+        let tap = tap.stop();
         let python_report = python_lines
             .next()
             .expect("the Python tap printed nothing")
@@ -582,15 +600,7 @@ fn slow_laptop_run(test: &str) -> SlowLaptop {
     let protocol = protocol_toml("apple", "1", 2, "1");
     let text = sim_rig_file(&zenohd.endpoint, None, &recording, &protocol, &PLACEMENT);
     std::fs::write(&rig_file, text).unwrap();
-    let tap = pwf_on(&lab, "laptop")
-        .args(["tap", "pwf/lab1/**", "--stats-only"])
-        .args(on_router(&laptop_endpoint))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let tap_pid = tap.id();
-    let tap = std::thread::spawn(move || tap.wait_with_output().unwrap());
+    let tap = LaptopTap::start(&lab, &laptop_endpoint);
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir).join().unwrap();
     let report = String::from_utf8_lossy(&control.stdout).into_owned();
@@ -602,11 +612,7 @@ fn slow_laptop_run(test: &str) -> SlowLaptop {
     for host in &mut hosts {
         assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
     }
-    // SAFETY: kill(2) on the tap we spawned; it prints its totals on SIGINT.
-    unsafe {
-        libc::kill(tap_pid as libc::pid_t, libc::SIGINT);
-    }
-    let tap = tap.join().unwrap();
+    let tap = tap.stop();
     SlowLaptop {
         recording: read(&recording),
         report,

@@ -32,26 +32,56 @@ fn arm_sample(seq: u64) -> Vec<u8> {
     })
 }
 
-#[test]
-fn recorder_counts_injected_malformed_payloads_exactly_and_keeps_recording() {
-    let dir = scratch("malformed");
+/// Puts `payload` on `key` with `encoding`, lossless, as an agent would.
+fn put_lossless(session: &zenoh::Session, key: &str, payload: Vec<u8>, encoding: Encoding) {
+    zenoh::Wait::wait(
+        session
+            .put(key, payload)
+            .encoding(encoding)
+            .congestion_control(zenoh::qos::CongestionControl::Block),
+    )
+    .unwrap();
+}
+
+/// A recorder alone behind its own zenohd, writing `OUT`, and a client
+/// session to feed it, once it answers.
+struct LoneRecorder {
+    out: std::path::PathBuf,
+    recorder: std::process::Child,
+    session: zenoh::Session,
+    _zenohd: Zenohd,
+    _dir: Scratch,
+}
+
+fn lone_recorder(test: &str) -> LoneRecorder {
+    let dir = scratch(test);
     let zenohd = Zenohd::start();
-    let out = dir.join("injected.mcap");
-    let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
+    let out = dir.join(format!("{test}.mcap"));
+    let recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
     let session = zenoh_client(&zenohd.endpoint);
     wait_until("the recorder", || status(&session, "recorder").is_some());
+    LoneRecorder {
+        out,
+        recorder,
+        session,
+        _zenohd: zenohd,
+        _dir: dir,
+    }
+}
 
+#[test]
+fn recorder_counts_injected_malformed_payloads_exactly_and_keeps_recording() {
+    // Bound whole: a field left to `..` would be dropped here, zenohd too.
+    let LoneRecorder {
+        out,
+        mut recorder,
+        session,
+        _zenohd,
+        _dir,
+    } = lone_recorder("malformed");
     let key = "pwf/lab1/fake-arm/state";
     let good = encoding_of::<ArmState>();
-    let put = |payload: Vec<u8>, encoding: Encoding| {
-        zenoh::Wait::wait(
-            session
-                .put(key, payload)
-                .encoding(encoding)
-                .congestion_control(zenoh::qos::CongestionControl::Block),
-        )
-        .unwrap();
-    };
+    let put = |payload: Vec<u8>, encoding: Encoding| put_lossless(&session, key, payload, encoding);
     for seq in 0..5 {
         put(arm_sample(seq), good.clone());
     }
@@ -121,12 +151,14 @@ fn a_message_type_pwf_does_not_know_is_recorded_whole_and_listed() {
         force_n: [f64; 3],
         torque_nm: [f64; 3],
     }
-    let dir = scratch("any-type");
-    let zenohd = Zenohd::start();
-    let out = dir.join("wrench.mcap");
-    let mut recorder = start_recorder(&out, &zenohd.endpoint, "recorder");
-    let session = zenoh_client(&zenohd.endpoint);
-    wait_until("the recorder", || status(&session, "recorder").is_some());
+    // Bound whole: a field left to `..` would be dropped here, zenohd too.
+    let LoneRecorder {
+        out,
+        mut recorder,
+        session,
+        _zenohd,
+        _dir,
+    } = lone_recorder("any-type");
     let key = "pwf/lab1/ft-sensor/wrench";
     let payloads: Vec<Vec<u8>> = (0..20u64)
         .map(|seq| {
@@ -140,22 +172,12 @@ fn a_message_type_pwf_does_not_know_is_recorded_whole_and_listed() {
             })
         })
         .collect();
+    let wrench = Encoding::APPLICATION_CBOR.with_schema("pwf.Wrench/1");
     for payload in &payloads {
-        zenoh::Wait::wait(
-            session
-                .put(key, payload.clone())
-                .encoding(Encoding::APPLICATION_CBOR.with_schema("pwf.Wrench/1"))
-                .congestion_control(zenoh::qos::CongestionControl::Block),
-        )
-        .unwrap();
+        put_lossless(&session, key, payload.clone(), wrench.clone());
     }
     // The same key with another type is refused: one key, one type.
-    zenoh::Wait::wait(
-        session
-            .put(key, arm_sample(20))
-            .encoding(encoding_of::<ArmState>()),
-    )
-    .unwrap();
+    put_lossless(&session, key, arm_sample(20), encoding_of::<ArmState>());
     wait_until("the wrenches", || {
         status(&session, "recorder").and_then(|c| c.get(key).copied()) == Some(20)
     });
@@ -828,13 +850,7 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
             .is_some_and(|c| c.get("pwf/lab1/arm/state").copied().unwrap_or(0) > 1000)
     });
     let put = |key: &str, payload: Vec<u8>, encoding: Encoding| {
-        zenoh::Wait::wait(
-            session
-                .put(key, payload)
-                .encoding(encoding)
-                .congestion_control(zenoh::qos::CongestionControl::Block),
-        )
-        .unwrap();
+        put_lossless(&session, key, payload, encoding)
     };
     // Samples on the arm's key: a seq that collides with the arm's own, and
     // absurd jumps.
