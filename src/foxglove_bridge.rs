@@ -13,7 +13,7 @@ use std::sync::Arc;
 
 use anyhow::{anyhow, Result};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
-use pwf_agents::connect::ConnectArgs;
+use pwf_agent::connect::ConnectArgs;
 use pwf_protocol::codec::{self, AnySample};
 use pwf_recorder::foxglove::views;
 use pwf_recorder::sink::VIEW_ENCODING;
@@ -69,7 +69,7 @@ pub async fn run(args: FoxgloveArgs) -> Result<()> {
         .await
         .map_err(|e| anyhow!("subscribing to {keys}: {e}"))?;
     let mut channels: HashMap<String, Arc<RawChannel>> = HashMap::new();
-    let shutdown = pwf_agents::runtime::shutdown_signal();
+    let shutdown = pwf_agent::runtime::shutdown_signal();
     tokio::pin!(shutdown);
     loop {
         let sample = tokio::select! {

@@ -5,7 +5,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
-use pwf_agents::connect::ConnectArgs;
+use pwf_agent::connect::ConnectArgs;
 use pwf_protocol::codec::{self, Decoded};
 use pwf_protocol::keys::AgentName;
 use pwf_protocol::messages::AgentInfo;
@@ -39,7 +39,7 @@ pub struct TapArgs {
 #[derive(Debug, clap::Args)]
 pub struct ClockArgs {
     /// NTP-style exchanges per agent; the shortest round trip is kept.
-    #[arg(long, default_value_t = pwf_agents::clock::EXCHANGES)]
+    #[arg(long, default_value_t = pwf_agent::clock::EXCHANGES)]
     exchanges: u32,
     #[command(flatten)]
     connect: ConnectArgs,
@@ -86,7 +86,7 @@ async fn manifests(session: &zenoh::Session, rig: &str) -> Result<BTreeMap<Strin
 pub async fn ls(args: LsArgs) -> Result<()> {
     let session = open(&args.connect).await?;
     let rig = &args.connect.rig;
-    let names = pwf_agents::runtime::live_agents(&session, rig).await?;
+    let names = pwf_agent::live_agents(&session, rig).await?;
     if names.is_empty() {
         println!("no live agents on rig {rig}");
     }
@@ -133,7 +133,7 @@ pub async fn ls(args: LsArgs) -> Result<()> {
 pub async fn clock(args: ClockArgs) -> Result<()> {
     let session = open(&args.connect).await?;
     let rig = &args.connect.rig;
-    let names = pwf_agents::runtime::live_agents(&session, rig).await?;
+    let names = pwf_agent::live_agents(&session, rig).await?;
     if names.is_empty() {
         println!("no live agents on rig {rig}");
     }
@@ -145,7 +145,7 @@ pub async fn clock(args: ClockArgs) -> Result<()> {
     let mut silent = Vec::new();
     for name in &names {
         let agent = AgentName::lookup(name)?;
-        match pwf_agents::clock::measure(&session, rig, &agent, args.exchanges).await {
+        match pwf_agent::clock::measure(&session, rig, &agent, args.exchanges).await {
             Ok(offset) => println!(
                 "{name:<width$} {:>+14.3} {:>12.3}",
                 offset.offset_ns as f64 * 1e-6,
@@ -193,7 +193,7 @@ pub async fn tap(args: TapArgs) -> Result<()> {
         .duration_s
         .map(|s| started + Duration::from_secs_f64(s));
     // Ctrl-C (or SIGTERM) ends the tap like --count does: totals still print.
-    let shutdown = pwf_agents::runtime::shutdown_signal();
+    let shutdown = pwf_agent::runtime::shutdown_signal();
     tokio::pin!(shutdown);
     loop {
         let timeout = tokio::time::sleep(Duration::from_millis(200));

@@ -6,7 +6,7 @@
 use std::process::{Command, Stdio};
 
 use crate::common::*;
-use pwf_agents::runtime::encoding_of;
+use pwf_agent::runtime::encoding_of;
 use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::Event;
 

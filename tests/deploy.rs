@@ -3,6 +3,8 @@
 
 use std::process::Stdio;
 
+use pwf_protocol::codec;
+
 use crate::common::*;
 
 #[test]
@@ -97,4 +99,88 @@ fn the_shipped_rig_files_start_every_host() {
         }
     }
     assert!(checked >= 4, "only {checked} hosts in {}", deploy.display());
+}
+
+#[test]
+fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
+    // examples/force_torque.rs of the agent SDK: built outside pwf's binary,
+    // with a message type pwf does not know, started as `kind = "exec"`.
+    let force_torque = example_binary("force_torque");
+    let dir = scratch("exec-agent");
+    let zenohd = Zenohd::start();
+    let recording = dir.join("lab1.mcap");
+    let rig_file = dir.join("rig.toml");
+    let hosts: [(&str, &[&str]); 1] = [(
+        "lab",
+        &[
+            "arm",
+            "cam-overhead",
+            "cam-side",
+            "mic-board",
+            "mic-hand",
+            "conductor",
+            "analyzer",
+            "recorder",
+            "ft",
+        ],
+    )];
+    let rig = sim_rig_file(
+        &zenohd.endpoint,
+        None,
+        &recording,
+        &protocol_toml("apple", "1", 1, "max"),
+        &hosts,
+    ) + &format!("ft = {{ kind = \"exec\", command = [{force_torque:?}] }}\n");
+    std::fs::write(&rig_file, rig).unwrap();
+
+    let checked = run_ok(
+        pwf()
+            .args(["rig", "check", "--rig-file"])
+            .arg(&rig_file)
+            .args(["--host", "lab"]),
+    );
+    let checked = String::from_utf8_lossy(&checked.stdout);
+    assert!(
+        checked.contains(&format!(
+            "PWF_RIG=lab1 PWF_MODE=client PWF_CONNECT={} PWF_AGENT=ft {}",
+            zenohd.endpoint,
+            force_torque.display()
+        )),
+        "{checked}"
+    );
+    let up = run_ok(
+        pwf()
+            .args(["rig", "up", "--rig-file"])
+            .arg(&rig_file)
+            .args(["--host", "lab", "--out"])
+            .arg(&*dir),
+    );
+    let report = String::from_utf8_lossy(&up.stdout);
+    assert!(
+        report.contains("complete: every published sample is in the recording"),
+        "{report}"
+    );
+
+    let recorded = read(&recording);
+    let key = "pwf/lab1/ft/wrench";
+    let stats = &recorded.stats()[key];
+    assert_eq!(stats.schema.as_deref(), Some("pwf.Wrench/1"));
+    assert_eq!((stats.missed, stats.malformed), (0, 0), "{stats:?}");
+    let seqs: Vec<u64> = recorded
+        .messages
+        .iter()
+        .filter(|m| m.topic == key)
+        .map(|m| codec::peek_seq(&m.data).expect("an envelope"))
+        .collect();
+    assert!(seqs.len() > 100, "{} wrenches", seqs.len());
+    assert_eq!(seqs, (0..seqs.len() as u64).collect::<Vec<_>>());
+    // The file describes the type with the schema the agent's manifest gave.
+    let schema = &recorded.schemas["pwf.Wrench/1"];
+    assert!(
+        schema.contains("force_n") && schema.contains("torque_nm"),
+        "{schema}"
+    );
+    let manifest = &recorded.metadata["pwf.agent.ft"]["manifest"];
+    assert!(manifest.contains("\"kind\":\"force-torque\""), "{manifest}");
+    assert!(dir.join("logs/ft.log").exists());
 }

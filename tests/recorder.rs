@@ -8,7 +8,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use crate::common::*;
-use pwf_agents::runtime::encoding_of;
+use pwf_agent::runtime::encoding_of;
 use pwf_protocol::codec;
 use pwf_protocol::messages::{ArmState, Message};
 use pwf_protocol::Sample;

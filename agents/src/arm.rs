@@ -13,12 +13,11 @@
 use anyhow::Result;
 use pwf_protocol::messages::{Action, ArmState, Command, CommandReply};
 
-use crate::connect::ConnectArgs;
-use crate::runtime::{Agent, OnCommand, Stream, StreamSpec};
-use crate::sim::{self, Grid, SimAgent, SimArgs, SimState};
+use crate::sim::{self, SimAgent, SimArgs, SimState};
 use crate::world::cut::{self, CutPlan};
 use crate::world::noise;
 use crate::world::plan::{ActionPlan, Kinematics};
+use pwf_agent::{Agent, BoxError, ConnectArgs, Grid, OnCommand, Stream, StreamSpec, Window};
 
 /// Arm state rate, Hz.
 pub const STATE_RATE_HZ: u32 = 1000;
@@ -110,7 +109,8 @@ pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
 }
 
 impl SimAgent for SimArm {
-    async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+    async fn on_tick(&mut self, state: &SimState, window: Window) -> Result<()> {
+        let to_ns = window.to_ns;
         for (n, t_ns) in self.grid.take_until(to_ns) {
             let body = arm_state(state.seed(), n, &self.kinematics(state, t_ns));
             self.state.publish(t_ns, &body).await?;
@@ -120,7 +120,7 @@ impl SimAgent for SimArm {
 }
 
 impl OnCommand for SimArm {
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
         match command {
             Command::Skill {
                 action,
@@ -175,5 +175,5 @@ pub async fn run(args: ArmArgs) -> Result<()> {
         grid: Grid::new(args.sim.epoch_ns, STATE_RATE_HZ),
     };
     sim::serve(&agent, &args.sim, true, arm).await?;
-    agent.close().await
+    Ok(agent.close().await?)
 }

@@ -21,13 +21,11 @@ use pwf_protocol::messages::{
 };
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
-use crate::connect::ConnectArgs;
-use crate::runtime::{
-    attempt_timeout, encoding_of, send_command_until_answered, Agent, Stream, StreamSpec,
-    ANSWER_TIMEOUT, RETRY_EVERY,
-};
 use crate::sim::SimArgs;
 use crate::world::catalog::{self, Food};
+use pwf_agent::ask::{attempt_timeout, ANSWER_TIMEOUT, RETRY_EVERY};
+use pwf_agent::ConnectArgs;
+use pwf_agent::{encoding_of, send_command_until_answered, Agent, Stream, StreamSpec};
 
 /// Rig-clock step of one tick, ns.
 pub const TICK_NS: i64 = 10_000_000;
@@ -348,7 +346,7 @@ async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result
 async fn wait_for_agents(agent: &Agent, names: &[AgentName]) -> Result<()> {
     let deadline = Instant::now() + ANSWER_TIMEOUT;
     loop {
-        let alive = crate::runtime::live_agents(agent.session(), agent.rig()).await?;
+        let alive = pwf_agent::live_agents(agent.session(), agent.rig()).await?;
         let missing: Vec<&str> = names
             .iter()
             .map(|n| n.as_str())
@@ -486,7 +484,7 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
     );
     // Give late heartbeats a moment to go out before the session closes.
     tokio::time::sleep(Duration::from_millis(200)).await;
-    agent.close().await
+    Ok(agent.close().await?)
 }
 
 #[cfg(test)]

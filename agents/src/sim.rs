@@ -1,20 +1,19 @@
-//! What every simulated agent shares: the seed and epoch options, the
-//! lock-step `@tick` protocol, and the scene as the ticks describe it.
+//! What every simulated agent shares: the seed and epoch options, and the
+//! scene and plan as the rig clock's ticks describe them.
 //!
-//! A simulated agent publishes, on each tick, every sample whose capture
-//! time falls in `(previous until_ns, until_ns]`, computing it from the
-//! [`world`](crate::world) for the tick's scene, then replies. Because data
-//! depends only on (seed, scene, time), a run is identical at any speed.
+//! A simulated agent is on the lock-step clock of
+//! [`pwf_agent::lockstep`]: on each tick it publishes every sample of the
+//! tick's window, computing it from the [`world`](crate::world) for the
+//! tick's scene, then replies. Because data depends only on (seed, scene,
+//! time), a run is identical at any speed.
 
+use std::future::Future;
 use std::sync::Arc;
 
 use anyhow::Result;
-use pwf_protocol::keys::ControlKey;
-use pwf_protocol::messages::{Action, ActionPhase, CommandReply, Scene, SimTick, Trial};
-use zenoh::handlers::FifoChannelHandler;
-use zenoh::query::{Query, Queryable};
+use pwf_agent::{serve_free_running, serve_lock_step, Agent, BoxError, OnCommand, OnTick, Window};
+use pwf_protocol::messages::{Action, ActionPhase, Command, CommandReply, Scene, SimTick, Trial};
 
-use crate::runtime::{self, query_body, Agent, OnCommand};
 use crate::world::cut::CutPlan;
 use crate::world::plan::{slice_position_m, ActionPlan, Kinematics};
 
@@ -39,6 +38,15 @@ impl SimArgs {
             self.epoch_ns.to_string(),
         ]
     }
+
+    /// These options as the environment of a program on the rig clock
+    /// that is not `pwf` (see [`pwf_agent::lockstep::EPOCH_ENV`]).
+    pub fn to_env(&self) -> Vec<(&'static str, String)> {
+        vec![
+            (pwf_agent::lockstep::SEED_ENV, self.seed.to_string()),
+            (pwf_agent::lockstep::EPOCH_ENV, self.epoch_ns.to_string()),
+        ]
+    }
 }
 
 /// What the current action plans: a playing skill of the arm, or the
@@ -61,15 +69,9 @@ impl Plan {
     }
 }
 
-/// Longest step of rig time one tick may take: the conductor's ticks are
-/// tens of milliseconds.
-pub const MAX_TICK_NS: i64 = 60_000_000_000;
-
-/// The scene and clock as the ticks received so far describe them.
+/// The scene and plan as the ticks received so far describe them.
 pub struct SimState {
     seed: u64,
-    /// End of the last window published, ns.
-    until_ns: i64,
     scene: Option<Scene>,
     plan: Option<(ActionPhase, Plan)>,
 }
@@ -79,35 +81,23 @@ impl SimState {
     pub fn new(args: &SimArgs) -> Self {
         Self {
             seed: args.seed,
-            until_ns: args.epoch_ns - 1,
             scene: None,
             plan: None,
         }
     }
 
     /// Why `tick` cannot be taken, if it cannot: a scene the world cannot
-    /// simulate, or a step longer than [`MAX_TICK_NS`] (each step's samples
-    /// are made at once: a tick to the end of time would never end).
+    /// simulate.
     pub fn check(&self, tick: &SimTick) -> Result<(), String> {
-        if let Some(scene) = &tick.scene {
-            crate::world::catalog::check_simulable(&scene.trial)?;
+        match &tick.scene {
+            Some(scene) => crate::world::catalog::check_simulable(&scene.trial),
+            None => Ok(()),
         }
-        let step = i128::from(tick.until_ns) - i128::from(self.until_ns);
-        if step > i128::from(MAX_TICK_NS) {
-            return Err(format!(
-                "a tick of {:.3} s is longer than the {} s an agent takes at once",
-                step as f64 * 1e-9,
-                MAX_TICK_NS / 1_000_000_000
-            ));
-        }
-        Ok(())
     }
 
-    /// Takes a tick: returns the window `(from, to]` to publish and updates
-    /// the scene (and the arm plan, when a new action began).
-    pub fn advance(&mut self, tick: &SimTick) -> (i64, i64) {
-        let from = self.until_ns;
-        self.until_ns = self.until_ns.max(tick.until_ns);
+    /// Takes a tick: updates the scene (and the arm plan, when a new action
+    /// began).
+    pub fn advance(&mut self, tick: &SimTick) {
         let phase = tick.scene.as_ref().and_then(|s| s.phase.clone());
         match (&phase, &tick.scene) {
             (Some(phase), Some(scene)) => {
@@ -120,7 +110,6 @@ impl SimState {
             _ => self.plan = None,
         }
         self.scene = tick.scene.clone();
-        (from, self.until_ns)
     }
 
     /// The current scene.
@@ -162,121 +151,53 @@ pub fn home_kinematics(seed: u64, trial: Option<&Trial>) -> Kinematics {
     Kinematics::home(trial.map_or([0.5, 0.0], |t| slice_position_m(seed, t)))
 }
 
-/// Capture times on a regular grid: sample `k` at `epoch + k·10⁹/rate`.
-/// Yields, per window, the indices and times not yet published.
-pub struct Grid {
-    epoch_ns: i64,
-    numerator_ns: i64,
-    denominator: i64,
-    next: u64,
-}
-
-impl Grid {
-    /// A grid of `rate_hz` samples per second from `epoch_ns` (rate as a
-    /// fraction `per_s / per`, e.g. 15 per 1 s, or 100 chunks per 1 s).
-    pub fn new(epoch_ns: i64, per_s: u32) -> Self {
-        Self {
-            epoch_ns,
-            numerator_ns: 1_000_000_000,
-            denominator: i64::from(per_s),
-            next: 0,
-        }
-    }
-
-    /// Capture time of sample `k`.
-    pub fn time_of(&self, k: u64) -> i64 {
-        self.epoch_ns + (k as i64 * self.numerator_ns) / self.denominator
-    }
-
-    /// The next samples with capture time ≤ `until_ns`, as (index, time).
-    pub fn take_until(&mut self, until_ns: i64) -> Vec<(u64, i64)> {
-        let mut out = Vec::new();
-        while self.time_of(self.next) <= until_ns {
-            out.push((self.next, self.time_of(self.next)));
-            self.next += 1;
-        }
-        out
-    }
-}
-
 /// What a simulated agent does on each tick and each command.
-#[allow(async_fn_in_trait)]
 pub trait SimAgent: OnCommand {
-    /// Publishes every sample in `(from, to]` for the state's scene.
-    async fn on_tick(&mut self, state: &SimState, from_ns: i64, to_ns: i64) -> Result<()>;
+    /// Publishes every sample in `window` for the state's scene.
+    fn on_tick(
+        &mut self,
+        state: &SimState,
+        window: Window,
+    ) -> impl Future<Output = Result<()>> + Send;
 }
 
-/// Runs a simulated agent until SIGINT/SIGTERM: serves `@tick` (if
-/// `ticked`) and `@cmd`, answering `Status` itself.
-pub async fn serve<A: SimAgent>(
-    agent: &Agent,
-    args: &SimArgs,
-    ticked: bool,
-    mut sim: A,
-) -> Result<()> {
-    let mut state = SimState::new(args);
-    let ticks = if ticked {
-        Some(agent.control(ControlKey::Tick).await?)
-    } else {
-        None
+/// A simulated agent on the lock-step clock: the world's state, moved by
+/// each tick before the agent publishes from it.
+struct Simulated<A> {
+    state: SimState,
+    agent: A,
+}
+
+impl<A: SimAgent> OnCommand for Simulated<A> {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
+        self.agent.on_command(command).await
+    }
+}
+
+impl<A: SimAgent> OnTick for Simulated<A> {
+    fn check(&self, tick: &SimTick) -> Result<(), String> {
+        self.state.check(tick)
+    }
+
+    async fn on_tick(&mut self, tick: &SimTick, window: Window) -> Result<(), BoxError> {
+        self.state.advance(tick);
+        Ok(self.agent.on_tick(&self.state, window).await?)
+    }
+}
+
+/// Runs a simulated agent until SIGINT/SIGTERM: on the rig clock's ticks
+/// (if `ticked`; the overhead camera only captures when commanded) and
+/// `@cmd`, answering `Status` itself.
+pub async fn serve<A: SimAgent>(agent: &Agent, args: &SimArgs, ticked: bool, sim: A) -> Result<()> {
+    let mut sim = Simulated {
+        state: SimState::new(args),
+        agent: sim,
     };
-    let commands = agent.control(ControlKey::Cmd).await?;
-    agent.announce().await?;
-    let shutdown = runtime::shutdown_signal();
-    tokio::pin!(shutdown);
-    loop {
-        tokio::select! {
-            _ = &mut shutdown => return Ok(()),
-            query = next_query(ticks.as_ref()) => {
-                let query = query?;
-                // A tick that does not decode, or names a scene the world
-                // cannot simulate, is refused: it must not stop the agent.
-                let tick = query_body::<SimTick>(&query)
-                    .map_err(|e| format!("{e:#}"))
-                    .and_then(|tick| state.check(&tick).map(|()| tick));
-                let reply = match tick {
-                    Ok(tick) => {
-                        let (from, to) = state.advance(&tick);
-                        match sim.on_tick(&state, from, to).await {
-                            Ok(()) => CommandReply::done(to),
-                            Err(e) => CommandReply::refused(format!("{e:#}")),
-                        }
-                    }
-                    Err(why) => CommandReply::refused(why),
-                };
-                agent.reply(&query, ControlKey::Tick, &reply).await?;
-            }
-            query = commands.recv_async() => {
-                let query = query.map_err(|e| anyhow::anyhow!("command queryable closed: {e}"))?;
-                runtime::answer_command(agent, query, &mut sim).await?;
-            }
-        }
+    if ticked {
+        serve_lock_step(agent, args.epoch_ns, &mut sim).await?;
+    } else {
+        let idle = std::future::pending::<Result<(), BoxError>>();
+        serve_free_running(agent, idle, &mut sim).await?;
     }
-}
-
-async fn next_query(ticks: Option<&Queryable<FifoChannelHandler<Query>>>) -> Result<Query> {
-    match ticks {
-        Some(q) => q
-            .recv_async()
-            .await
-            .map_err(|e| anyhow::anyhow!("tick queryable closed: {e}")),
-        None => std::future::pending().await,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_grid_yields_each_sample_once_whatever_the_windows() {
-        let mut grid = Grid::new(1000, 15);
-        let mut seen = Vec::new();
-        for until in [1000, 50_000_000, 50_000_001, 1_000_000_999, 2_000_001_000] {
-            seen.extend(grid.take_until(until));
-        }
-        let indices: Vec<u64> = seen.iter().map(|s| s.0).collect();
-        assert_eq!(indices, (0..=30).collect::<Vec<_>>());
-        assert_eq!(seen[15].1, 1_000_001_000);
-    }
+    Ok(())
 }

@@ -24,8 +24,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use pwf_agents::connect::ConnectArgs;
-use pwf_agents::runtime::{self, query_body, Agent, Stream, StreamSpec};
+use pwf_agent::connect::ConnectArgs;
+use pwf_agent::serve::query_body;
+use pwf_agent::{shutdown_signal, Agent, Stream, StreamSpec};
 use pwf_embed::live::{Card, LiveModels};
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::keys::{AgentName, ControlKey};
@@ -244,7 +245,7 @@ async fn publish_features(stream: &Stream<TrialFeatures>, done: Computed) -> Res
             gap.reason
         );
     }
-    stream.publish(done.end_ns, &done.features).await
+    Ok(stream.publish(done.end_ns, &done.features).await?)
 }
 
 /// The analyzer's state between samples.
@@ -459,7 +460,7 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
         malformed: 0,
     };
     let mut deadline_check = tokio::time::interval(Duration::from_millis(50));
-    let shutdown = runtime::shutdown_signal();
+    let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     loop {
         tokio::select! {

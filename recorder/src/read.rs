@@ -71,6 +71,15 @@ pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<()
     stream(path, |message, _| each(message), |_| {})
 }
 
+/// [`for_each_message`], with the JSON Schema text of each message's
+/// channel, if it has one: what a player republishes a stream with.
+pub fn for_each_message_with_schema(
+    path: &Path,
+    each: impl FnMut(Message, Option<&[u8]>),
+) -> Result<(), Error> {
+    stream(path, each, |_| {})
+}
+
 /// Every pwf message with its schema's JSON text, in file order; the
 /// Foxglove views (derived, not pwf samples) are only counted, by topic.
 fn stream(

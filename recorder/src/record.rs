@@ -18,7 +18,7 @@
 //! the recorder exits non-zero, leaving a file `pwf recover` can read.
 //!
 //! Meanwhile it measures every agent's clock against its own over `@time`
-//! ([`pwf_agents::clock`]) and publishes the offsets on
+//! ([`pwf_agent::clock`]) and publishes the offsets on
 //! `pwf/<rig>/<recorder>/clock_offsets`, so they are recorded with the data
 //! they align.
 
@@ -29,9 +29,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use pwf_agents::clock;
-use pwf_agents::connect::ConnectArgs;
-use pwf_agents::runtime::{self, query_body, Agent, StreamSpec};
+use pwf_agent::clock;
+use pwf_agent::connect::ConnectArgs;
+use pwf_agent::serve::query_body;
+use pwf_agent::{shutdown_signal, Agent, StreamSpec};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{ControlKey, RigName};
 use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
@@ -154,6 +155,8 @@ struct Shared {
     /// Limits of the queue between the preparing and the writing thread.
     writing_stage: IntakeLimits,
     stats: Mutex<Stats>,
+    /// The JSON Schemas the publishers' manifests give.
+    schemas: write_path::ManifestSchemas,
     /// Why writing failed, once it has.
     failure: Mutex<Option<String>>,
 }
@@ -197,6 +200,7 @@ fn write_everything(
         sink,
         &shared.intake,
         &shared.stats,
+        &shared.schemas,
         foxglove_views,
         shared.writing_stage,
         between,
@@ -255,8 +259,8 @@ impl Drop for AbortOnDrop {
     }
 }
 
-/// Fetches an agent's manifest as JSON for the rig metadata.
-async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option<String> {
+/// Fetches an agent's manifest.
+async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option<AgentInfo> {
     let key = format!("pwf/{rig}/{name}/@info");
     let replies = session
         .get(&key)
@@ -265,8 +269,9 @@ async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option
         .ok()?;
     let reply = replies.recv_async().await.ok()?;
     let sample = reply.result().ok()?;
-    let info = codec::decode::<AgentInfo>(&sample.payload().to_bytes()).ok()?;
-    serde_json::to_string(&info.body).ok()
+    codec::decode::<AgentInfo>(&sample.payload().to_bytes())
+        .ok()
+        .map(|s| s.body)
 }
 
 /// Records until SIGINT/SIGTERM, then finishes the file and returns; fails
@@ -282,6 +287,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         intake: Intake::new(intake_limits),
         writing_stage,
         stats: Mutex::default(),
+        schemas: Default::default(),
         failure: Mutex::default(),
     });
     let (metadata_tx, metadata_rx) = mpsc::channel::<Metadata>();
@@ -399,7 +405,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
     )));
     agent.announce().await?;
 
-    let shutdown = runtime::shutdown_signal();
+    let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let mut manifests = tokio::task::JoinSet::new();
     loop {
@@ -419,8 +425,11 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                 // Fetched aside: an agent slow to answer must not hold up
                 // the commands (a `rig up` asking for the counts).
                 let (session, rig, tx) = (agent.session().clone(), rig.clone(), metadata_tx.clone());
+                let shared = shared.clone();
                 manifests.spawn(async move {
-                    if let Some(json) = manifest(&session, &rig, &name).await {
+                    if let Some(info) = manifest(&session, &rig, &name).await {
+                        shared.schemas.learn(&info);
+                        let json = serde_json::to_string(&info).expect("a manifest serialises");
                         let manifest = [("manifest".to_owned(), json)].into();
                         // A writer gone has failed, and says so when joined.
                         let _ = tx.send((format!("pwf.agent.{name}"), manifest));

@@ -22,8 +22,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use globset::{Glob, GlobMatcher};
-use pwf_agents::connect::ConnectArgs;
-use pwf_agents::runtime::{shutdown_signal, Agent, RawStream, StreamSpec};
+use pwf_agent::connect::ConnectArgs;
+use pwf_agent::{shutdown_signal, Agent, RawStream, StreamSpec};
 use pwf_protocol::keys::{RigName, StreamKey};
 
 use crate::offsets::is_clock_offset;
@@ -93,18 +93,28 @@ fn chosen(matcher: Option<&GlobMatcher>, m: &read::Message) -> bool {
 }
 
 /// The played topics with their schemas, and how many messages they hold.
-fn topics(file: &Path, matcher: Option<&GlobMatcher>) -> Result<(BTreeMap<String, String>, u64)> {
+fn topics(file: &Path, matcher: Option<&GlobMatcher>) -> Result<(BTreeMap<String, Topic>, u64)> {
     let mut topics = BTreeMap::new();
     let mut count = 0;
     for file in read::with_splits(&[file.to_owned()]) {
-        read::for_each_message(&file, |m| {
+        read::for_each_message_with_schema(&file, |m, json| {
             if chosen(matcher, &m) {
                 count += 1;
-                topics.entry(m.topic).or_insert(m.schema);
+                topics.entry(m.topic).or_insert_with(|| Topic {
+                    schema: m.schema,
+                    json_schema: json.map(|j| String::from_utf8_lossy(j).into_owned()),
+                });
             }
         })?;
     }
     Ok((topics, count))
+}
+
+/// What a replayed stream is declared with: its schema name and, from the
+/// file, its JSON Schema.
+struct Topic {
+    schema: String,
+    json_schema: Option<String>,
 }
 
 /// Streams the chosen messages of `file` into a short queue, from a thread
@@ -166,14 +176,26 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
 
     let agent = Agent::start(&args.connect, &args.name, "player", "mcap").await?;
     let mut streams: HashMap<String, RawStream> = HashMap::new();
-    for (topic, schema) in &topics {
+    for (
+        topic,
+        Topic {
+            schema,
+            json_schema,
+        },
+    ) in &topics
+    {
         let key = target_key(topic, remap.as_ref())?;
         let spec = StreamSpec {
             rate_hz: 0.0,
             units: "replayed",
             lossless: true,
         };
-        streams.insert(topic.clone(), agent.raw_stream(key, schema, spec).await?);
+        streams.insert(
+            topic.clone(),
+            agent
+                .raw_stream(key, schema, json_schema.clone(), spec)
+                .await?,
+        );
     }
     agent.announce().await?;
     // Let subscribers discover the new publishers before the first put.

@@ -142,7 +142,9 @@ pub struct McapSink {
     file: File,
     path: PathBuf,
     files: Vec<PathBuf>,
-    schemas: HashMap<String, u16>,
+    /// Schema ids by name and JSON text: one name may come with two texts
+    /// (a type pwf does not know, from two publishers' manifests).
+    schemas: HashMap<(String, Vec<u8>), u16>,
     /// Channel id by topic, then publisher ("" for views): looked up for
     /// every sample without building a key.
     channels: HashMap<String, HashMap<String, u16>>,
@@ -169,6 +171,9 @@ pub struct Prepared {
     log_time_ns: i64,
     payload: Vec<u8>,
     views: Vec<View>,
+    /// Of a type this build does not know: its JSON Schema comes from the
+    /// publisher's manifest.
+    opaque: bool,
 }
 
 impl Prepared {
@@ -198,6 +203,7 @@ impl Prepared {
             log_time_ns,
             payload,
             views,
+            opaque: false,
         }
     }
 
@@ -220,7 +226,18 @@ impl Prepared {
             log_time_ns,
             payload,
             views: Vec::new(),
+            opaque: true,
         }
+    }
+
+    /// Whether it is of a type this build does not know.
+    pub fn is_opaque(&self) -> bool {
+        self.opaque
+    }
+
+    /// Its key: the channel's topic.
+    pub fn key(&self) -> &str {
+        &self.key
     }
 
     /// The bytes it holds: payload and views.
@@ -379,14 +396,15 @@ impl McapSink {
             return Ok(id);
         }
         let (schema_name, schema_encoding, schema_data) = schema();
-        let schema_id = match self.schemas.get(schema_name) {
+        let schema_key = (schema_name.to_owned(), schema_data.into_owned());
+        let schema_id = match self.schemas.get(&schema_key) {
             Some(&id) => id,
             None => {
                 let id = self
                     .writer
-                    .add_schema(schema_name, schema_encoding, &schema_data)
+                    .add_schema(schema_name, schema_encoding, &schema_key.1)
                     .map_err(Error::mcap(&self.path))?;
-                self.schemas.insert(schema_name.to_owned(), id);
+                self.schemas.insert(schema_key, id);
                 id
             }
         };
@@ -467,9 +485,22 @@ impl McapSink {
         self.write_message(channel_id, seq as u32, (log_time_ns, publish_time_ns), data)
     }
 
+    /// Whether the file has a channel for `publisher`'s samples on `key`.
+    pub fn has_channel(&self, key: &str, publisher: &str) -> bool {
+        self.channels
+            .get(key)
+            .is_some_and(|p| p.contains_key(publisher))
+    }
+
     /// Writes a prepared pwf sample with its type's JSON Schema, and its
-    /// Foxglove views: what becomes of every sample a recording holds.
-    pub fn write_prepared(&mut self, sample: &Prepared) -> Result<(), Error> {
+    /// Foxglove views: what becomes of every sample a recording holds. A
+    /// type this build does not know takes `manifest_schema`, the JSON
+    /// Schema its publisher's manifest gives, or else pwf's envelope.
+    pub fn write_prepared(
+        &mut self,
+        sample: &Prepared,
+        manifest_schema: Option<&str>,
+    ) -> Result<(), Error> {
         let name = sample.schema_name.as_str();
         let channel_id = self.channel(
             &sample.key,
@@ -477,6 +508,7 @@ impl McapSink {
             MESSAGE_ENCODING,
             || {
                 let json = pwf_protocol::schema::json_schema_by_name(name)
+                    .or_else(|| manifest_schema.map(str::to_owned))
                     .unwrap_or_else(|| envelope_schema(name));
                 (
                     name,

@@ -13,17 +13,25 @@
 //! recorder ([`crate::record`]) and `pwf bench recorder` both go through
 //! [`write_all`], so the benchmark measures what the recorder does.
 //!
+//! A type this build does not know (a third party's) is written with the
+//! JSON Schema its publisher's manifest gives ([`ManifestSchemas`]). The
+//! manifest is fetched when the publisher's liveliness token appears, which
+//! may be after its first samples: those wait, in order, until it comes
+//! (at most [`SCHEMA_WAIT`], then pwf's envelope schema stands in).
+//!
 //! The counters are updated when a sample is prepared, a little ahead of
 //! the writing: a split's counters can include the few samples (at most
 //! [`WRITING_STAGE_MAX_BYTES`]) that land in the next file. The counters
 //! of the last file, which `pwf info` and `rig up` judge by, are written
 //! once everything is.
 
+use std::collections::HashMap;
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use pwf_protocol::codec::{self, Decoded};
 use pwf_protocol::keys::StreamKey;
+use pwf_protocol::messages::AgentInfo;
 
 use crate::intake::{Intake, IntakeLimits, Pushed};
 use crate::sink::{McapSink, Prepared};
@@ -53,6 +61,117 @@ pub const WRITING_STAGE_MAX_BYTES: usize = 8 << 20;
 /// How long a stage waits for work before it looks around (for a flush, a
 /// closed intake).
 const IDLE_POLL: Duration = Duration::from_millis(200);
+
+/// Longest wait for the manifest of a stream of a type this build does not
+/// know, before its samples are written with pwf's envelope schema: the
+/// recorder's manifest query times out by then.
+pub const SCHEMA_WAIT: Duration = Duration::from_secs(6);
+
+/// Most bytes of samples waiting for their manifest: past it they are
+/// written at once, so that waiting never costs the recorder's memory bound.
+pub const SCHEMA_WAIT_MAX_BYTES: usize = 8 << 20;
+
+/// What the publishers' manifests say of their streams: per key, the JSON
+/// Schema of its samples, if the manifest gives one. Filled as manifests
+/// arrive, read by the writing stage.
+#[derive(Debug, Default)]
+pub struct ManifestSchemas(Mutex<HashMap<String, Option<String>>>);
+
+impl ManifestSchemas {
+    /// Learns the streams of `info`; a key's first manifest wins.
+    pub fn learn(&self, info: &AgentInfo) {
+        let mut known = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        for stream in &info.streams {
+            known
+                .entry(stream.key.clone())
+                .or_insert_with(|| stream.json_schema.clone());
+        }
+    }
+
+    /// `None` while no manifest has listed `key`; then its JSON Schema, if
+    /// the manifest gave one.
+    fn of(&self, key: &str) -> Option<Option<String>> {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(key)
+            .cloned()
+    }
+}
+
+/// Samples of types this build does not know whose manifest has not come
+/// yet, per key, in the order they came.
+#[derive(Default)]
+struct AwaitingSchema {
+    keys: HashMap<String, (Instant, Vec<Prepared>)>,
+    bytes: usize,
+}
+
+impl AwaitingSchema {
+    /// Writes `sample`, or holds it until its key's manifest comes.
+    fn write(
+        &mut self,
+        sink: &mut McapSink,
+        schemas: &ManifestSchemas,
+        sample: Prepared,
+    ) -> Result<(), Error> {
+        if !sample.is_opaque() {
+            return sink.write_prepared(&sample, None);
+        }
+        if let Some((_, held)) = self.keys.get_mut(sample.key()) {
+            self.bytes += sample.bytes();
+            held.push(sample);
+            return Ok(());
+        }
+        match schemas.of(sample.key()) {
+            Some(json) => sink.write_prepared(&sample, json.as_deref()),
+            None => {
+                self.bytes += sample.bytes();
+                let key = sample.key().to_owned();
+                self.keys.insert(key, (Instant::now(), vec![sample]));
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes what waited, for the keys whose manifest came, that waited
+    /// [`SCHEMA_WAIT`], or all of them when `everything` (the end) or when
+    /// over [`SCHEMA_WAIT_MAX_BYTES`].
+    fn release(
+        &mut self,
+        sink: &mut McapSink,
+        schemas: &ManifestSchemas,
+        everything: bool,
+    ) -> Result<(), Error> {
+        if self.keys.is_empty() {
+            return Ok(());
+        }
+        let everything = everything || self.bytes > SCHEMA_WAIT_MAX_BYTES;
+        let due: Vec<(String, Option<String>)> = self
+            .keys
+            .iter()
+            .filter_map(|(key, (since, _))| match schemas.of(key) {
+                Some(json) => Some((key.clone(), json)),
+                None if everything || since.elapsed() >= SCHEMA_WAIT => {
+                    tracing::warn!(
+                        "no manifest gave the schema of {key} within {SCHEMA_WAIT:?}: \
+                         it is recorded with pwf's envelope schema"
+                    );
+                    Some((key.clone(), None))
+                }
+                None => None,
+            })
+            .collect();
+        for (key, json) in due {
+            let (_, held) = self.keys.remove(&key).expect("a key just seen");
+            for sample in held {
+                self.bytes -= sample.bytes();
+                sink.write_prepared(&sample, json.as_deref())?;
+            }
+        }
+        Ok(())
+    }
+}
 
 /// Decodes and accounts for one payload; returns what to write, or why not.
 /// A type this build does not know is recorded by its envelope; a sample
@@ -146,7 +265,8 @@ pub fn split_limits(total: IntakeLimits) -> (IntakeLimits, IntakeLimits) {
 
 /// Writes every sample of `intake` to `sink`, until the intake is closed
 /// and drained: this thread writes while another prepares, the two joined
-/// by a queue of `writing_stage` limits. `between` runs on this thread
+/// by a queue of `writing_stage` limits. Types this build does not know
+/// take their JSON Schema from `schemas`. `between` runs on this thread
 /// after each sample and when idle (metadata, the sink's flushes and
 /// splits).
 ///
@@ -156,6 +276,7 @@ pub fn write_all(
     sink: &mut McapSink,
     intake: &Intake<Received>,
     stats: &Mutex<Stats>,
+    schemas: &ManifestSchemas,
     views: bool,
     writing_stage: IntakeLimits,
     mut between: impl FnMut(&mut McapSink) -> Result<(), Error>,
@@ -169,12 +290,14 @@ pub fn write_all(
                 path: "(the preparing thread)".into(),
                 source,
             })?;
+        let mut awaiting = AwaitingSchema::default();
         let written = (|| loop {
             if let Some(sample) = prepared.pop(IDLE_POLL) {
-                sink.write_prepared(&sample)?;
+                awaiting.write(sink, schemas, sample)?;
             } else if prepared.is_drained() {
-                return Ok(());
+                return awaiting.release(sink, schemas, true);
             }
+            awaiting.release(sink, schemas, false)?;
             between(sink)?;
         })();
         if written.is_err() {
@@ -236,6 +359,98 @@ mod tests {
     }
 
     #[test]
+    fn a_type_pwf_does_not_know_takes_the_schema_its_manifest_gives() {
+        let path =
+            std::env::temp_dir().join(format!("pwf-manifest-schema-{}.mcap", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let wrench = |key: &str, seq: u64| Received {
+            key: key.into(),
+            publisher: "ft".into(),
+            encoding: format!("{};pwf.Wrench/1", codec::ENCODING),
+            payload: codec::encode(&Sample {
+                seq,
+                t_ns: seq as i64,
+                body: [1.0, 2.0, 3.0],
+            }),
+            log_time_ns: seq as i64,
+        };
+        let (described, unlisted) = ("pwf/lab1/ft/wrench", "pwf/lab1/other/wrench");
+        let (intake_limits, writing_stage) = split_limits(IntakeLimits {
+            max_bytes: 1 << 20,
+            max_delay: Duration::from_secs(1),
+        });
+        let intake = Intake::new(intake_limits);
+        let (stats, schemas) = (Mutex::default(), ManifestSchemas::default());
+        let mut sink = McapSink::create(&path, SinkOptions::new(ChunkCompression::Lz4)).unwrap();
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                for seq in 0..10 {
+                    for key in [described, unlisted] {
+                        intake.push(wrench(key, seq), 64, true);
+                    }
+                }
+                // The manifest comes after the samples, as it may.
+                std::thread::sleep(Duration::from_millis(300));
+                schemas.learn(&AgentInfo {
+                    name: "ft".into(),
+                    kind: "force-torque".into(),
+                    backend: "test".into(),
+                    version: "0".into(),
+                    host: "h".into(),
+                    pid: 1,
+                    session: "ft".into(),
+                    streams: vec![pwf_protocol::messages::StreamInfo {
+                        key: described.into(),
+                        schema: "pwf.Wrench/1".into(),
+                        rate_hz: 500.0,
+                        units: "N".into(),
+                        lossless: true,
+                        published: 10,
+                        json_schema: Some("{\"title\": \"Wrench\"}".into()),
+                    }],
+                    calibration: Default::default(),
+                });
+                std::thread::sleep(Duration::from_millis(500));
+                intake.close();
+            });
+            write_all(
+                &mut sink,
+                &intake,
+                &stats,
+                &schemas,
+                true,
+                writing_stage,
+                |_| Ok(()),
+            )
+            .unwrap();
+        });
+        sink.finish(&stats.into_inner().unwrap()).unwrap();
+        let recording = crate::read::read(&path).unwrap();
+        for key in [described, unlisted] {
+            let seqs: Vec<u32> = recording
+                .messages
+                .iter()
+                .filter(|m| m.topic == key)
+                .map(|m| m.sequence)
+                .collect();
+            assert_eq!(seqs, (0..10).collect::<Vec<_>>(), "{key}: all, in order");
+        }
+        let bytes = std::fs::read(&path).unwrap();
+        let schema_of = |key: &str| -> String {
+            let message = mcap::MessageStream::new(&bytes)
+                .unwrap()
+                .map(Result::unwrap)
+                .find(|m| m.channel.topic == key)
+                .unwrap();
+            let schema = message.channel.schema.as_ref().unwrap();
+            String::from_utf8(schema.data.to_vec()).unwrap()
+        };
+        assert_eq!(schema_of(described), "{\"title\": \"Wrench\"}");
+        assert!(schema_of(unlisted).contains("its envelope"));
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
     fn every_queued_sample_is_written_once_through_both_stages() {
         let path = std::env::temp_dir().join(format!("pwf-write-path-{}.mcap", std::process::id()));
         let _ = std::fs::remove_file(&path);
@@ -263,7 +478,17 @@ mod tests {
                 intake.push(garbage, 8, true);
                 intake.close();
             });
-            write_all(&mut sink, &intake, &stats, true, writing_stage, |_| Ok(())).unwrap();
+            let schemas = ManifestSchemas::default();
+            write_all(
+                &mut sink,
+                &intake,
+                &stats,
+                &schemas,
+                true,
+                writing_stage,
+                |_| Ok(()),
+            )
+            .unwrap();
         });
         let stats = stats.into_inner().unwrap();
         sink.finish(&stats).unwrap();

@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 
 use super::{percentile, simulated_rig, BenchArgs};
-use pwf_agents::connect::ConnectArgs;
-use pwf_agents::runtime::{Agent, StreamSpec};
+use pwf_agent::connect::ConnectArgs;
+use pwf_agent::runtime::{Agent, StreamSpec};
 use pwf_protocol::codec;
 use pwf_protocol::messages::{Image, ImageEncoding};
 use pwf_protocol::Sample;
@@ -191,7 +191,7 @@ async fn throughput(endpoint: &str, path: Route, size: usize, n: u64) -> Result<
         let session = open(endpoint).await?;
         let publisher = session
             .declare_publisher(key)
-            .encoding(pwf_agents::runtime::encoding_of::<Image>())
+            .encoding(pwf_agent::runtime::encoding_of::<Image>())
             .reliability(Reliability::Reliable)
             .congestion_control(CongestionControl::Block)
             .await

@@ -137,6 +137,7 @@ impl Way {
                     &mut sink,
                     &queued,
                     &stats,
+                    &write_path::ManifestSchemas::default(),
                     views,
                     writing_stage(),
                     |sink| sink.tick(|| stats.lock().expect("stats").clone()),

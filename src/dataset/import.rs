@@ -80,15 +80,18 @@ impl Writer {
         let sample = Sample { seq, t_ns, body };
         let payload = codec::encode(&sample);
         let sample = AnySample::from(sample);
-        self.sink.write_prepared(&Prepared::new(
-            key.to_owned(),
-            IMPORTER.to_owned(),
-            T::wire_schema(),
-            &sample,
-            payload,
-            t_ns,
-            self.views,
-        ))?;
+        self.sink.write_prepared(
+            &Prepared::new(
+                key.to_owned(),
+                IMPORTER.to_owned(),
+                T::wire_schema(),
+                &sample,
+                payload,
+                t_ns,
+                self.views,
+            ),
+            None,
+        )?;
         Ok(())
     }
 

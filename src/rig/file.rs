@@ -30,13 +30,30 @@
 //! [`Rig`] is checked whole before anything starts: every agent on exactly
 //! one host, and every agent's command line parsed as `pwf` would parse it,
 //! so a typo is one error line naming the agent, not a child that dies.
+//!
+//! Any other program joins a rig as kind `exec`:
+//!
+//! ```toml
+//! ft = { kind = "exec", command = ["./ft_sensor", "--port", "/dev/ttyUSB0"] }
+//! ```
+//!
+//! It is started with its command as written (a program path with a `/`
+//! taken from the rig file's folder) and the rig's connection in its
+//! environment: `PWF_RIG`, `PWF_AGENT` (its name), `PWF_MODE`,
+//! `PWF_CONNECT` and `PWF_CONFIG` (see [`pwf_agent::connect`]). With
+//! `ticked = true` it is on the rig clock: the conductor ticks it, and it
+//! gets `PWF_EPOCH_NS` and `PWF_SEED` too. `pwf rig up` judges it like any
+//! other agent: by its liveliness token, and by its manifest, every sample
+//! of which the recording must hold (docs/agent-contract.md).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Parser;
+use pwf_agent::connect::{ConnectArgs, AGENT_ENV};
 use pwf_agents::conductor::ProtocolArgs;
+use pwf_agents::sim::SimArgs;
 use pwf_protocol::keys::{AgentName, RigName};
 use serde::Deserialize;
 
@@ -59,6 +76,8 @@ pub enum Kind {
     Analyzer,
     /// `pwf agent conductor`: runs the protocol once.
     Conductor,
+    /// Any program, started with the rig's connection in its environment.
+    Exec,
 }
 
 impl Kind {
@@ -69,7 +88,10 @@ impl Kind {
 
     /// Agents whose streams the recording must hold in full.
     pub fn publishes_data(self) -> bool {
-        matches!(self, Kind::Arm | Kind::Camera | Kind::Mic | Kind::Analyzer)
+        matches!(
+            self,
+            Kind::Arm | Kind::Camera | Kind::Mic | Kind::Analyzer | Kind::Exec
+        )
     }
 }
 
@@ -78,10 +100,13 @@ impl Kind {
 pub struct AgentDef {
     /// What it is.
     pub kind: Kind,
-    /// Its command-line options, as `pwf` takes them.
+    /// Its command-line options, as `pwf` takes them; for an `exec` agent,
+    /// its whole command, program first.
     pub args: Vec<String>,
     /// Its Zenoh config file, if it has one of its own.
     pub config: Option<PathBuf>,
+    /// An `exec` agent on the rig clock.
+    pub ticked: bool,
 }
 
 impl AgentDef {
@@ -91,6 +116,15 @@ impl AgentDef {
             kind,
             args: args.iter().map(|s| (*s).to_owned()).collect(),
             config: None,
+            ticked: false,
+        }
+    }
+
+    /// An `exec` agent running `command`, on the rig clock if `ticked`.
+    pub fn exec(command: &[&str], ticked: bool) -> Self {
+        Self {
+            ticked,
+            ..Self::new(Kind::Exec, command)
         }
     }
 
@@ -138,8 +172,27 @@ pub struct Planned {
     pub name: String,
     /// What it is.
     pub kind: Kind,
-    /// Its full `pwf` command line, without the program name.
+    /// The program: `None` for `pwf` itself.
+    pub program: Option<PathBuf>,
+    /// Its command line, without the program name.
     pub args: Vec<String>,
+    /// What its environment adds: the rig's connection, for an `exec` agent.
+    pub env: Vec<(String, String)>,
+}
+
+impl Planned {
+    /// The command line as a shell would read it, environment first.
+    pub fn shown(&self) -> String {
+        let program = self
+            .program
+            .as_ref()
+            .map_or("pwf".to_owned(), |p| p.display().to_string());
+        let env = self.env.iter().map(|(k, v)| format!("{k}={v}"));
+        env.chain([program])
+            .chain(self.args.iter().cloned())
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
 }
 
 /// What `pwf rig up` starts on one host, and what it needs to know of the
@@ -216,8 +269,23 @@ impl Rig {
                 Some(other) => bail!("agent {name}: config must be a path, not {other}"),
                 None => None,
             };
-            let args = options_to_args(&table).with_context(|| format!("agent {name}"))?;
-            agents.insert(name, AgentDef { kind, args, config });
+            let agent = if kind == Kind::Exec {
+                exec_agent(&mut table, base).with_context(|| format!("agent {name}"))?
+            } else {
+                AgentDef::new(kind, &[])
+            };
+            let args = match kind {
+                Kind::Exec => agent.args,
+                _ => options_to_args(&table).with_context(|| format!("agent {name}"))?,
+            };
+            agents.insert(
+                name,
+                AgentDef {
+                    args,
+                    config,
+                    ..agent
+                },
+            );
         }
         let rig = Self {
             name: RigName::new(&file.rig)?,
@@ -302,13 +370,22 @@ impl Rig {
         let mut local = Vec::new();
         for name in names {
             let agent = &self.agents[name];
-            let args = self.command_line(name, agent)?;
-            crate::Cli::try_parse_from(std::iter::once("pwf".to_owned()).chain(args.clone()))
-                .map_err(|e| anyhow!("agent {name}: {}", first_line(&e)))?;
-            local.push(Planned {
-                name: name.clone(),
-                kind: agent.kind,
-                args,
+            local.push(match agent.kind {
+                Kind::Exec => self.exec_plan(name, agent)?,
+                _ => {
+                    let args = self.command_line(name, agent)?;
+                    crate::Cli::try_parse_from(
+                        std::iter::once("pwf".to_owned()).chain(args.clone()),
+                    )
+                    .map_err(|e| anyhow!("agent {name}: {}", first_line(&e)))?;
+                    Planned {
+                        name: name.clone(),
+                        kind: agent.kind,
+                        program: None,
+                        args,
+                        env: Vec::new(),
+                    }
+                }
             });
         }
         // The recorder must be up before anything publishes; the conductor
@@ -345,6 +422,53 @@ impl Rig {
         ))
     }
 
+    /// How an `exec` agent starts: its command, with the rig's connection
+    /// (and, on the rig clock, the world's options) in its environment.
+    fn exec_plan(&self, name: &str, agent: &AgentDef) -> Result<Planned> {
+        let (program, args) = agent
+            .args
+            .split_first()
+            .expect("an exec agent's command was checked not empty");
+        let connect = ConnectArgs {
+            config: self.config_of(name, agent),
+            ..ConnectArgs::client_of(self.name.clone(), "tcp/127.0.0.1:0")
+        };
+        let connect = ConnectArgs {
+            connect: self.connect.clone(),
+            ..connect
+        };
+        let mut env: Vec<(String, String)> = connect
+            .to_env()
+            .into_iter()
+            .map(|(k, v)| (k.to_owned(), v))
+            .chain([(AGENT_ENV.to_owned(), name.to_owned())])
+            .collect();
+        if agent.ticked {
+            let world = self.world().with_context(|| format!("agent {name}"))?;
+            env.extend(world.to_env().into_iter().map(|(k, v)| (k.to_owned(), v)));
+        }
+        Ok(Planned {
+            name: name.to_owned(),
+            kind: Kind::Exec,
+            program: Some(PathBuf::from(program)),
+            args: args.to_vec(),
+            env,
+        })
+    }
+
+    /// The world's options, as every simulated agent parses them.
+    fn world(&self) -> Result<SimArgs> {
+        #[derive(Parser)]
+        struct World {
+            #[command(flatten)]
+            world: SimArgs,
+        }
+        let args = std::iter::once("sim".to_owned()).chain(self.sim_args.clone());
+        World::try_parse_from(args)
+            .map(|w| w.world)
+            .map_err(|e| anyhow!("[sim]: {}", first_line(&e)))
+    }
+
     /// The agent's `pwf` command line: subcommand, name, its options, the
     /// rig's connection and, for simulated agents, the world's options.
     fn command_line(&self, name: &str, agent: &AgentDef) -> Result<Vec<String>> {
@@ -365,6 +489,7 @@ impl Rig {
                 args.extend(self.protocol_args.iter().cloned());
                 args
             }
+            Kind::Exec => unreachable!("an exec agent is not started as pwf"),
         };
         args.extend(agent.args.iter().cloned());
         args.extend([
@@ -404,6 +529,7 @@ impl Rig {
             .chain(self.of_kind(Kind::Mic))
             .chain(cameras(false))
             .filter(|n| self.agents[*n].simulated())
+            .chain(self.of_kind(Kind::Exec).filter(|n| self.agents[*n].ticked))
             .collect();
         clocked.sort_unstable();
         let others: BTreeSet<&str> = self
@@ -435,6 +561,43 @@ impl Rig {
         }
         roles
     }
+}
+
+/// An `exec` agent's table, `kind` and `config` taken: its `command` (a
+/// program path with a `/` taken from `base`, the rig file's folder) and
+/// whether it is `ticked`; any other key is a mistake.
+fn exec_agent(table: &mut toml::Table, base: &Path) -> Result<AgentDef> {
+    let command: Vec<String> = match table.remove("command") {
+        Some(toml::Value::Array(items)) => items
+            .into_iter()
+            .map(|item| match item {
+                toml::Value::String(s) => Ok(s),
+                other => bail!("command must be a list of strings, not one holding {other}"),
+            })
+            .collect::<Result<_>>()?,
+        Some(other) => bail!("command must be a list of strings, not {other}"),
+        None => bail!("an exec agent needs a command, e.g. command = [\"./my_sensor\"]"),
+    };
+    let ticked = match table.remove("ticked") {
+        Some(toml::Value::Boolean(ticked)) => ticked,
+        Some(other) => bail!("ticked must be true or false, not {other}"),
+        None => false,
+    };
+    if let Some(key) = table.keys().next() {
+        bail!("an exec agent takes command, ticked and config, not {key}");
+    }
+    let Some((program, args)) = command.split_first() else {
+        bail!("command is empty: it needs at least the program");
+    };
+    let program = if program.contains('/') {
+        base.join(program).to_string_lossy().into_owned()
+    } else {
+        program.clone()
+    };
+    let command: Vec<&str> = std::iter::once(program.as_str())
+        .chain(args.iter().map(String::as_str))
+        .collect();
+    Ok(AgentDef::exec(&command, ticked))
 }
 
 /// The gist of a command-line error: its first line, without `error: `.
@@ -542,6 +705,64 @@ mod tests {
         assert_eq!(
             plan.conductor_config,
             Some(PathBuf::from("/deploy/secured/conductor.json5"))
+        );
+    }
+
+    #[test]
+    fn a_program_of_the_users_own_gets_the_rig_in_its_environment() {
+        let text = THREE_HOSTS.replace(
+            "arm-pc = [\"mic-board\", \"arm\"]",
+            "arm-pc = [\"mic-board\", \"arm\", \"ft\", \"gel\"]",
+        )
+            + "ft = { kind = \"exec\", command = [\"bin/ft\", \"--port\", \"/dev/ttyUSB0\"] }\n"
+            + "gel = { kind = \"exec\", command = [\"gelsight\"], ticked = true }\n";
+        let rig = Rig::parse(&text, Path::new("/deploy")).unwrap();
+        let plan = rig.plan("arm-pc").unwrap();
+        let ft = plan.local.iter().find(|p| p.name == "ft").unwrap();
+        assert_eq!(
+            ft.shown(),
+            "PWF_RIG=lab1 PWF_CONFIG=/deploy/secured/ft.json5 PWF_MODE=client \
+             PWF_CONNECT=tcp/127.0.0.1:7447 PWF_AGENT=ft /deploy/bin/ft --port /dev/ttyUSB0"
+        );
+        let gel = plan.local.iter().find(|p| p.name == "gel").unwrap();
+        assert_eq!(
+            gel.program,
+            Some(PathBuf::from("gelsight")),
+            "found on PATH"
+        );
+        let env: BTreeMap<&str, &str> = gel
+            .env
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        assert_eq!((env["PWF_SEED"], env["PWF_AGENT"]), ("3", "gel"));
+        assert!(env.contains_key("PWF_EPOCH_NS"));
+        // Both are sources the recording must hold; only the ticked one is clocked.
+        assert!(
+            plan.sources.contains(&"ft".to_owned()) && plan.sources.contains(&"gel".to_owned())
+        );
+        let control = rig.plan("control-pc").unwrap();
+        let conductor = control.local(Kind::Conductor).unwrap().args.join(" ");
+        assert!(
+            conductor.contains("--clocked arm,cam-side,gel,mic-board "),
+            "{conductor}"
+        );
+
+        let error = |agent: &str| {
+            let text = THREE_HOSTS.replace("\"arm\"]", "\"arm\", \"x\"]") + agent;
+            format!("{:#}", Rig::parse(&text, Path::new(".")).unwrap_err())
+        };
+        assert_eq!(
+            error("x = { kind = \"exec\" }\n"),
+            "agent x: an exec agent needs a command, e.g. command = [\"./my_sensor\"]"
+        );
+        assert_eq!(
+            error("x = { kind = \"exec\", command = [] }\n"),
+            "agent x: command is empty: it needs at least the program"
+        );
+        assert_eq!(
+            error("x = { kind = \"exec\", command = [\"a\"], mount = \"board\" }\n"),
+            "agent x: an exec agent takes command, ticked and config, not mount"
         );
     }
 

@@ -27,9 +27,9 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+use pwf_agent::connect::{ConnectArgs, Mode};
+use pwf_agent::{ask_until_answered, send_command_until_answered};
 use pwf_agents::conductor::ProtocolArgs;
-use pwf_agents::connect::{ConnectArgs, Mode};
-use pwf_agents::runtime::{ask_until_answered, send_command_until_answered};
 use pwf_agents::sim::SimArgs;
 
 use pwf_protocol::codec;
@@ -136,15 +136,19 @@ fn free_local_port() -> Result<u16> {
 
 fn spawn(planned: &Planned, logs: &Path) -> Result<Running> {
     let name = planned.name.as_str();
-    let exe = std::env::current_exe().context("locating the pwf binary")?;
-    let mut child = Process::new(exe)
+    let program = match &planned.program {
+        Some(program) => program.clone(),
+        None => std::env::current_exe().context("locating the pwf binary")?,
+    };
+    let mut child = Process::new(&program)
         .args(&planned.args)
+        .envs(planned.env.iter().map(|(k, v)| (k, v)))
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .kill_on_drop(true)
         .spawn()
-        .with_context(|| format!("starting {name}"))?;
+        .with_context(|| format!("starting {name} ({})", program.display()))?;
     let output = output::Output::capture(&mut child, &logs.join(format!("{name}.log")))?;
     Ok(Running {
         name: name.to_owned(),
@@ -512,12 +516,12 @@ pub fn check(args: &CheckArgs) -> Result<()> {
     let host = args
         .host
         .clone()
-        .unwrap_or_else(pwf_agents::runtime::host_name);
+        .unwrap_or_else(pwf_agent::runtime::host_name);
     let plan = rig.plan(&host)?;
     rig.protocol()?;
     println!("host {host} of rig {} starts:", plan.rig);
     for agent in &plan.local {
-        println!("  pwf {}", agent.args.join(" "));
+        println!("  {}", agent.shown());
     }
     Ok(())
 }
@@ -531,7 +535,7 @@ pub async fn up(args: UpArgs) -> Result<()> {
     let host = args
         .host
         .clone()
-        .unwrap_or_else(pwf_agents::runtime::host_name);
+        .unwrap_or_else(pwf_agent::runtime::host_name);
     let plan = rig.plan(&host)?;
     let logs = logs_dir(&args.out)?;
     if plan.local(Kind::Conductor).is_none() {
@@ -715,7 +719,7 @@ async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
         names.join(", "),
         logs.display()
     );
-    let shutdown = pwf_agents::runtime::shutdown_signal();
+    let shutdown = pwf_agent::runtime::shutdown_signal();
     tokio::pin!(shutdown);
     let outcome = loop {
         tokio::select! {
@@ -729,6 +733,39 @@ async fn serve(plan: &Plan, host: &str, logs: &Path) -> Result<()> {
     };
     stop_all(agents).await;
     outcome
+}
+
+/// How long an agent may take to start and announce itself.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Waits until `process` has announced itself (its liveliness token is
+/// up), failing if it exits first. The recorder is waited for before any
+/// other agent starts: it subscribes before it announces, so every sample
+/// of an agent started after is routed to it from the first. (A publisher
+/// that appears while a subscription is still on its way loses its first
+/// samples: zenoh-ext's history, asked once the publisher is detected,
+/// does not reach back before the first sample delivered live.)
+async fn await_alive(session: &zenoh::Session, rig: &RigName, process: &mut Running) -> Result<()> {
+    let deadline = Instant::now() + START_TIMEOUT;
+    loop {
+        if pwf_agent::live_agents(session, rig)
+            .await?
+            .contains(&process.name)
+        {
+            return Ok(());
+        }
+        if let Some(message) = exited([&mut *process])? {
+            bail!(message);
+        }
+        if Instant::now() > deadline {
+            bail!(
+                "{} did not announce itself within {START_TIMEOUT:?}; see {}",
+                process.name,
+                process.output.log_path().display()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 }
 
 /// Why the first agent that exited did, if one has.
@@ -753,8 +790,13 @@ fn failure(process: &Running, what: &str, status: std::process::ExitStatus) -> S
     )
 }
 
-/// Stops agents, logging those that do not stop cleanly.
+/// Stops agents, all at once (each lingers a moment after its last
+/// sample), logging those that do not stop cleanly.
 async fn stop_all(agents: impl IntoIterator<Item = Running>) {
+    let agents: Vec<Running> = agents.into_iter().collect();
+    for agent in &agents {
+        terminate(agent);
+    }
     for agent in agents {
         if let Err(e) = stop(agent).await {
             tracing::warn!("{e:#}");
@@ -783,7 +825,10 @@ async fn run_protocol(
             // Watch before the first trial can end.
             latency = Some(AnalyzerLatency::watch(session, &plan.rig).await?);
         }
-        let process = spawn(planned, logs)?;
+        let mut process = spawn(planned, logs)?;
+        if planned.kind == Kind::Recorder {
+            await_alive(session, &plan.rig, &mut process).await?;
+        }
         match planned.kind {
             Kind::Recorder => recorder = Some(process),
             Kind::Conductor => conductor = Some(process),
@@ -799,7 +844,7 @@ async fn run_protocol(
 
     // Run the protocol, failing fast if any agent dies meanwhile, and
     // stopping every process in order if we are asked to stop.
-    let shutdown = pwf_agents::runtime::shutdown_signal();
+    let shutdown = pwf_agent::runtime::shutdown_signal();
     tokio::pin!(shutdown);
     let mut interrupted = false;
     let outcome: Result<()> = loop {
@@ -919,7 +964,12 @@ async fn run_protocol(
         std::fs::metadata(&recording)?.len() as f64 / 1e6
     );
     print!("{}", pwf_recorder::stats::table(&stats));
-    let (first_ns, last_ns) = file.capture_span_ns();
+    // The conductor's events are on the rig clock, whatever clock the
+    // free-running agents (a device, a program of the user's) stamp with.
+    let (first_ns, last_ns) = file.channels.get(&plan.rig.events_key()).map_or_else(
+        || file.capture_span_ns(),
+        |events| (events.first_capture_ns, events.last_capture_ns),
+    );
     let rig_time_s = (last_ns - first_ns) as f64 * 1e-9;
     println!(
         "rig time {rig_time_s:.1} s; CPU (share of one core over the run): {}",

@@ -80,7 +80,8 @@ fn viewers_never_block(interfaces: &[String]) -> serde_json::Value {
 /// The role an agent of a rig file gets.
 fn role_of(kind: Kind) -> Role {
     match kind {
-        Kind::Arm | Kind::Camera | Kind::Mic => Role::Sensor,
+        // A program of the user's publishes its own streams, as a sensor does.
+        Kind::Arm | Kind::Camera | Kind::Mic | Kind::Exec => Role::Sensor,
         Kind::Recorder => Role::Recorder,
         Kind::Analyzer => Role::Analyzer,
         Kind::Conductor => Role::Conductor,

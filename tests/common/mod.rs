@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use pwf_agents::runtime::encoding_of;
+use pwf_agent::runtime::encoding_of;
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::messages::{Command as PwfCommand, CommandReply, TrialFeatures};
 use pwf_recorder::read::Recording;
@@ -233,6 +233,25 @@ pub fn source_tree() -> PathBuf {
         .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
 }
 
+/// An example program of the workspace (`agent/examples/NAME.rs`), which
+/// `cargo test --workspace` builds beside the test binaries.
+pub fn example_binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    // target/<profile>/deps/<test binary> → target/<profile>/examples/<name>
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("a test binary in target/<profile>/deps");
+    let path = profile_dir.join("examples").join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: `cargo test --workspace` builds it, as does \
+         `cargo build -p pwf-agent --example {name}`",
+        path.display()
+    );
+    path
+}
+
 /// A Python test script of `tests/python/`.
 pub fn python_script(name: &str) -> PathBuf {
     source_tree().join("tests/python").join(name)
@@ -353,7 +372,7 @@ pub fn spawn_pwf(args: &[&str], endpoint: &str, stdout: Stdio) -> Child {
 
 /// A Zenoh client session of rig `lab1` on the router at `endpoint`.
 pub fn zenoh_client(endpoint: &str) -> zenoh::Session {
-    let connect = pwf_agents::connect::ConnectArgs::client_of("lab1".parse().unwrap(), endpoint);
+    let connect = pwf_agent::connect::ConnectArgs::client_of("lab1".parse().unwrap(), endpoint);
     zenoh::Wait::wait(zenoh::open(connect.zenoh_config().unwrap())).unwrap()
 }
 

@@ -13,7 +13,7 @@ use pwf_protocol::messages::{Command, CommandReply, Image, ImageEncoding};
 use pwf_protocol::time;
 
 use super::{asked_capture, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
-use crate::runtime::{serve_free_running, Agent, OnCommand, StatusOnly};
+use pwf_agent::{serve_free_running, Agent, BoxError, OnCommand, StatusOnly};
 
 /// The folder's images, in order, and where the next one is.
 pub(super) struct Images {
@@ -130,10 +130,13 @@ pub(super) async fn serve(
     };
     match args.role {
         CameraRole::Overhead => {
-            serve_free_running(agent, std::future::pending(), &mut camera).await
+            Ok(
+                serve_free_running(agent, std::future::pending::<Result<()>>(), &mut camera)
+                    .await?,
+            )
         }
         CameraRole::Side | CameraRole::KnifeWrist | CameraRole::TongsWrist => {
-            serve_free_running(agent, camera.stream(args.fps), &mut StatusOnly).await
+            Ok(serve_free_running(agent, camera.stream(args.fps), &mut StatusOnly).await?)
         }
     }
 }
@@ -183,7 +186,7 @@ impl FolderCamera {
 }
 
 impl OnCommand for FolderCamera {
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
         let (trial, action, t_ns) = match asked_capture(command) {
             Ok(capture) => capture,
             Err(refusal) => return Ok(refusal),

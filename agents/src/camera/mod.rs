@@ -20,9 +20,8 @@ use anyhow::{Context, Result};
 use image::ImageFormat;
 use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding, Trial};
 
-use crate::connect::ConnectArgs;
-use crate::runtime::{Agent, Stream, StreamSpec};
 use crate::sim::SimArgs;
+use pwf_agent::{Agent, ConnectArgs, Stream, StreamSpec};
 
 /// The options that make a camera follow a real source instead of the
 /// simulated world (and so not the rig clock's ticks).
@@ -224,12 +223,12 @@ pub async fn run(args: CameraArgs) -> Result<()> {
         agent.calibrate("folder", dir.display());
         let streams = Streams::declare(&agent, &args, images.has_depth()).await?;
         folder::serve(&agent, &args, streams, images).await?;
-        return agent.close().await;
+        return Ok(agent.close().await?);
     }
     let agent = Agent::start(&args.connect, &args.name, "camera", "sim").await?;
     let streams = Streams::declare(&agent, &args, args.role == CameraRole::Overhead).await?;
     sim::serve(&agent, &args, streams).await?;
-    agent.close().await
+    Ok(agent.close().await?)
 }
 
 /// Runs a V4L2 camera; the device is set up before the agent joins.
@@ -239,7 +238,7 @@ async fn run_device(path: &std::path::Path, args: &CameraArgs) -> Result<()> {
     let agent = Agent::start(&args.connect, &args.name, "camera", "v4l2").await?;
     let streams = Streams::declare(&agent, args, false).await?;
     v4l2::serve(&agent, args, streams, device).await?;
-    agent.close().await
+    Ok(agent.close().await?)
 }
 
 /// Without the `v4l2` feature a device is one clear error.

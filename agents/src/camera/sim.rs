@@ -9,11 +9,11 @@ use super::{
     asked_capture, color_image, encode_png, CameraArgs, CameraRole, LastCapture, Streams,
     CAPTURE_NS,
 };
-use crate::runtime::{Agent, OnCommand};
-use crate::sim::{self, Grid, SimAgent, SimState};
+use crate::sim::{self, SimAgent, SimState};
 use crate::world::cut;
 use crate::world::plan::Kinematics;
 use crate::world::render::{self, Kerf, Wrist, WristScene};
+use pwf_agent::{Agent, BoxError, Grid, OnCommand, Window};
 
 /// How a streaming camera renders.
 enum Streamed {
@@ -143,7 +143,8 @@ impl SimCamera {
 }
 
 impl SimAgent for SimCamera {
-    async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+    async fn on_tick(&mut self, state: &SimState, window: Window) -> Result<()> {
+        let to_ns = window.to_ns;
         let Some(streamed) = &self.streamed else {
             return Ok(());
         };
@@ -157,7 +158,7 @@ impl SimAgent for SimCamera {
 }
 
 impl OnCommand for SimCamera {
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
         let (trial, action, t_ns) = match asked_capture(command) {
             Ok(capture) => capture,
             Err(refusal) => return Ok(refusal),

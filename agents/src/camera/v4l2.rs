@@ -28,7 +28,7 @@ use v4l::video::Capture;
 use v4l::FourCC;
 
 use super::{asked_capture, encode_jpeg, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
-use crate::runtime::{serve_free_running, Agent, OnCommand, StatusOnly};
+use pwf_agent::{serve_free_running, Agent, BoxError, OnCommand, StatusOnly};
 
 /// Driver buffers: enough to ride out a slow moment of the reader.
 const BUFFERS: u32 = 4;
@@ -240,7 +240,7 @@ pub(super) async fn serve(
                 Ok(())
             };
             let both = async { tokio::try_join!(capture, publish).map(|_| ()) };
-            serve_free_running(agent, both, &mut StatusOnly).await
+            Ok(serve_free_running(agent, both, &mut StatusOnly).await?)
         }
         CameraRole::Overhead => {
             let mut camera = Overhead {
@@ -248,7 +248,7 @@ pub(super) async fn serve(
                 streams,
                 last_capture: LastCapture::default(),
             };
-            serve_free_running(agent, capture, &mut camera).await
+            Ok(serve_free_running(agent, capture, &mut camera).await?)
         }
     }
 }
@@ -275,7 +275,7 @@ impl Overhead {
 }
 
 impl OnCommand for Overhead {
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
+    async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
         let (trial, action, t_ns) = match asked_capture(command) {
             Ok(capture) => capture,
             Err(refusal) => return Ok(refusal),

@@ -29,7 +29,7 @@ use tokio::sync::mpsc;
 
 use super::frame_clock::FrameClock;
 use super::CHUNKS_PER_S;
-use crate::runtime::{Agent, Stream};
+use pwf_agent::{Agent, Stream};
 
 /// No frames for this long: the device is gone, reopen it.
 pub const STALL: Duration = Duration::from_secs(2);

@@ -17,9 +17,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use pwf_protocol::messages::AudioChunk;
 
-use crate::connect::ConnectArgs;
-use crate::runtime::{serve_free_running, Agent, StatusOnly, Stream, StreamSpec};
 use crate::sim::SimArgs;
+use pwf_agent::{serve_free_running, Agent, ConnectArgs, StatusOnly, Stream, StreamSpec};
 
 /// Chunks per second: 10 ms chunks.
 pub const CHUNKS_PER_S: u32 = 100;
@@ -95,7 +94,7 @@ pub async fn run(args: MicArgs) -> Result<()> {
             &mut StatusOnly,
         )
         .await?;
-        return agent.close().await;
+        return Ok(agent.close().await?);
     }
     if let Some(name) = &args.device {
         let source = device::Source::open(name, args.sample_rate_hz, args.channels)?;
@@ -104,7 +103,7 @@ pub async fn run(args: MicArgs) -> Result<()> {
         let audio = audio_stream(&agent).await?;
         let capture = device::capture(&agent, &audio, source, started);
         serve_free_running(&agent, capture, &mut StatusOnly).await?;
-        return agent.close().await;
+        return Ok(agent.close().await?);
     }
     anyhow::ensure!(
         args.sample_rate_hz % CHUNKS_PER_S == 0 && args.sample_rate_hz > 0,
@@ -114,7 +113,7 @@ pub async fn run(args: MicArgs) -> Result<()> {
     let agent = start(&args, "sim", args.sample_rate_hz).await?;
     let audio = audio_stream(&agent).await?;
     sim::serve(&agent, &args, audio).await?;
-    agent.close().await
+    Ok(agent.close().await?)
 }
 
 /// Joins the rig as a microphone with `backend` behind it.
@@ -126,7 +125,7 @@ async fn start(args: &MicArgs, backend: &str, sample_rate_hz: u32) -> Result<Age
 }
 
 /// The microphone's one stream: audio never drops.
-async fn audio_stream(agent: &Agent) -> Result<Stream<AudioChunk>> {
+async fn audio_stream(agent: &Agent) -> pwf_agent::Result<Stream<AudioChunk>> {
     agent
         .stream::<AudioChunk>(
             "audio",

@@ -6,9 +6,9 @@ use anyhow::Result;
 use pwf_protocol::messages::{AudioChunk, SampleFormat};
 
 use super::{MicArgs, MountArg, CHUNKS_PER_S};
-use crate::runtime::{Agent, OnCommand, Stream};
-use crate::sim::{self, Grid, Plan, SimAgent, SimState};
+use crate::sim::{self, Plan, SimAgent, SimState};
 use crate::world::sound::{self, Mount, PlacedCue};
+use pwf_agent::{Agent, Grid, OnCommand, Stream, Window};
 
 struct SimMic {
     audio: Stream<AudioChunk>,
@@ -24,7 +24,8 @@ struct SimMic {
 impl OnCommand for SimMic {}
 
 impl SimAgent for SimMic {
-    async fn on_tick(&mut self, state: &SimState, _from: i64, to_ns: i64) -> Result<()> {
+    async fn on_tick(&mut self, state: &SimState, window: Window) -> Result<()> {
+        let to_ns = window.to_ns;
         if let Some((phase, plan)) = state.plan() {
             if self.cue_origin_ns != Some(phase.start_ns) {
                 let origin_s = (phase.start_ns - self.epoch_ns) as f64 * 1e-9;

@@ -12,7 +12,7 @@ use pwf_protocol::messages::{AudioChunk, SampleFormat};
 use pwf_protocol::time;
 
 use super::CHUNKS_PER_S;
-use crate::runtime::Stream;
+use pwf_agent::Stream;
 
 /// A whole WAV file in the stream's wire format.
 pub(super) struct Clip {

@@ -16,6 +16,10 @@ pub struct StreamInfo {
     pub lossless: bool,
     /// Samples published so far in this run.
     pub published: u64,
+    /// The JSON Schema of its samples (`Sample<T>`, envelope and body):
+    /// what a recording of a type pwf does not know describes it with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub json_schema: Option<String>,
 }
 
 /// An agent's manifest, answered on `pwf/<rig>/<agent>/@info`.

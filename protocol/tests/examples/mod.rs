@@ -164,6 +164,7 @@ pub fn agent_info() -> Sample<AgentInfo> {
                 units: "f32 PCM".into(),
                 lossless: true,
                 published: 12,
+                json_schema: None,
             }],
             calibration: [("gain_db".to_string(), "0".to_string())].into(),
         },

@@ -17,14 +17,15 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{AgentName, ControlKey, RigName};
 use pwf_protocol::messages::{ClockOffset, ClockReading};
 use pwf_protocol::time::now_ns;
 use zenoh::Session;
 
-use crate::runtime::{ask, encoding_of, live_agents, Stream};
+use crate::ask::{ask, live_agents};
+use crate::error::{Error, Result};
+use crate::runtime::{encoding_of, Stream};
 
 /// How often each agent's offset is measured again.
 pub const MEASURE_EVERY: Duration = Duration::from_secs(2);
@@ -87,7 +88,7 @@ pub async fn serve(session: &Session, key: String, skew_ns: i64) -> Result<()> {
         })
         .background()
         .await
-        .map_err(|e| anyhow!("declaring {key}: {e}"))
+        .map_err(Error::zenoh(format!("declaring {key}")))
 }
 
 /// Measures `agent`'s clock against this process's by `exchanges` NTP
@@ -99,7 +100,9 @@ pub async fn measure(
     exchanges: u32,
 ) -> Result<ClockOffset> {
     if exchanges == 0 {
-        bail!("a clock measurement needs at least one exchange");
+        return Err(Error::Options(
+            "a clock measurement needs at least one exchange".into(),
+        ));
     }
     let key = ControlKey::Time.key(rig, agent);
     let mut best: Option<Exchange> = None;
@@ -144,11 +147,11 @@ pub async fn keep_measuring(
                     }
                     last.insert(name.clone(), Instant::now());
                     if let Err(e) = measure_and_publish(&session, &rig, &name, &offsets).await {
-                        tracing::warn!("clock of {name}: {e:#}");
+                        tracing::warn!("clock of {name}: {e}");
                     }
                 }
             }
-            Err(e) => tracing::warn!("listing the rig's agents: {e:#}"),
+            Err(e) => tracing::warn!("listing the rig's agents: {e}"),
         }
         tokio::time::sleep(ROSTER_EVERY).await;
     }

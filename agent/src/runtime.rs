@@ -18,13 +18,11 @@
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{anyhow, Result};
-use pwf_protocol::codec;
 use pwf_protocol::keys::{liveliness_key, AgentName, ControlKey, RigName, StreamKey};
-use pwf_protocol::messages::{AgentInfo, Command, CommandReply, Message, StreamInfo};
-use pwf_protocol::Sample;
+use pwf_protocol::messages::{AgentInfo, CommandReply, Message, StreamInfo};
+use pwf_protocol::{codec, schema, Sample};
 use zenoh::bytes::Encoding;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::qos::{CongestionControl, Reliability};
@@ -34,6 +32,7 @@ use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, Mis
 
 use crate::clock;
 use crate::connect::ConnectArgs;
+use crate::error::{Error, Result};
 
 /// How much of its past a stream keeps for subscribers that missed some:
 /// longer than a router restart or a short network partition.
@@ -47,6 +46,10 @@ pub const MAX_HISTORY_SAMPLES: usize = 10_000;
 /// How often publishers announce their last sequence number, so a
 /// subscriber notices a loss even when no newer sample follows it.
 pub const MISS_HEARTBEAT: Duration = Duration::from_millis(500);
+
+/// How long a closing agent stays up after its last sample: two
+/// heartbeats, for a subscriber to notice and recover what it missed.
+pub const CLOSE_LINGER: Duration = Duration::from_millis(2 * 500);
 
 /// The Zenoh encoding of samples of type `T`: CBOR with its schema name.
 pub fn encoding_of<T: Message>() -> Encoding {
@@ -120,7 +123,9 @@ impl Agent {
         let rig = connect.rig.clone();
         let session = zenoh::open(connect.zenoh_config()?)
             .await
-            .map_err(|e| anyhow!("opening Zenoh session for agent {name}: {e}"))?;
+            .map_err(Error::zenoh(format!(
+                "opening Zenoh session for agent {name}"
+            )))?;
         let manifest = Arc::new(Manifest {
             info: Mutex::new(AgentInfo {
                 name: name.to_string(),
@@ -156,7 +161,7 @@ impl Agent {
             })
             .background()
             .await
-            .map_err(|e| anyhow!("declaring {info_key}: {e}"))?;
+            .map_err(Error::zenoh(format!("declaring {info_key}")))?;
         let clock_skew_ns = connect.clock_skew_ns();
         clock::serve(&session, ControlKey::Time.key(&rig, &name), clock_skew_ns).await?;
         Ok(Self {
@@ -178,7 +183,10 @@ impl Agent {
             .liveliness()
             .declare_token(liveliness_key(&self.rig, &self.name))
             .await
-            .map_err(|e| anyhow!("declaring liveliness of {}: {e}", self.name))?;
+            .map_err(Error::zenoh(format!(
+                "declaring liveliness of {}",
+                self.name
+            )))?;
         *self.token.lock().expect("token lock") = Some(token);
         Ok(())
     }
@@ -217,7 +225,14 @@ impl Agent {
         spec: StreamSpec,
     ) -> Result<Stream<T>> {
         Ok(Stream {
-            raw: self.raw_stream(key, &T::wire_schema(), spec).await?,
+            raw: self
+                .raw_stream(
+                    key,
+                    &T::wire_schema(),
+                    Some(schema::json_schema::<T>()),
+                    spec,
+                )
+                .await?,
             last_len: AtomicUsize::new(0),
             clock_skew_ns: self.clock_skew_ns,
             _type: PhantomData,
@@ -225,11 +240,13 @@ impl Agent {
     }
 
     /// Declares a stream of already-encoded samples of schema `schema`
-    /// (`pwf.<Type>/<major>`): what replay uses to republish recorded bytes.
+    /// (`pwf.<Type>/<major>`), whose JSON Schema, if known, the manifest
+    /// gives: what replay uses to republish recorded bytes.
     pub async fn raw_stream(
         &self,
         key: String,
         schema: &str,
+        json_schema: Option<String>,
         spec: StreamSpec,
     ) -> Result<RawStream> {
         let congestion = if spec.lossless {
@@ -247,7 +264,7 @@ impl Agent {
             .sample_miss_detection(MissDetectionConfig::default().heartbeat(MISS_HEARTBEAT))
             .publisher_detection()
             .await
-            .map_err(|e| anyhow!("declaring publisher on {key}: {e}"))?;
+            .map_err(Error::zenoh(format!("declaring publisher on {key}")))?;
         let published = Arc::new(AtomicU64::new(0));
         let mut info = self.manifest.info.lock().expect("manifest lock");
         info.streams.push(StreamInfo {
@@ -257,6 +274,7 @@ impl Agent {
             units: spec.units.to_owned(),
             lossless: spec.lossless,
             published: 0,
+            json_schema,
         });
         self.manifest
             .counters
@@ -279,7 +297,7 @@ impl Agent {
         self.session
             .declare_queryable(&key)
             .await
-            .map_err(|e| anyhow!("declaring {key}: {e}"))
+            .map_err(Error::zenoh(format!("declaring {key}")))
     }
 
     /// Replies to a query on one of this agent's control queryables. The
@@ -296,7 +314,7 @@ impl Agent {
             .reply(key.clone(), codec::encode(body))
             .encoding(encoding_of::<CommandReply>())
             .await
-            .map_err(|e| anyhow!("replying on {key}: {e}"))
+            .map_err(Error::zenoh(format!("replying on {key}")))
     }
 
     /// The `Status` reply: samples published so far, per stream key.
@@ -316,77 +334,25 @@ impl Agent {
     }
 
     /// Closes the session: the liveliness token and every declaration go.
+    /// An agent that published lingers [`CLOSE_LINGER`] first, so that a
+    /// subscriber still missing its last samples (which the next heartbeat
+    /// tells it) recovers them from the history cache: without it, the
+    /// samples published in the instant before a stop are lost.
     pub async fn close(self) -> Result<()> {
+        let published: u64 = self
+            .manifest
+            .snapshot()
+            .streams
+            .iter()
+            .map(|s| s.published)
+            .sum();
+        if published > 0 {
+            tokio::time::sleep(CLOSE_LINGER).await;
+        }
         self.session
             .close()
             .await
-            .map_err(|e| anyhow!("closing session of {}: {e}", self.name))
-    }
-}
-
-/// What an agent does with the commands of `@cmd` other than `Status`,
-/// which the runtime answers itself.
-#[allow(async_fn_in_trait)]
-pub trait OnCommand {
-    /// Handles `command`; an error is the reply's refusal.
-    async fn on_command(&mut self, command: Command) -> Result<CommandReply> {
-        Ok(CommandReply::refused(format!(
-            "unsupported command {command:?}"
-        )))
-    }
-}
-
-/// The commands of an agent that takes none but `Status`.
-pub struct StatusOnly;
-
-impl OnCommand for StatusOnly {}
-
-/// Answers one query on `@cmd`: `Status` from the manifest, anything else
-/// from `handler`, a bad payload or a failure as a refusal.
-pub async fn answer_command(
-    agent: &Agent,
-    query: Query,
-    handler: &mut impl OnCommand,
-) -> Result<()> {
-    let reply = match query_body::<Command>(&query) {
-        Ok(Command::Status) => agent.status(),
-        Ok(command) => handler
-            .on_command(command)
-            .await
-            .unwrap_or_else(|e| CommandReply::refused(format!("{e:#}"))),
-        Err(e) => CommandReply::refused(format!("{e:#}")),
-    };
-    agent.reply(&query, ControlKey::Cmd, &reply).await
-}
-
-/// Runs an agent that captures on its own clock (a device, a file) until
-/// SIGINT/SIGTERM: announces it, serves `@cmd` with `handler`, and drives
-/// `capture`, the loop that publishes. A capture that ends (a file played
-/// to its end) leaves the agent up, answering `Status`, so the rig can
-/// still count what it published; a capture that fails ends the agent.
-pub async fn serve_free_running(
-    agent: &Agent,
-    capture: impl std::future::Future<Output = Result<()>>,
-    handler: &mut impl OnCommand,
-) -> Result<()> {
-    let commands = agent.control(ControlKey::Cmd).await?;
-    agent.announce().await?;
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown, capture);
-    let mut capturing = true;
-    loop {
-        tokio::select! {
-            _ = &mut shutdown => return Ok(()),
-            done = &mut capture, if capturing => {
-                done?;
-                tracing::info!("{}: capture finished; serving until stopped", agent.name());
-                capturing = false;
-            }
-            query = commands.recv_async() => {
-                let query = query.map_err(|e| anyhow!("command queryable closed: {e}"))?;
-                answer_command(agent, query, handler).await?;
-            }
-        }
+            .map_err(Error::zenoh(format!("closing session of {}", self.name)))
     }
 }
 
@@ -405,14 +371,6 @@ pub fn reply_in_background(query: Query, key: String, payload: Vec<u8>, encoding
         }
         Err(_) => tracing::warn!("no runtime to reply on"),
     }
-}
-
-/// Decodes the payload of a control query as `T`.
-pub fn query_body<T: Message>(query: &Query) -> Result<T> {
-    let payload = query
-        .payload()
-        .ok_or_else(|| anyhow!("query on {} has no payload", query.key_expr()))?;
-    Ok(codec::decode_message(&payload.to_bytes())?)
 }
 
 /// One stream of typed samples with its own sequence counter.
@@ -460,7 +418,7 @@ impl RawStream {
         self.publisher
             .put(payload)
             .await
-            .map_err(|e| anyhow!("publishing on {}: {e}", self.key))?;
+            .map_err(Error::zenoh(format!("publishing on {}", self.key)))?;
         self.published.fetch_add(1, Ordering::Relaxed);
         Ok(())
     }
@@ -469,118 +427,6 @@ impl RawStream {
     pub fn published(&self) -> u64 {
         self.published.load(Ordering::Relaxed)
     }
-}
-
-/// How long an agent may take to answer a tick or command, retries
-/// included.
-pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
-/// Pause before asking again an agent that did not answer: its link or the
-/// router may be coming back (a partition, a router restart). Ticks and
-/// commands are idempotent, so asking twice is safe.
-pub const RETRY_EVERY: Duration = Duration::from_millis(100);
-/// Longest wait for one attempt's answer before asking again: an answer
-/// lost on a link that stayed up is not waited for until the deadline.
-const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// How long the next attempt may wait, given the overall deadline.
-pub fn attempt_timeout(deadline: Instant) -> Duration {
-    deadline
-        .saturating_duration_since(Instant::now())
-        .min(ATTEMPT_TIMEOUT)
-}
-
-/// Sends `command` to `agent`'s `@cmd` queryable and returns its reply. One
-/// lost query or answer is not the end: the agent is asked again until
-/// [`ANSWER_TIMEOUT`], so that a run survives a link that drops for a
-/// moment; no answer by then is an error that names the agent.
-pub async fn send_command_until_answered(
-    session: &Session,
-    rig: &RigName,
-    agent: &AgentName,
-    command: &Command,
-) -> Result<CommandReply> {
-    let key = ControlKey::Cmd.key(rig, agent);
-    let request = (codec::encode(command), encoding_of::<Command>());
-    let sample = ask_until_answered(session, agent, &key, Some(request)).await?;
-    Ok(codec::decode_message(&sample.payload().to_bytes())?)
-}
-
-/// Like [`ask`], asking again every [`RETRY_EVERY`] until [`ANSWER_TIMEOUT`].
-pub async fn ask_until_answered(
-    session: &Session,
-    agent: &AgentName,
-    key: &str,
-    request: Option<(Vec<u8>, Encoding)>,
-) -> Result<zenoh::sample::Sample> {
-    let deadline = Instant::now() + ANSWER_TIMEOUT;
-    loop {
-        match ask(
-            session,
-            agent,
-            key,
-            request.clone(),
-            attempt_timeout(deadline),
-        )
-        .await
-        {
-            Ok(sample) => return Ok(sample),
-            Err(e) if Instant::now() + RETRY_EVERY < deadline => {
-                tracing::info!("asking {agent} again: {e:#}");
-                tokio::time::sleep(RETRY_EVERY).await;
-            }
-            Err(e) => return Err(e),
-        }
-    }
-}
-
-/// Queries `agent`'s queryable `key` (with a payload and its encoding, if
-/// given) and returns the first answer. No answer within `timeout` is an
-/// error that names the agent.
-pub async fn ask(
-    session: &Session,
-    agent: &AgentName,
-    key: &str,
-    request: Option<(Vec<u8>, Encoding)>,
-    timeout: Duration,
-) -> Result<zenoh::sample::Sample> {
-    let mut get = session.get(key).timeout(timeout);
-    if let Some((payload, encoding)) = request {
-        get = get.payload(payload).encoding(encoding);
-    }
-    // No consolidation: the answer is handed over as it arrives (a clock
-    // exchange times it), not held for the query's end.
-    let replies = get
-        .consolidation(zenoh::query::ConsolidationMode::None)
-        .await
-        .map_err(|e| anyhow!("querying {key}: {e}"))?;
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|_| anyhow!("{agent} did not answer {key}: is it running?"))?;
-    reply
-        .into_result()
-        .map_err(|e| anyhow!("{agent} failed on {key}: {e:?}"))
-}
-
-/// Names of the agents of `rig` whose liveliness token is up now.
-pub async fn live_agents(
-    session: &Session,
-    rig: &RigName,
-) -> Result<std::collections::BTreeSet<String>> {
-    let replies = session
-        .liveliness()
-        .get(rig.all_liveliness())
-        .await
-        .map_err(|e| anyhow!("liveliness query on rig {rig}: {e}"))?;
-    let mut alive = std::collections::BTreeSet::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            if let Some(name) = sample.key_expr().as_str().rsplit('/').next() {
-                alive.insert(name.to_owned());
-            }
-        }
-    }
-    Ok(alive)
 }
 
 /// Resolves when the process receives SIGINT or SIGTERM.

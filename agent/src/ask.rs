@@ -1,0 +1,137 @@
+//! Asking agents: a query to one agent's queryable (`@cmd`, `@info`,
+//! `@time`), answered or not within a stated time, and who is up.
+//!
+//! What did not come back is told apart from what came back refused
+//! ([`Error::NoAnswer`] and [`Error::Refused`]): only the first is worth
+//! asking again.
+
+use std::time::{Duration, Instant};
+
+use pwf_protocol::codec;
+use pwf_protocol::keys::{AgentName, ControlKey, RigName};
+use pwf_protocol::messages::{Command, CommandReply};
+use zenoh::bytes::Encoding;
+use zenoh::Session;
+
+use crate::error::{Error, Result};
+use crate::runtime::encoding_of;
+
+/// How long an agent may take to answer a tick or command, retries
+/// included.
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(30);
+/// Pause before asking again an agent that did not answer: its link or the
+/// router may be coming back (a partition, a router restart). Ticks and
+/// commands are idempotent, so asking twice is safe.
+pub const RETRY_EVERY: Duration = Duration::from_millis(100);
+/// Longest wait for one attempt's answer before asking again: an answer
+/// lost on a link that stayed up is not waited for until the deadline.
+const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// How long the next attempt may wait, given the overall deadline.
+pub fn attempt_timeout(deadline: Instant) -> Duration {
+    deadline
+        .saturating_duration_since(Instant::now())
+        .min(ATTEMPT_TIMEOUT)
+}
+
+/// Sends `command` to `agent`'s `@cmd` queryable and returns its reply. One
+/// lost query or answer is not the end: the agent is asked again until
+/// [`ANSWER_TIMEOUT`], so that a run survives a link that drops for a
+/// moment; no answer by then is an error that names the agent.
+pub async fn send_command_until_answered(
+    session: &Session,
+    rig: &RigName,
+    agent: &AgentName,
+    command: &Command,
+) -> Result<CommandReply> {
+    let key = ControlKey::Cmd.key(rig, agent);
+    let request = (codec::encode(command), encoding_of::<Command>());
+    let sample = ask_until_answered(session, agent, &key, Some(request)).await?;
+    Ok(codec::decode_message(&sample.payload().to_bytes())?)
+}
+
+/// Like [`ask`], asking again every [`RETRY_EVERY`] until [`ANSWER_TIMEOUT`]
+/// while nobody answers; an error reply is not asked again.
+pub async fn ask_until_answered(
+    session: &Session,
+    agent: &AgentName,
+    key: &str,
+    request: Option<(Vec<u8>, Encoding)>,
+) -> Result<zenoh::sample::Sample> {
+    let deadline = Instant::now() + ANSWER_TIMEOUT;
+    loop {
+        match ask(
+            session,
+            agent,
+            key,
+            request.clone(),
+            attempt_timeout(deadline),
+        )
+        .await
+        {
+            Ok(sample) => return Ok(sample),
+            Err(e @ (Error::NoAnswer { .. } | Error::Zenoh { .. }))
+                if Instant::now() + RETRY_EVERY < deadline =>
+            {
+                tracing::info!("asking {agent} again: {e}");
+                tokio::time::sleep(RETRY_EVERY).await;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// Queries `agent`'s queryable `key` (with a payload and its encoding, if
+/// given) and returns the first answer. No answer within `timeout` is an
+/// error that names the agent.
+pub async fn ask(
+    session: &Session,
+    agent: &AgentName,
+    key: &str,
+    request: Option<(Vec<u8>, Encoding)>,
+    timeout: Duration,
+) -> Result<zenoh::sample::Sample> {
+    let mut get = session.get(key).timeout(timeout);
+    if let Some((payload, encoding)) = request {
+        get = get.payload(payload).encoding(encoding);
+    }
+    // No consolidation: the answer is handed over as it arrives (a clock
+    // exchange times it), not held for the query's end.
+    let replies = get
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .await
+        .map_err(Error::zenoh(format!("querying {key}")))?;
+    let reply = replies.recv_async().await.map_err(|_| Error::NoAnswer {
+        agent: agent.to_string(),
+        key: key.to_owned(),
+    })?;
+    reply.into_result().map_err(|e| Error::Failed {
+        agent: agent.to_string(),
+        key: key.to_owned(),
+        reason: e
+            .payload()
+            .try_to_string()
+            .map_or_else(|_| format!("{e:?}"), |s| s.into_owned()),
+    })
+}
+
+/// Names of the agents of `rig` whose liveliness token is up now.
+pub async fn live_agents(
+    session: &Session,
+    rig: &RigName,
+) -> Result<std::collections::BTreeSet<String>> {
+    let replies = session
+        .liveliness()
+        .get(rig.all_liveliness())
+        .await
+        .map_err(Error::zenoh(format!("liveliness query on rig {rig}")))?;
+    let mut alive = std::collections::BTreeSet::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some(name) = sample.key_expr().as_str().rsplit('/').next() {
+                alive.insert(name.to_owned());
+            }
+        }
+    }
+    Ok(alive)
+}
