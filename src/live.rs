@@ -1,4 +1,5 @@
-//! Looking at a live rig: `pwf ls`, `pwf tap` and `pwf clock`.
+//! Looking at a live rig: `pwf ls`, `pwf tap` and `pwf clock`; and
+//! stopping it: `pwf stop`.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -43,6 +44,48 @@ pub struct ClockArgs {
     exchanges: u32,
     #[command(flatten)]
     connect: ConnectArgs,
+}
+
+/// Options of `pwf stop`.
+#[derive(Debug, clap::Args)]
+pub struct StopArgs {
+    /// Release the stop instead: the agents take goals again.
+    #[arg(long)]
+    resume: bool,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+/// Emergency stop: every agent of the rig halts its motion and takes no
+/// goal until `pwf stop --resume`. Prints who answered and how soon; fails
+/// unless every live agent answered within the stated time.
+pub async fn stop(args: StopArgs) -> Result<()> {
+    use pwf_protocol::messages::{Command, STOP_ANSWER_WITHIN_MS};
+    let session = open(&args.connect).await?;
+    let (command, done) = if args.resume {
+        (Command::Resume, "resumed")
+    } else {
+        (Command::Stop, "halted")
+    };
+    // Late answers are still heard, and reported late.
+    let wait = Duration::from_millis(4 * STOP_ANSWER_WITHIN_MS);
+    let report = pwf_agent::tell_every_agent(&session, &args.connect.rig, &command, wait).await?;
+    for (name, after) in &report.halted {
+        println!("{name:<16} {done} in {:.1} ms", after.as_secs_f64() * 1e3);
+    }
+    for (name, why) in &report.refused {
+        println!("{name:<16} refused: {why}");
+    }
+    for name in &report.silent {
+        println!("{name:<16} did not answer");
+    }
+    if !report.all_halted_in_time() {
+        anyhow::bail!(
+            "not every agent of rig {} answered {command:?} within {STOP_ANSWER_WITHIN_MS} ms",
+            args.connect.rig
+        );
+    }
+    Ok(())
 }
 
 async fn open(connect: &ConnectArgs) -> Result<zenoh::Session> {

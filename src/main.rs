@@ -68,6 +68,8 @@ enum Commands {
     Tap(live::TapArgs),
     /// Measure every live agent's clock offset and round-trip time.
     Clock(live::ClockArgs),
+    /// Emergency stop: every agent of the rig halts its motion now.
+    Stop(live::StopArgs),
     /// Serve the live rig to Foxglove over its WebSocket protocol.
     Foxglove(foxglove_bridge::FoxgloveArgs),
     /// A microphone agent, as `pwf agent mic`; `pwf mic --list` shows the
@@ -156,6 +158,7 @@ async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Ls(args) => live::ls(args).await,
         Commands::Tap(args) => live::tap(args).await,
         Commands::Clock(args) => live::clock(args).await,
+        Commands::Stop(args) => live::stop(args).await,
         Commands::Mic(args) => pwf_agents::microphone::run(args).await,
         Commands::Foxglove(args) => foxglove_bridge::run(args).await,
         Commands::Bench(args) => bench::run(args).await,

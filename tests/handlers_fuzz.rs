@@ -257,6 +257,7 @@ fn mutated_skills_and_ticks_are_refused_or_planned_by_the_simulated_agents() {
             action: if cut { Action::Cut } else { Action::Push },
             trial,
             start_ns: 0,
+            goal: format!("fuzz/{cut}"),
         }));
     }
     let mut tick = examples::sim_tick();

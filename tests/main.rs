@@ -10,6 +10,7 @@ mod common;
 mod analyzer;
 mod cli;
 mod clock;
+mod commands;
 mod cutting;
 mod dataset;
 mod deploy;

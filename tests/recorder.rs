@@ -903,6 +903,7 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
             ..genuine.clone()
         },
         start_ns: 0,
+        goal: "forged/1".into(),
     };
     let capture = Command::Capture {
         trial: pwf_protocol::messages::Trial {
@@ -911,6 +912,7 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
         },
         action: Action::CaptureBefore,
         t_ns: 0,
+        goal: "forged/2".into(),
     };
     let cbor = |c: &Command| (codec::encode(c), encoding_of::<Command>());
     let endless = SimTick {

@@ -135,3 +135,73 @@ pub async fn live_agents(
     }
     Ok(alive)
 }
+
+/// What an emergency stop heard back from the rig's agents.
+#[derive(Debug, Clone, Default)]
+pub struct StopReport {
+    /// Agents that halted, and how soon their answer came back.
+    pub halted: std::collections::BTreeMap<String, Duration>,
+    /// Agents that answered they could not, and why.
+    pub refused: std::collections::BTreeMap<String, String>,
+    /// Live agents that did not answer in time.
+    pub silent: std::collections::BTreeSet<String>,
+}
+
+impl StopReport {
+    /// Whether every live agent halted within
+    /// [`STOP_ANSWER_WITHIN_MS`](pwf_protocol::messages::STOP_ANSWER_WITHIN_MS).
+    pub fn all_halted_in_time(&self) -> bool {
+        let within = Duration::from_millis(pwf_protocol::messages::STOP_ANSWER_WITHIN_MS);
+        self.refused.is_empty()
+            && self.silent.is_empty()
+            && self.halted.values().all(|d| *d <= within)
+    }
+}
+
+/// Sends `command` (`Stop` or `Resume`) to every agent of `rig` at once and
+/// reports who answered, how soon, and which live agent did not answer
+/// within `wait`.
+pub async fn tell_every_agent(
+    session: &Session,
+    rig: &RigName,
+    command: &Command,
+    wait: Duration,
+) -> Result<StopReport> {
+    let alive = live_agents(session, rig).await?;
+    let started = Instant::now();
+    let replies = session
+        .get(rig.all_control(ControlKey::Cmd))
+        .payload(codec::encode(command))
+        .encoding(encoding_of::<Command>())
+        .target(zenoh::query::QueryTarget::All)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(wait)
+        .await
+        .map_err(Error::zenoh(format!("sending {command:?} to rig {rig}")))?;
+    let mut report = StopReport {
+        silent: alive,
+        ..StopReport::default()
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        let after = started.elapsed();
+        let Ok(sample) = reply.result() else { continue };
+        let Some(name) = sample.key_expr().as_str().split('/').nth(2) else {
+            continue;
+        };
+        report.silent.remove(name);
+        match codec::decode_message::<CommandReply>(&sample.payload().to_bytes()) {
+            Ok(body) if body.ok => {
+                report.halted.insert(name.to_owned(), after);
+            }
+            Ok(body) => {
+                report
+                    .refused
+                    .insert(name.to_owned(), body.detail.unwrap_or_default());
+            }
+            Err(e) => {
+                report.refused.insert(name.to_owned(), e.to_string());
+            }
+        }
+    }
+    Ok(report)
+}

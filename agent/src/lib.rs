@@ -11,8 +11,11 @@
 //!   stream's key, schema name, JSON Schema, rate, whether it is lossless,
 //!   and how many samples it has published;
 //! - **`@cmd`**, which answers `Status` with the same counts and hands
-//!   other commands to the agent ([`OnCommand`]); **`@time`**, its capture
-//!   clock, for offset measurements ([`clock`]);
+//!   other commands to the agent ([`OnCommand`]). Commands to move are
+//!   goals, with ids: a goal asked again is answered from its first
+//!   execution, never carried out twice; `Cancel` stops one, and `Stop`
+//!   halts every motion ([`goals`]);
+//! - **`@time`**, its capture clock, for offset measurements ([`clock`]);
 //! - **streams** ([`Stream`]) of [`Sample`]s in pwf's envelope (`seq` from
 //!   0 without gaps, capture time `t_ns`, typed body) encoded as CBOR with
 //!   the encoding `application/cbor;pwf.<Type>/<major>`, published with a
@@ -34,16 +37,22 @@ pub mod ask;
 pub mod clock;
 pub mod connect;
 pub mod error;
+pub mod goals;
 pub mod lockstep;
 pub mod runtime;
 pub mod serve;
 
-pub use ask::{ask, ask_until_answered, live_agents, send_command_until_answered};
+pub use ask::{
+    ask, ask_until_answered, live_agents, send_command_until_answered, tell_every_agent, StopReport,
+};
 pub use connect::{ConnectArgs, Mode};
 pub use error::{BoxError, Error, Result};
+pub use goals::Goals;
 pub use lockstep::{serve_lock_step, Grid, OnTick, Window};
 pub use runtime::{encoding_of, shutdown_signal, Agent, RawStream, Stream, StreamSpec};
 pub use serve::{answer_command, serve_free_running, OnCommand, StatusOnly};
 
-pub use pwf_protocol::messages::{AgentInfo, Command, CommandReply, Message, SimTick, StreamInfo};
+pub use pwf_protocol::messages::{
+    AgentInfo, Command, CommandReply, GoalState, GoalStatus, Message, SimTick, StreamInfo,
+};
 pub use pwf_protocol::{codec, keys, messages, time, Sample};

@@ -118,8 +118,13 @@ pub async fn serve_lock_step(
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     loop {
+        // Commands first: an emergency stop must not wait behind ticks.
         tokio::select! {
+            biased;
             _ = &mut shutdown => return Ok(()),
+            query = next(&commands, "@cmd") => {
+                answer_command(agent, query?, handler).await?;
+            }
             query = next(&ticks, "@tick") => {
                 let query = query?;
                 let tick = query_body::<SimTick>(&query)
@@ -137,9 +142,6 @@ pub async fn serve_lock_step(
                     Err(why) => CommandReply::refused(why),
                 };
                 agent.reply(&query, ControlKey::Tick, &reply).await?;
-            }
-            query = next(&commands, "@cmd") => {
-                answer_command(agent, query?, handler).await?;
             }
         }
     }

@@ -330,6 +330,7 @@ impl Agent {
                 .collect(),
             detail: None,
             instances: Default::default(),
+            goal: None,
         }
     }
 

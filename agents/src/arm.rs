@@ -4,20 +4,27 @@
 //! until 10 N, grasp until 60 N, lift 15 cm and release, planned by
 //! [`ActionPlan`]. With the knife it cuts ([`CutPlan`]: slicing strokes
 //! until the blade reaches the board). With the tongs it takes no command:
-//! it holds the food whenever a cut is under way. A skill's reply says when
-//! it ends on the rig clock. The state stream samples the plan of the tick's scene, with
-//! sensor noise on the force/torque readings. Joint values come from a
+//! it holds the food whenever a cut is under way.
+//!
+//! A skill is a goal: the arm takes it at once (its reply says when the
+//! plan expects it to end), moves as it plans, and reports it over once
+//! the rig clock passes its end. A goal asked again is answered from the
+//! first asking (the agent SDK's goal book), so the arm never moves twice
+//! for one command; `Cancel` and `Stop` halt it where it is, and it holds
+//! that pose until its next goal. Outside its goals the arm follows the
+//! tick's scene (home, or the tongs' hold during a cut). The state stream
+//! carries sensor noise on the force/torque readings. Joint values come from a
 //! smooth map of the end-effector pose (a stand-in for the arm's inverse
 //! kinematics, adequate for the features pwf computes, which use the pose).
 
 use anyhow::Result;
-use pwf_protocol::messages::{Action, ArmState, Command, CommandReply};
+use pwf_protocol::messages::{Action, ArmState, Command, CommandReply, GoalState, GoalStatus};
 
 use crate::sim::{self, SimAgent, SimArgs, SimState};
 use crate::world::cut::{self, CutPlan};
 use crate::world::noise;
 use crate::world::plan::{ActionPlan, Kinematics};
-use pwf_agent::{Agent, BoxError, ConnectArgs, Grid, OnCommand, Stream, StreamSpec, Window};
+use pwf_agent::{Agent, BoxError, ConnectArgs, Goals, Grid, OnCommand, Stream, StreamSpec, Window};
 
 /// Arm state rate, Hz.
 pub const STATE_RATE_HZ: u32 = 1000;
@@ -54,11 +61,68 @@ struct SimArm {
     tool: Tool,
     state: Stream<ArmState>,
     grid: Grid,
+    goals: Goals,
+    /// The last goal taken, and how far it went.
+    motion: Option<Motion>,
+    /// End of the last window published: where a halt takes effect.
+    published_until_ns: i64,
+}
+
+/// One skill as the arm carries it out.
+struct Motion {
+    goal: String,
+    plan: SkillPlan,
+    start_ns: i64,
+    end_ns: i64,
+    /// Where a cancel or stop halted it.
+    halted_ns: Option<i64>,
+}
+
+/// What a skill plans, by tool.
+enum SkillPlan {
+    Play(ActionPlan),
+    Cut(CutPlan),
+}
+
+impl Motion {
+    /// The tool at capture time `t_ns`, if the motion decides it: during
+    /// the skill, and after a halt (holding still where it stopped).
+    fn at(&self, t_ns: i64) -> Option<Kinematics> {
+        let t = match self.halted_ns {
+            Some(halted) if t_ns > halted => halted,
+            _ if (self.start_ns..=self.end_ns).contains(&t_ns) => t_ns,
+            _ => return None,
+        };
+        let t_s = (t - self.start_ns) as f64 * 1e-9;
+        let mut k = match &self.plan {
+            SkillPlan::Play(plan) => plan.at(t_s),
+            SkillPlan::Cut(plan) => plan.at(t_s).as_arm(),
+        };
+        if t != t_ns {
+            k.ee_vz_m_s = 0.0;
+        }
+        Some(k)
+    }
 }
 
 impl SimArm {
+    /// Halts the running goal at the last published time, ending it in
+    /// `state`.
+    fn halt(&mut self, state: GoalState) {
+        if let Some(motion) = &mut self.motion {
+            if motion.halted_ns.is_none() && self.published_until_ns < motion.end_ns {
+                let at = self.published_until_ns.max(motion.start_ns);
+                motion.halted_ns = Some(at);
+                self.goals.finish(&motion.goal, state, Some(at));
+            }
+        }
+    }
+
     /// Where the tool is at capture time `t_ns`, and what it feels.
     fn kinematics(&self, state: &SimState, t_ns: i64) -> Kinematics {
+        if let Some(k) = self.motion.as_ref().and_then(|m| m.at(t_ns)) {
+            return k;
+        }
         match (self.tool, state.cut_at(t_ns)) {
             (Tool::Gripper, _) => state.kinematics_at(t_ns),
             (Tool::Knife, Some((plan, t_s))) => plan.at(t_s).as_arm(),
@@ -115,6 +179,13 @@ impl SimAgent for SimArm {
             let body = arm_state(state.seed(), n, &self.kinematics(state, t_ns));
             self.state.publish(t_ns, &body).await?;
         }
+        self.published_until_ns = to_ns;
+        if let Some(motion) = &self.motion {
+            if motion.halted_ns.is_none() && motion.end_ns <= to_ns {
+                self.goals
+                    .finish(&motion.goal, GoalState::Succeeded, Some(motion.end_ns));
+            }
+        }
         Ok(())
     }
 }
@@ -126,16 +197,17 @@ impl OnCommand for SimArm {
                 action,
                 trial,
                 start_ns,
+                goal,
             } => {
                 if let Err(why) = crate::world::catalog::check_simulable(&trial) {
                     return Ok(CommandReply::refused(why));
                 }
                 // The plan is a pure function of the skill and slice: the
-                // same one the ticks will replay, so its end is known now.
-                let duration_ns = match (self.tool, action) {
-                    (Tool::Knife, Action::Cut) => CutPlan::new(self.seed, &trial).duration_ns(),
+                // one the scene's other agents render, so its end is known.
+                let plan = match (self.tool, action) {
+                    (Tool::Knife, Action::Cut) => SkillPlan::Cut(CutPlan::new(self.seed, &trial)),
                     (Tool::Gripper, action) if action != Action::Cut => {
-                        ActionPlan::new(self.seed, &trial, action).duration_ns()
+                        SkillPlan::Play(ActionPlan::new(self.seed, &trial, action))
                     }
                     (tool, action) => {
                         return Ok(CommandReply::refused(format!(
@@ -143,12 +215,47 @@ impl OnCommand for SimArm {
                         )))
                     }
                 };
-                Ok(CommandReply::done(start_ns + duration_ns))
+                let duration_ns = match &plan {
+                    SkillPlan::Play(plan) => plan.duration_ns(),
+                    SkillPlan::Cut(plan) => plan.duration_ns(),
+                };
+                // A new goal takes over from one still running.
+                self.halt(GoalState::Cancelled);
+                // A skill asked to start in the past starts now.
+                let start_ns = start_ns.max(self.published_until_ns);
+                let end_ns = start_ns + duration_ns;
+                self.motion = Some(Motion {
+                    goal: goal.clone(),
+                    plan,
+                    start_ns,
+                    end_ns,
+                    halted_ns: None,
+                });
+                Ok(CommandReply::of_goal(GoalStatus::running(
+                    &goal,
+                    Some(end_ns),
+                )))
             }
             other => Ok(CommandReply::refused(format!(
                 "the arm does not take {other:?}"
             ))),
         }
+    }
+
+    fn goals(&mut self) -> Option<&mut Goals> {
+        Some(&mut self.goals)
+    }
+
+    async fn on_cancel(&mut self, goal: String) -> Result<(), BoxError> {
+        if self.motion.as_ref().is_some_and(|m| m.goal == goal) {
+            self.halt(GoalState::Cancelled);
+        }
+        Ok(())
+    }
+
+    async fn on_stop(&mut self) -> Result<(), BoxError> {
+        self.halt(GoalState::Stopped);
+        Ok(())
     }
 }
 
@@ -173,6 +280,9 @@ pub async fn run(args: ArmArgs) -> Result<()> {
         tool: args.tool,
         state,
         grid: Grid::new(args.sim.epoch_ns, STATE_RATE_HZ),
+        goals: Goals::default(),
+        motion: None,
+        published_until_ns: args.sim.epoch_ns - 1,
     };
     sim::serve(&agent, &args.sim, true, arm).await?;
     Ok(agent.close().await?)

@@ -11,19 +11,23 @@
 //! times real time or as fast as the agents go (`--speed max`).
 
 use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{AgentName, ControlKey};
 use pwf_protocol::messages::{
-    Action, ActionPhase, Command, CommandReply, Event, EventKind, Scene, SimTick, Trial,
+    Action, ActionPhase, Command, CommandReply, Event, EventKind, GoalState, GoalStatus, Scene,
+    SimTick, Trial,
 };
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
 use crate::sim::SimArgs;
 use crate::world::catalog::{self, Food};
 use pwf_agent::ask::{attempt_timeout, ANSWER_TIMEOUT, RETRY_EVERY};
+use pwf_agent::serve::serve_stop_only;
 use pwf_agent::ConnectArgs;
 use pwf_agent::{encoding_of, send_command_until_answered, Agent, Stream, StreamSpec};
 
@@ -218,17 +222,30 @@ struct RigClock<'a> {
     epoch_ns: i64,
     now_ns: i64,
     wall_start: Instant,
+    /// Set by an emergency stop.
+    stopped: Arc<AtomicBool>,
 }
 
 impl RigClock<'_> {
+    /// The longest step of one tick at this speed.
+    fn step_ns(&self) -> i64 {
+        if self.speed == Speed::Max {
+            MAX_SPEED_TICK_NS
+        } else {
+            TICK_NS
+        }
+    }
+
     /// Advances the clock to `target_ns` in ticks, with `scene` throughout.
     async fn advance_to(&mut self, target_ns: i64, scene: Option<&Scene>) -> Result<()> {
         while self.now_ns < target_ns {
-            let step = if self.speed == Speed::Max {
-                MAX_SPEED_TICK_NS
-            } else {
-                TICK_NS
-            };
+            if self.stopped.load(Ordering::SeqCst) {
+                bail!(
+                    "emergency stop: the protocol ends at rig time {}",
+                    self.now_ns
+                );
+            }
+            let step = self.step_ns();
             let next = (self.now_ns + step).min(target_ns);
             if let Speed::Factor(factor) = self.speed {
                 let due = Duration::from_secs_f64((next - self.epoch_ns) as f64 * 1e-9 / factor);
@@ -329,16 +346,77 @@ impl RigClock<'_> {
     }
 }
 
-/// Sends a command to one agent's `@cmd` and returns when its action ends;
-/// an agent that does not answer is asked again until [`ANSWER_TIMEOUT`].
-async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<i64> {
+/// How often, in rig time, the conductor asks how a running goal stands
+/// (at `--speed max`, every tick): a goal cancelled or stopped by someone
+/// else is noticed that soon.
+pub const RESULT_EVERY_NS: i64 = 100_000_000;
+
+/// Gives goals ids unique to this conductor: its session id and a count.
+struct GoalIds {
+    prefix: String,
+    next: u64,
+}
+
+impl GoalIds {
+    fn new(agent: &Agent) -> Self {
+        Self {
+            prefix: format!("{}/{}", agent.name(), agent.session().zid()),
+            next: 0,
+        }
+    }
+
+    fn next(&mut self) -> String {
+        self.next += 1;
+        format!("{}/{}", self.prefix, self.next)
+    }
+}
+
+/// Sends a goal to one agent's `@cmd` and returns how it stands; an agent
+/// that does not answer is asked again until [`ANSWER_TIMEOUT`], which is
+/// safe: it answers a goal asked again without carrying it out again.
+async fn command(agent: &Agent, target: &AgentName, command: &Command) -> Result<GoalStatus> {
     let body = send_command_until_answered(agent.session(), agent.rig(), target, command).await?;
-    match (body.ok, body.end_ns) {
-        (true, Some(end)) => Ok(end),
+    match body.goal {
+        Some(status) if body.ok => Ok(status),
         _ => bail!(
             "{target} refused {command:?}: {}",
             body.detail.unwrap_or_default()
         ),
+    }
+}
+
+/// Runs the rig clock, with `scene`, until `target`'s goal is over, asking
+/// how it stands every [`RESULT_EVERY_NS`] and at the end it expects;
+/// returns when it ended. A goal that failed, was cancelled or stopped ends
+/// the run.
+async fn until_over(
+    clock: &mut RigClock<'_>,
+    target: &AgentName,
+    mut status: GoalStatus,
+    scene: &Scene,
+) -> Result<i64> {
+    loop {
+        match status.state {
+            GoalState::Succeeded => return Ok(status.end_ns.unwrap_or(clock.now_ns)),
+            GoalState::Running => {}
+            state => bail!(
+                "{target}'s goal {} of {:?} was {state:?} at {}{}: the run stops",
+                status.goal,
+                scene.phase.as_ref().map(|p| p.action),
+                status.end_ns.map_or("?".to_owned(), |t| t.to_string()),
+                status.detail.map(|d| format!(" ({d})")).unwrap_or_default()
+            ),
+        }
+        let every = RESULT_EVERY_NS.max(clock.step_ns());
+        let next = match status.expected_end_ns {
+            Some(end) if end > clock.now_ns => end.min(clock.now_ns + every),
+            _ => clock.now_ns + every,
+        };
+        clock.advance_to(next, Some(scene)).await?;
+        let ask = Command::Result {
+            goal: status.goal.clone(),
+        };
+        status = command(clock.agent, target, &ask).await?;
     }
 }
 
@@ -403,6 +481,10 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
             },
         )
         .await?;
+    // An emergency stop ends the protocol at its next tick.
+    let stopped = Arc::new(AtomicBool::new(false));
+    let stop_flag = stopped.clone();
+    serve_stop_only(&agent, move || stop_flag.store(true, Ordering::SeqCst)).await?;
     agent.announce().await?;
     wait_for_agents(&agent, &required)
         .await
@@ -416,7 +498,9 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
         epoch_ns: args.sim.epoch_ns,
         now_ns: args.sim.epoch_ns,
         wall_start: Instant::now(),
+        stopped,
     };
+    let mut goal_ids = GoalIds::new(&agent);
     let mut run_start = Event::run_start();
     // Nothing speed-dependent goes into the data: a run is the same at any speed.
     run_start.detail = Some(format!("{} trials", trials.len()));
@@ -437,29 +521,33 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
                     &event(EventKind::ActionStart, Some(trial), Some(action)),
                 )
                 .await?;
-            let end_ns = match action {
+            let goal = goal_ids.next();
+            let (by, asked) = match action {
                 Action::CaptureBefore | Action::CaptureAfter => {
                     let capture = Command::Capture {
                         trial: trial.clone(),
                         action,
                         t_ns: start_ns,
+                        goal,
                     };
-                    command(&agent, &overhead, &capture).await?
+                    (&overhead, capture)
                 }
                 _ => {
                     let skill = Command::Skill {
                         action,
                         trial: trial.clone(),
                         start_ns,
+                        goal,
                     };
-                    let by = if action == Action::Cut { &knife } else { &arm };
-                    command(&agent, by, &skill).await?
+                    (if action == Action::Cut { &knife } else { &arm }, skill)
                 }
             };
+            let taken = command(&agent, by, &asked).await?;
             let scene = Scene {
                 trial: trial.clone(),
                 phase: Some(ActionPhase { action, start_ns }),
             };
+            let end_ns = until_over(&mut clock, by, taken, &scene).await?;
             clock.advance_to(end_ns, Some(&scene)).await?;
             events
                 .publish(

@@ -11,7 +11,9 @@ use std::future::Future;
 use std::sync::Arc;
 
 use anyhow::Result;
-use pwf_agent::{serve_free_running, serve_lock_step, Agent, BoxError, OnCommand, OnTick, Window};
+use pwf_agent::{
+    serve_free_running, serve_lock_step, Agent, BoxError, Goals, OnCommand, OnTick, Window,
+};
 use pwf_protocol::messages::{Action, ActionPhase, Command, CommandReply, Scene, SimTick, Trial};
 
 use crate::world::cut::CutPlan;
@@ -171,6 +173,18 @@ struct Simulated<A> {
 impl<A: SimAgent> OnCommand for Simulated<A> {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
         self.agent.on_command(command).await
+    }
+
+    fn goals(&mut self) -> Option<&mut Goals> {
+        self.agent.goals()
+    }
+
+    async fn on_cancel(&mut self, goal: String) -> Result<(), BoxError> {
+        self.agent.on_cancel(goal).await
+    }
+
+    async fn on_stop(&mut self) -> Result<(), BoxError> {
+        self.agent.on_stop().await
     }
 }
 

@@ -494,6 +494,8 @@ pub async fn run(args: AnalyzerArgs) -> Result<()> {
                         ));
                         status
                     }
+                    // An emergency stop is answered by every agent: nothing of the analyzer's moves.
+                    Ok(Command::Stop | Command::Resume) => CommandReply::done(pwf_protocol::time::now_ns()),
                     Ok(other) => CommandReply::refused(format!("the analyzer does not take {other:?}")),
                     Err(e) => CommandReply::refused(format!("{e:#}")),
                 };

@@ -450,8 +450,11 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                             counts: stats.iter().map(|(k, s)| (k.clone(), s.received)).collect(),
                             detail: None,
                             instances: stats.iter().map(|(k, s)| (k.clone(), s.by_publisher.clone())).collect(),
+                            goal: None,
                         }
                     }
+                    // An emergency stop is answered by every agent: nothing of the recorder's moves.
+                    Ok(Command::Stop | Command::Resume) => CommandReply::done(time::now_ns()),
                     Ok(other) => CommandReply::refused(format!("the recorder does not take {other:?}")),
                     Err(e) => CommandReply::refused(format!("{e:#}")),
                 };

@@ -197,6 +197,8 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
                 .await?,
         );
     }
+    // Nothing a player sends moves: an emergency stop is answered, and it plays on.
+    pwf_agent::serve::serve_stop_only(&agent, || {}).await?;
     agent.announce().await?;
     // Let subscribers discover the new publishers before the first put.
     tokio::time::sleep(Duration::from_millis(500)).await;

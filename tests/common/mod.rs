@@ -391,18 +391,26 @@ pub fn status(
     session: &zenoh::Session,
     agent: &str,
 ) -> Option<std::collections::BTreeMap<String, u64>> {
+    Some(try_command(session, agent, &PwfCommand::Status)?.counts)
+}
+
+/// Sends `command` to an agent's `@cmd`: its reply, or None if it did not
+/// answer within 2 s.
+pub fn try_command(
+    session: &zenoh::Session,
+    agent: &str,
+    command: &PwfCommand,
+) -> Option<CommandReply> {
     let replies = zenoh::Wait::wait(
         session
             .get(format!("pwf/lab1/{agent}/@cmd"))
-            .payload(codec::encode(&PwfCommand::Status))
+            .payload(codec::encode(command))
             .encoding(encoding_of::<PwfCommand>())
             .timeout(Duration::from_secs(2)),
     )
     .ok()?;
     let reply = replies.recv().ok()?;
-    let body: CommandReply =
-        codec::decode_message(&reply.result().ok()?.payload().to_bytes()).ok()?;
-    Some(body.counts)
+    codec::decode_message(&reply.result().ok()?.payload().to_bytes()).ok()
 }
 
 /// Polls `done` every 100 ms, for at most 60 s.

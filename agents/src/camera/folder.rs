@@ -12,8 +12,8 @@ use anyhow::{bail, Context, Result};
 use pwf_protocol::messages::{Command, CommandReply, Image, ImageEncoding};
 use pwf_protocol::time;
 
-use super::{asked_capture, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
-use pwf_agent::{serve_free_running, Agent, BoxError, OnCommand, StatusOnly};
+use super::{asked_capture, captured, Asked, CameraArgs, CameraRole, Streams, CAPTURE_NS};
+use pwf_agent::{serve_free_running, Agent, BoxError, Goals, OnCommand, StatusOnly};
 
 /// The folder's images, in order, and where the next one is.
 pub(super) struct Images {
@@ -126,7 +126,7 @@ pub(super) async fn serve(
         depth_id: format!("{}_depth", args.name),
         streams,
         images,
-        last_capture: LastCapture::default(),
+        goals: Goals::default(),
     };
     match args.role {
         CameraRole::Overhead => {
@@ -146,7 +146,7 @@ struct FolderCamera {
     depth_id: String,
     streams: Streams,
     images: Images,
-    last_capture: LastCapture,
+    goals: Goals,
 }
 
 impl FolderCamera {
@@ -187,22 +187,23 @@ impl FolderCamera {
 
 impl OnCommand for FolderCamera {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
-        let (trial, action, t_ns) = match asked_capture(command) {
+        let Asked { t_ns, goal, .. } = match asked_capture(command) {
             Ok(capture) => capture,
-            Err(refusal) => return Ok(refusal),
+            Err(why) => return Ok(CommandReply::refused(why)),
         };
         // Stamped with the conductor's capture time, as a simulated camera
         // does: the analyzer finds a trial's images in its capture window.
-        if !self.last_capture.is_repeat(&trial.id, action, t_ns) {
-            if !self.publish_next(t_ns).await? {
-                return Ok(CommandReply::refused(format!(
-                    "all {} images of {} are taken",
-                    self.images.files.len(),
-                    self.images.dir.display()
-                )));
-            }
-            self.last_capture.answered(&trial.id, action, t_ns);
+        if !self.publish_next(t_ns).await? {
+            return Ok(CommandReply::refused(format!(
+                "all {} images of {} are taken",
+                self.images.files.len(),
+                self.images.dir.display()
+            )));
         }
-        Ok(CommandReply::done(t_ns + CAPTURE_NS))
+        Ok(captured(&goal, t_ns + CAPTURE_NS))
+    }
+
+    fn goals(&mut self) -> Option<&mut Goals> {
+        Some(&mut self.goals)
     }
 }

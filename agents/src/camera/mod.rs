@@ -18,7 +18,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use image::ImageFormat;
-use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding, Trial};
+use pwf_protocol::messages::{
+    Action, Command, CommandReply, GoalState, GoalStatus, Image, ImageEncoding, Trial,
+};
 
 use crate::sim::SimArgs;
 use pwf_agent::{Agent, ConnectArgs, Stream, StreamSpec};
@@ -179,36 +181,37 @@ impl Streams {
     }
 }
 
-/// The capture a command asks for (trial, before or after, time); any
-/// other command gets the refusal to send back.
-fn asked_capture(command: Command) -> Result<(Trial, Action, i64), CommandReply> {
+/// A capture a command asks for.
+struct Asked {
+    trial: Trial,
+    action: Action,
+    t_ns: i64,
+    goal: String,
+}
+
+/// The capture a command asks for; any other command is refused, for the
+/// reason given. A capture asked again is answered by the agent SDK from its
+/// goal book ([`pwf_agent::Goals`]): it is not taken twice.
+fn asked_capture(command: Command) -> Result<Asked, &'static str> {
     match command {
         Command::Capture {
             trial,
             action,
             t_ns,
-        } => Ok((trial, action, t_ns)),
-        _ => Err(CommandReply::refused("cameras take only Capture")),
+            goal,
+        } => Ok(Asked {
+            trial,
+            action,
+            t_ns,
+            goal,
+        }),
+        _ => Err("cameras take only Capture"),
     }
 }
 
-/// The last capture answered, by trial, action and time: a conductor that
-/// asks again (its answer was lost) gets the same answer, not a second image.
-#[derive(Default)]
-struct LastCapture(Option<(String, Action, i64)>);
-
-impl LastCapture {
-    /// Whether this capture was the last one answered.
-    fn is_repeat(&self, trial: &str, action: Action, t_ns: i64) -> bool {
-        self.0
-            .as_ref()
-            .is_some_and(|(t, a, at)| t == trial && *a == action && *at == t_ns)
-    }
-
-    /// Remembers this capture as answered.
-    fn answered(&mut self, trial: &str, action: Action, t_ns: i64) {
-        self.0 = Some((trial.to_owned(), action, t_ns));
-    }
+/// The reply for a capture taken, done at `end_ns`.
+fn captured(goal: &str, end_ns: i64) -> CommandReply {
+    CommandReply::of_goal(GoalStatus::over(goal, GoalState::Succeeded, Some(end_ns)))
 }
 
 /// Runs a camera until SIGINT/SIGTERM.

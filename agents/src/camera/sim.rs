@@ -6,14 +6,14 @@ use anyhow::{Context, Result};
 use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding};
 
 use super::{
-    asked_capture, color_image, encode_png, CameraArgs, CameraRole, LastCapture, Streams,
+    asked_capture, captured, color_image, encode_png, Asked, CameraArgs, CameraRole, Streams,
     CAPTURE_NS,
 };
 use crate::sim::{self, SimAgent, SimState};
 use crate::world::cut;
 use crate::world::plan::Kinematics;
 use crate::world::render::{self, Kerf, Wrist, WristScene};
-use pwf_agent::{Agent, BoxError, Grid, OnCommand, Window};
+use pwf_agent::{Agent, BoxError, Goals, Grid, OnCommand, Window};
 
 /// How a streaming camera renders.
 enum Streamed {
@@ -101,7 +101,7 @@ struct SimCamera {
     streamed: Option<Streamed>,
     streams: Streams,
     grid: Grid,
-    last_capture: LastCapture,
+    goals: Goals,
 }
 
 impl SimCamera {
@@ -159,9 +159,14 @@ impl SimAgent for SimCamera {
 
 impl OnCommand for SimCamera {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
-        let (trial, action, t_ns) = match asked_capture(command) {
+        let Asked {
+            trial,
+            action,
+            t_ns,
+            goal,
+        } = match asked_capture(command) {
             Ok(capture) => capture,
-            Err(refusal) => return Ok(refusal),
+            Err(why) => return Ok(CommandReply::refused(why)),
         };
         if let Err(why) = crate::world::catalog::check_simulable(&trial) {
             return Ok(CommandReply::refused(why));
@@ -171,9 +176,6 @@ impl OnCommand for SimCamera {
                 "this camera streams; it takes no captures",
             ));
         };
-        if self.last_capture.is_repeat(&trial.id, action, t_ns) {
-            return Ok(CommandReply::done(t_ns + CAPTURE_NS));
-        }
         let after = action == Action::CaptureAfter;
         let (rgb, depth) = render::overhead(
             self.args.sim.seed,
@@ -193,8 +195,11 @@ impl OnCommand for SimCamera {
         };
         self.streams.color.publish(t_ns, &image).await?;
         depth_stream.publish(t_ns, &depth).await?;
-        self.last_capture.answered(&trial.id, action, t_ns);
-        Ok(CommandReply::done(t_ns + CAPTURE_NS))
+        Ok(captured(&goal, t_ns + CAPTURE_NS))
+    }
+
+    fn goals(&mut self) -> Option<&mut Goals> {
+        Some(&mut self.goals)
     }
 }
 
@@ -213,7 +218,7 @@ pub(super) async fn serve(agent: &Agent, args: &CameraArgs, streams: Streams) ->
         grid: Grid::new(args.sim.epoch_ns, args.fps),
         args: args.clone(),
         streams,
-        last_capture: LastCapture::default(),
+        goals: Goals::default(),
     };
     sim::serve(agent, &args.sim, !overhead, camera).await
 }

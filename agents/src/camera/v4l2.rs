@@ -27,8 +27,10 @@ use v4l::io::traits::CaptureStream;
 use v4l::video::Capture;
 use v4l::FourCC;
 
-use super::{asked_capture, encode_jpeg, CameraArgs, CameraRole, LastCapture, Streams, CAPTURE_NS};
-use pwf_agent::{serve_free_running, Agent, BoxError, OnCommand, StatusOnly};
+use super::{
+    asked_capture, captured, encode_jpeg, Asked, CameraArgs, CameraRole, Streams, CAPTURE_NS,
+};
+use pwf_agent::{serve_free_running, Agent, BoxError, Goals, OnCommand, StatusOnly};
 
 /// Driver buffers: enough to ride out a slow moment of the reader.
 const BUFFERS: u32 = 4;
@@ -246,7 +248,7 @@ pub(super) async fn serve(
             let mut camera = Overhead {
                 frames,
                 streams,
-                last_capture: LastCapture::default(),
+                goals: Goals::default(),
             };
             Ok(serve_free_running(agent, capture, &mut camera).await?)
         }
@@ -257,7 +259,7 @@ pub(super) async fn serve(
 struct Overhead {
     frames: watch::Receiver<Option<Frame>>,
     streams: Streams,
-    last_capture: LastCapture,
+    goals: Goals,
 }
 
 impl Overhead {
@@ -276,18 +278,19 @@ impl Overhead {
 
 impl OnCommand for Overhead {
     async fn on_command(&mut self, command: Command) -> Result<CommandReply, BoxError> {
-        let (trial, action, t_ns) = match asked_capture(command) {
+        let Asked { t_ns, goal, .. } = match asked_capture(command) {
             Ok(capture) => capture,
-            Err(refusal) => return Ok(refusal),
+            Err(why) => return Ok(CommandReply::refused(why)),
         };
         let frame = match self.frame_after(t_ns).await {
             Ok(frame) => frame,
             Err(e) => return Ok(CommandReply::refused(format!("{e:#}"))),
         };
-        if !self.last_capture.is_repeat(&trial.id, action, t_ns) {
-            self.streams.color.publish(frame.t_ns, &frame.image).await?;
-            self.last_capture.answered(&trial.id, action, t_ns);
-        }
-        Ok(CommandReply::done(frame.t_ns.max(t_ns + CAPTURE_NS)))
+        self.streams.color.publish(frame.t_ns, &frame.image).await?;
+        Ok(captured(&goal, frame.t_ns.max(t_ns + CAPTURE_NS)))
+    }
+
+    fn goals(&mut self) -> Option<&mut Goals> {
+        Some(&mut self.goals)
     }
 }

@@ -194,13 +194,23 @@ pub fn commands() -> Vec<Command> {
             action: Action::Push,
             trial: trial(),
             start_ns: 11,
+            goal: "conductor/1f2e/1".into(),
         },
         Command::Capture {
             trial: trial(),
             action: Action::CaptureAfter,
             t_ns: 12,
+            goal: "conductor/1f2e/2".into(),
         },
         Command::Status,
+        Command::Result {
+            goal: "conductor/1f2e/1".into(),
+        },
+        Command::Cancel {
+            goal: "conductor/1f2e/1".into(),
+        },
+        Command::Stop,
+        Command::Resume,
     ]
 }
 
