@@ -37,7 +37,11 @@ fn heights(states: &Mutex<Vec<(i64, f64, f64)>>, from_ns: i64, to_ns: i64) -> Ve
 #[test]
 fn a_skill_asked_twice_moves_the_arm_once_and_a_cancel_stops_it_mid_push() {
     let zenohd = Zenohd::start();
-    let mut arm = spawn_pwf(&["agent", "arm"], &zenohd.endpoint, Stdio::null());
+    let mut arm = KillOnDrop(spawn_pwf(
+        &["agent", "arm"],
+        &zenohd.endpoint,
+        Stdio::null(),
+    ));
     let session = zenoh_client(&zenohd.endpoint);
     let states = Arc::new(Mutex::new(Vec::new()));
     let sink = states.clone();
@@ -151,7 +155,7 @@ fn a_skill_asked_twice_moves_the_arm_once_and_a_cancel_stops_it_mid_push() {
         goal_of(&ask(&push("push-5", held_until + S))).0,
         GoalState::Running
     );
-    assert_eq!(terminate(&mut arm).code(), Some(0));
+    assert_eq!(terminate(&mut arm.0).code(), Some(0));
 }
 
 #[test]

@@ -343,15 +343,7 @@ impl Rig {
 
     /// The conductor's protocol, as it will parse it.
     pub fn protocol(&self) -> Result<ProtocolArgs> {
-        #[derive(Parser)]
-        struct Protocol {
-            #[command(flatten)]
-            protocol: ProtocolArgs,
-        }
-        let args = std::iter::once("protocol".to_owned()).chain(self.protocol_args.clone());
-        Protocol::try_parse_from(args)
-            .map(|p| p.protocol)
-            .map_err(|e| anyhow!("[protocol]: {}", first_line(&e)))
+        parse_section("protocol", &self.protocol_args)
     }
 
     fn of_kind(&self, kind: Kind) -> impl Iterator<Item = &str> {
@@ -458,15 +450,7 @@ impl Rig {
 
     /// The world's options, as every simulated agent parses them.
     fn world(&self) -> Result<SimArgs> {
-        #[derive(Parser)]
-        struct World {
-            #[command(flatten)]
-            world: SimArgs,
-        }
-        let args = std::iter::once("sim".to_owned()).chain(self.sim_args.clone());
-        World::try_parse_from(args)
-            .map(|w| w.world)
-            .map_err(|e| anyhow!("[sim]: {}", first_line(&e)))
+        parse_section("sim", &self.sim_args)
     }
 
     /// The agent's `pwf` command line: subcommand, name, its options, the
@@ -598,6 +582,23 @@ fn exec_agent(table: &mut toml::Table, base: &Path) -> Result<AgentDef> {
         .chain(args.iter().map(String::as_str))
         .collect();
     Ok(AgentDef::exec(&command, ticked))
+}
+
+/// The options of the rig file's `[section]`, parsed as the agents that
+/// take them will parse them.
+fn parse_section<T: clap::Args + clap::FromArgMatches>(
+    section: &str,
+    args: &[String],
+) -> Result<T> {
+    #[derive(Parser)]
+    struct Section<T: clap::Args + clap::FromArgMatches> {
+        #[command(flatten)]
+        options: T,
+    }
+    let args = std::iter::once(section.to_owned()).chain(args.iter().cloned());
+    Section::<T>::try_parse_from(args)
+        .map(|s| s.options)
+        .map_err(|e| anyhow!("[{section}]: {}", first_line(&e)))
 }
 
 /// The gist of a command-line error: its first line, without `error: `.

@@ -194,6 +194,17 @@ impl Drop for Zenohd {
     }
 }
 
+/// A child process killed when dropped: a test that fails leaves no agent
+/// behind (one would hold the test's output open).
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Sends SIGTERM to a child and waits for it, asserting a clean exit.
 pub fn terminate(child: &mut Child) -> std::process::ExitStatus {
     // SAFETY: kill(2) on our own child process.
