@@ -183,4 +183,40 @@ fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
     let manifest = &recorded.metadata["pwf.agent.ft"]["manifest"];
     assert!(manifest.contains("\"kind\":\"force-torque\""), "{manifest}");
     assert!(dir.join("logs/ft.log").exists());
+
+    // Python reads the type it was never told of, by its envelope.
+    let python = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("read_mcap.py"))
+            .arg(&recording),
+    );
+    let counts: std::collections::BTreeMap<String, usize> =
+        serde_json::from_slice(&python.stdout).unwrap();
+    assert_eq!(counts[key], seqs.len());
+
+    // Played back into another recorder, it keeps its schema.
+    let copy = dir.join("copy.mcap");
+    let mut copier = KillOnDrop(start_recorder(&copy, &zenohd.endpoint, "copier"));
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the copier", || status(&session, "copier").is_some());
+    let recording_path = recording.to_str().unwrap();
+    let mut play = vec![
+        "play",
+        recording_path,
+        "--max",
+        "--topics",
+        "pwf/lab1/ft/**",
+    ];
+    play.extend(on_router(&zenohd.endpoint));
+    run_ok(pwf().args(&play));
+    wait_until("the copied wrenches", || {
+        status(&session, "copier").and_then(|c| c.get(key).copied()) == Some(seqs.len() as u64)
+    });
+    assert_eq!(terminate(&mut copier.0).code(), Some(0));
+    let copied = read(&copy);
+    assert_eq!(copied.stats()[key].received, seqs.len() as u64);
+    assert_eq!(
+        copied.schemas["pwf.Wrench/1"], *schema,
+        "the file's schema, replayed"
+    );
 }
