@@ -96,7 +96,7 @@ impl Mode {
 
 /// A clock skew within a day either way: enough to test with, and far from
 /// overflowing a capture time.
-#[cfg_attr(not(feature = "clap"), allow(dead_code))]
+#[cfg(feature = "clap")]
 fn parse_skew_ms(text: &str) -> Result<f64, String> {
     const DAY_MS: f64 = 86_400_000.0;
     match text.parse::<f64>() {

@@ -53,11 +53,6 @@ impl Goals {
         }
     }
 
-    /// The goals still running.
-    pub fn running(&self) -> impl Iterator<Item = &GoalStatus> {
-        self.book.values().filter(|s| !s.state.is_over())
-    }
-
     /// Whether an emergency stop holds: no goal is taken.
     pub fn is_stopped(&self) -> bool {
         self.stopped
@@ -85,6 +80,13 @@ mod tests {
             goals.record(GoalStatus::running(&format!("g{n}"), None));
         }
         assert!(goals.get("g0").is_none() && goals.get("g1").is_some());
-        assert_eq!(goals.running().count(), REMEMBERED_GOALS);
+        let running = (1..=REMEMBERED_GOALS)
+            .filter(|n| {
+                goals
+                    .get(&format!("g{n}"))
+                    .is_some_and(|s| !s.state.is_over())
+            })
+            .count();
+        assert_eq!(running, REMEMBERED_GOALS);
     }
 }

@@ -49,7 +49,7 @@ pub const MISS_HEARTBEAT: Duration = Duration::from_millis(500);
 
 /// How long a closing agent stays up after its last sample: two
 /// heartbeats, for a subscriber to notice and recover what it missed.
-pub const CLOSE_LINGER: Duration = Duration::from_millis(2 * 500);
+pub const CLOSE_LINGER: Duration = Duration::from_millis(2 * MISS_HEARTBEAT.as_millis() as u64);
 
 /// The Zenoh encoding of samples of type `T`: CBOR with its schema name.
 pub fn encoding_of<T: Message>() -> Encoding {
@@ -340,14 +340,11 @@ impl Agent {
     /// tells it) recovers them from the history cache: without it, the
     /// samples published in the instant before a stop are lost.
     pub async fn close(self) -> Result<()> {
-        let published: u64 = self
-            .manifest
-            .snapshot()
-            .streams
-            .iter()
-            .map(|s| s.published)
-            .sum();
-        if published > 0 {
+        let published = {
+            let counters = self.manifest.counters.lock().expect("manifest lock");
+            counters.iter().any(|c| c.load(Ordering::Relaxed) > 0)
+        };
+        if published {
             tokio::time::sleep(CLOSE_LINGER).await;
         }
         self.session

@@ -240,6 +240,11 @@ impl Prepared {
         &self.key
     }
 
+    /// The publisher instance it came from.
+    pub fn publisher(&self) -> &str {
+        &self.publisher
+    }
+
     /// The bytes it holds: payload and views.
     pub fn bytes(&self) -> usize {
         self.payload.len() + self.views.iter().map(|v| v.data.len()).sum::<usize>()

@@ -123,6 +123,10 @@ impl AwaitingSchema {
             held.push(sample);
             return Ok(());
         }
+        // Per sample: once the file has the channel, its schema is written.
+        if sink.has_channel(sample.key(), sample.publisher()) {
+            return sink.write_prepared(&sample, None);
+        }
         match schemas.of(sample.key()) {
             Some(json) => sink.write_prepared(&sample, json.as_deref()),
             None => {
