@@ -222,3 +222,111 @@ fn an_emergency_stop_halts_the_running_rig_and_every_agent_answers_in_time() {
         .iter()
         .any(|m| m.topic == "pwf/lab1/arm/state"));
 }
+
+/// One width sample of `python/tests/gripper_agent.py`.
+#[derive(Debug, Clone, serde::Deserialize)]
+struct Width {
+    goal: String,
+    run: u32,
+    width_m: f64,
+}
+
+#[test]
+fn a_python_agent_takes_a_goal_once_halts_on_cancel_and_answers_the_stop() {
+    let zenohd = Zenohd::start();
+    let mut gripper = KillOnDrop(
+        std::process::Command::new(python())
+            .arg(python_script("gripper_agent.py"))
+            .envs([
+                ("PWF_RIG", "lab1"),
+                ("PWF_MODE", "client"),
+                ("PWF_CONNECT", zenohd.endpoint.as_str()),
+                ("PWF_AGENT", "gripper"),
+            ])
+            .stdin(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let session = zenoh_client(&zenohd.endpoint);
+    let widths = Arc::new(Mutex::new(Vec::<Width>::new()));
+    let sink = widths.clone();
+    let _subscriber = zenoh::Wait::wait(
+        session
+            .declare_subscriber("pwf/lab1/gripper/width")
+            .callback(move |sample| {
+                let encoding = sample.encoding().to_string();
+                assert_eq!(encoding, "application/cbor;pwf.GripperWidth/1");
+                let sample: pwf_protocol::Sample<Width> =
+                    ciborium::from_reader(&*sample.payload().to_bytes()).unwrap();
+                sink.lock().unwrap().push(sample.body);
+            }),
+    )
+    .unwrap();
+    wait_until("the gripper", || status(&session, "gripper").is_some());
+    let apple = pwf_agents::world::catalog::food("apple", false).unwrap();
+    let grasp = |goal: &str| Command::Skill {
+        action: Action::Grasp,
+        trial: pwf_agents::world::catalog::trial(&apple, 1, 0),
+        start_ns: 0,
+        goal: goal.into(),
+    };
+    let ask =
+        |command: &Command| try_command(&session, "gripper", command).expect("the gripper answers");
+    let of_goal = |goal: &str| -> Vec<Width> {
+        let widths = widths.lock().unwrap();
+        widths.iter().filter(|w| w.goal == goal).cloned().collect()
+    };
+
+    // Taken at once; asked again, answered from the book, not run again.
+    assert_eq!(goal_of(&ask(&grasp("grasp-1"))).0, GoalState::Running);
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(goal_of(&ask(&grasp("grasp-1"))).0, GoalState::Running);
+    std::thread::sleep(Duration::from_millis(300));
+    // Cancelled mid-way: it stops where it is, half closed.
+    let cancelled = ask(&Command::Cancel {
+        goal: "grasp-1".into(),
+    });
+    assert_eq!(goal_of(&cancelled).0, GoalState::Cancelled, "{cancelled:?}");
+    std::thread::sleep(Duration::from_millis(500));
+    let first = of_goal("grasp-1");
+    assert!(first.iter().all(|w| w.run == 1), "run twice: {first:?}");
+    let last = first.last().expect("widths of the first grasp").width_m;
+    assert!(
+        (0.02..0.07).contains(&last),
+        "halted at {last} m, not mid-way"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(
+        of_goal("grasp-1").len(),
+        first.len(),
+        "moved after the cancel"
+    );
+
+    // The emergency stop reaches it in time, and it refuses goals until resumed.
+    let stop = run_ok(pwf().arg("stop").args(on_router(&zenohd.endpoint)));
+    let said = String::from_utf8_lossy(&stop.stdout);
+    let line = said
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some("gripper"))
+        .unwrap_or_else(|| panic!("the gripper did not answer: {said}"));
+    let ms: f64 = line.split_whitespace().nth(3).unwrap().parse().unwrap();
+    assert!(ms <= STOP_ANSWER_WITHIN_MS as f64, "{line}");
+    let refused = ask(&grasp("grasp-2"));
+    assert!(!refused.ok, "{refused:?}");
+    assert_eq!(goal_of(&refused).0, GoalState::Failed);
+    run_ok(
+        pwf()
+            .args(["stop", "--resume"])
+            .args(on_router(&zenohd.endpoint)),
+    );
+    assert_eq!(goal_of(&ask(&grasp("grasp-3"))).0, GoalState::Running);
+    wait_until("the third grasp to succeed", || {
+        goal_of(&ask(&Command::Result {
+            goal: "grasp-3".into(),
+        }))
+        .0 == GoalState::Succeeded
+    });
+    assert_eq!(of_goal("grasp-3").last().unwrap().width_m, 0.0);
+    assert!(of_goal("grasp-2").is_empty());
+    assert_eq!(terminate(&mut gripper.0).code(), Some(0));
+}

@@ -3,7 +3,11 @@
 
 use std::process::Stdio;
 
-use pwf_protocol::codec;
+use std::collections::BTreeMap;
+
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::messages::EventKind;
+use pwf_recorder::read::Recording;
 
 use crate::common::*;
 
@@ -102,10 +106,14 @@ fn the_shipped_rig_files_start_every_host() {
 }
 
 #[test]
-fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
-    // examples/force_torque.rs of the agent SDK: built outside pwf's binary,
-    // with a message type pwf does not know, started as `kind = "exec"`.
+fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_recorded_whole() {
+    // A force-torque agent twice, each with a message type pwf does not
+    // know, started as `kind = "exec"`: examples/force_torque.rs of the
+    // Rust SDK, built outside pwf's binary, and python/examples/
+    // force_torque.py of the Python package.
     let force_torque = example_binary("force_torque");
+    let python = python();
+    let python_agent = source_tree().join("python/examples/force_torque.py");
     let dir = scratch("exec-agent");
     let zenohd = Zenohd::start();
     let recording = dir.join("lab1.mcap");
@@ -122,6 +130,7 @@ fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
             "analyzer",
             "recorder",
             "ft",
+            "ft-py",
         ],
     )];
     let rig = sim_rig_file(
@@ -130,7 +139,10 @@ fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
         &recording,
         &protocol_toml("apple", "1", 1, "max"),
         &hosts,
-    ) + &format!("ft = {{ kind = \"exec\", command = [{force_torque:?}] }}\n");
+    ) + &format!(
+        "ft = {{ kind = \"exec\", command = [{force_torque:?}] }}\n\
+         ft-py = {{ kind = \"exec\", command = [{python:?}, {python_agent:?}] }}\n"
+    );
     std::fs::write(&rig_file, rig).unwrap();
 
     let checked = run_ok(
@@ -162,37 +174,96 @@ fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
     );
 
     let recorded = read(&recording);
+    let mut seqs = BTreeMap::new();
+    for agent in ["ft", "ft-py"] {
+        let key = format!("pwf/lab1/{agent}/wrench");
+        let stats = &recorded.stats()[&key];
+        assert_eq!(stats.schema.as_deref(), Some("pwf.Wrench/1"));
+        assert_eq!((stats.missed, stats.malformed), (0, 0), "{key}: {stats:?}");
+        let of_key: Vec<u64> = recorded
+            .messages
+            .iter()
+            .filter(|m| m.topic == key)
+            .map(|m| codec::peek_seq(&m.data).expect("an envelope"))
+            .collect();
+        assert!(of_key.len() > 100, "{} wrenches on {key}", of_key.len());
+        assert_eq!(of_key, (0..of_key.len() as u64).collect::<Vec<_>>());
+        let manifest = &recorded.metadata[&format!("pwf.agent.{agent}")]["manifest"];
+        assert!(manifest.contains("\"kind\":\"force-torque\""), "{manifest}");
+        assert!(dir.join(format!("logs/{agent}.log")).exists());
+        seqs.insert(agent, of_key);
+    }
     let key = "pwf/lab1/ft/wrench";
-    let stats = &recorded.stats()[key];
-    assert_eq!(stats.schema.as_deref(), Some("pwf.Wrench/1"));
-    assert_eq!((stats.missed, stats.malformed), (0, 0), "{stats:?}");
-    let seqs: Vec<u64> = recorded
-        .messages
-        .iter()
-        .filter(|m| m.topic == key)
-        .map(|m| codec::peek_seq(&m.data).expect("an envelope"))
-        .collect();
-    assert!(seqs.len() > 100, "{} wrenches", seqs.len());
-    assert_eq!(seqs, (0..seqs.len() as u64).collect::<Vec<_>>());
-    // The file describes the type with the schema the agent's manifest gave.
+    // The file describes the type with the schema the first agent's
+    // manifest gave: both agents' wrenches share one schema name.
     let schema = &recorded.schemas["pwf.Wrench/1"];
     assert!(
         schema.contains("force_n") && schema.contains("torque_nm"),
         "{schema}"
     );
-    let manifest = &recorded.metadata["pwf.agent.ft"]["manifest"];
-    assert!(manifest.contains("\"kind\":\"force-torque\""), "{manifest}");
-    assert!(dir.join("logs/ft.log").exists());
 
     // Python reads the type it was never told of, by its envelope.
-    let python = run_ok(
-        std::process::Command::new(python())
+    let counts = run_ok(
+        std::process::Command::new(&python)
             .arg(python_script("read_mcap.py"))
             .arg(&recording),
     );
-    let counts: std::collections::BTreeMap<String, usize> =
-        serde_json::from_slice(&python.stdout).unwrap();
-    assert_eq!(counts[key], seqs.len());
+    let counts: BTreeMap<String, usize> = serde_json::from_slice(&counts.stdout).unwrap();
+    assert_eq!(counts[key], seqs["ft"].len());
+
+    // pwf's Python reader finds each trial with what pwf's own reader holds.
+    let read_trials = run_ok(
+        std::process::Command::new(&python)
+            .arg(python_script("read_trials.py"))
+            .args([recording.as_os_str(), "pwf/lab1/ft-py/wrench".as_ref()]),
+    );
+    let by_python: serde_json::Value = serde_json::from_slice(&read_trials.stdout).unwrap();
+    let trials = by_python["trials"].as_array().unwrap();
+    let windows = trial_windows(&recorded);
+    let arm_times: Vec<i64> = decoded(&recorded)["pwf/lab1/arm/state"]
+        .iter()
+        .map(AnySample::t_ns)
+        .collect();
+    assert_eq!(trials.len(), windows.len(), "{by_python}");
+    for (trial, (id, (start, end))) in trials.iter().zip(&windows) {
+        assert_eq!(trial["id"], *id);
+        let arm = arm_times
+            .iter()
+            .filter(|t| (*start..=*end).contains(*t))
+            .count();
+        assert_eq!(trial["arm"], arm, "{trial}");
+        assert_eq!(trial["food"], "apple");
+        assert!(trial["arm_z_min_m"].as_f64().unwrap() < 0.05, "{trial}");
+        assert!(
+            trial["audio_frames"]["pwf/lab1/mic-board/audio"]
+                .as_u64()
+                .unwrap()
+                > 48_000
+        );
+        assert_eq!(
+            trial["frames"]["pwf/lab1/cam-overhead/color"]
+                .as_array()
+                .unwrap()
+                .len(),
+            2
+        );
+        assert!(trial["wrenches"].as_u64().unwrap() > 0);
+    }
+    assert_eq!(by_python["wrench_rows"], seqs["ft-py"].len());
+    assert_eq!(by_python["wrench_seq_gaps"], 0);
+    assert_eq!(
+        by_python["wrench_columns"],
+        serde_json::json!([
+            "force_n_0",
+            "force_n_1",
+            "force_n_2",
+            "torque_nm_0",
+            "torque_nm_1",
+            "torque_nm_2"
+        ])
+    );
+    assert_eq!(by_python["dataset"], windows.len());
+    assert_eq!(by_python["manifest_kind"], "force-torque");
 
     // Played back into another recorder, it keeps its schema.
     let copy = dir.join("copy.mcap");
@@ -210,13 +281,36 @@ fn a_program_of_the_users_own_joins_from_the_rig_file_and_is_recorded_whole() {
     play.extend(on_router(&zenohd.endpoint));
     run_ok(pwf().args(&play));
     wait_until("the copied wrenches", || {
-        status(&session, "copier").and_then(|c| c.get(key).copied()) == Some(seqs.len() as u64)
+        status(&session, "copier").and_then(|c| c.get(key).copied())
+            == Some(seqs["ft"].len() as u64)
     });
     assert_eq!(terminate(&mut copier.0).code(), Some(0));
     let copied = read(&copy);
-    assert_eq!(copied.stats()[key].received, seqs.len() as u64);
+    assert_eq!(copied.stats()[key].received, seqs["ft"].len() as u64);
     assert_eq!(
         copied.schemas["pwf.Wrench/1"], *schema,
         "the file's schema, replayed"
     );
+}
+
+/// Each trial's id and capture-time span, from the conductor's events.
+fn trial_windows(recording: &Recording) -> Vec<(String, (i64, i64))> {
+    let mut windows: Vec<(String, (i64, i64))> = Vec::new();
+    for sample in &decoded(recording)["pwf/lab1/events"] {
+        let AnySample::Event(event) = sample else {
+            continue;
+        };
+        let Some(trial) = &event.body.trial else {
+            continue;
+        };
+        match event.body.kind {
+            EventKind::TrialStart => windows.push((trial.id.clone(), (event.t_ns, i64::MAX))),
+            EventKind::TrialEnd => {
+                let window = windows.iter_mut().find(|w| w.0 == trial.id).unwrap();
+                window.1 .1 = event.t_ns;
+            }
+            _ => {}
+        }
+    }
+    windows
 }

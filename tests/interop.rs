@@ -1,5 +1,5 @@
-//! A researcher's laptop taps the live rig: the Python eclipse-zenoh client
-//! and `pwf tap`, both through zenohd.
+//! A researcher's laptop taps the live rig: pwf's Python package and
+//! `pwf tap`, both through zenohd; and the Python package's own tests.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -7,7 +7,25 @@ use std::process::{Command, Stdio};
 use crate::common::*;
 
 #[test]
-fn python_zenoh_subscriber_decodes_live_samples_with_cbor2() {
+fn the_python_packages_own_suite_passes() {
+    let suite = python_script("");
+    let out = Command::new(python())
+        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg(&suite)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "pytest failed:\n{said}");
+    // Every test ran: none was skipped or deselected.
+    let summary = said.lines().last().unwrap_or_default();
+    assert!(
+        summary.contains(" passed") && !summary.contains("skipped"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn pythons_tap_decodes_live_samples_through_the_router() {
     let dir = scratch("python-tap");
     let zenohd = Zenohd::start();
     let mut tap = Command::new(python())

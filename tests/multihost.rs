@@ -691,7 +691,7 @@ fn ls_with(lab: &Lab, config: &std::path::Path) -> Output {
         .unwrap()
 }
 
-/// `tests/python/put_as.py`: `count` samples on `key` as the identity of
+/// `python/tests/put_as.py`: `count` samples on `key` as the identity of
 /// `config`, from the laptop.
 fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq: u64) {
     run_ok(

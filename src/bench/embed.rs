@@ -53,7 +53,7 @@ fn numpy_seconds_per_image(python: &str, input: &[f32], size: usize) -> Result<f
             std::iter::repeat_n(input, count).flatten().copied(),
         )?;
         let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/python/efficientnet_reference.py");
+            .join("python/tests/efficientnet_reference.py");
         let start = Instant::now();
         let status = Command::new(python)
             .arg(&script)

@@ -21,7 +21,7 @@ const SAMPLE_RATE_HZ: u32 = 48_000;
 const SECONDS: usize = 60;
 /// Timed runs per measurement; the median is reported.
 const REPEATS: usize = 7;
-const LIBROSA_TIMING: &str = include_str!("../../tests/python/bench_librosa_mfcc.py");
+const LIBROSA_TIMING: &str = include_str!("../../python/tests/bench_librosa_mfcc.py");
 
 /// Sixty seconds of a contact-microphone-like signal: a chirp, a tone and
 /// deterministic noise.

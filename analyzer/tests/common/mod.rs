@@ -23,12 +23,12 @@ pub fn python_with(module: &str) -> PathBuf {
     python
 }
 
-/// A script of the root `tests/python/`.
+/// A script of `python/tests/`.
 pub fn script(name: &str) -> PathBuf {
     // At run time, as `cargo test` says: clones share one target directory.
     std::env::var_os("CARGO_MANIFEST_DIR")
         .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
-        .join("../tests/python")
+        .join("../python/tests")
         .join(name)
 }
 

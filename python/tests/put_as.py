@@ -6,8 +6,9 @@ what the caller checks for."""
 import sys
 import time
 
-import cbor2
 import zenoh
+
+import pwf
 
 config_path, key, count, first_seq = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 config = zenoh.Config.from_file(config_path)
@@ -19,8 +20,7 @@ with zenoh.open(config) as session:
     )
     for i in range(count):
         body = {"agent": "intruder", "offset_ns": 0, "rtt_ns": 0, "exchanges": 1}
-        sample = {"seq": first_seq + i, "t_ns": time.time_ns(), "body": body}
-        publisher.put(cbor2.dumps(sample))
+        publisher.put(pwf.encode_sample(first_seq + i, time.time_ns(), body))
         time.sleep(0.01)
     time.sleep(0.5)  # let the last puts leave before the session closes
 print(f"put {count}", flush=True)
