@@ -1,25 +1,12 @@
 //! `pwf`: the command line of the sensing fabric.
 //!
-//! Every subcommand is a thin layer over the library crates: `pwf agent …`
-//! runs one agent process, `pwf record`/`play`/`info`/`recover` work with
-//! MCAP files, `pwf ls`/`tap`/`clock` look at a live rig, and `pwf rig up` starts a
-//! whole simulated rig, runs the protocol and writes the recording.
+//! The command line is [`pwf::cli`]: every subcommand is a thin layer over
+//! the library (`src/lib.rs`) and the crates below it. `pwf agent …` runs
+//! one agent process, `pwf record`/`play`/`info`/`recover` work with MCAP
+//! files, `pwf ls`/`tap`/`clock` look at a live rig, and `pwf rig up`
+//! starts a whole rig, runs the protocol and writes the recording.
 
-mod bench;
-mod dataset;
-mod eval;
-mod features;
-mod foxglove_bridge;
-mod info;
-mod live;
-mod mfcc;
-mod netns;
-mod npy;
-mod rig;
-mod secure;
-
-use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::Parser;
 
 /// mimalloc instead of the system allocator. A trunk's forward pass
 /// allocates activations of megabytes layer after layer; glibc hands such
@@ -29,222 +16,12 @@ use clap::{Parser, Subcommand};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-/// A distributed sensing fabric for robots that learn food by playing with it.
-#[derive(Parser)]
-#[command(name = "pwf", version, about)]
-struct Cli {
-    #[command(subcommand)]
-    command: Commands,
-}
-
-#[derive(Subcommand)]
-enum Commands {
-    /// Start a rig, run the protocol, and record it.
-    Rig {
-        #[command(subcommand)]
-        command: RigCommand,
-    },
-    /// Run one agent process.
-    Agent {
-        #[command(subcommand)]
-        agent: AgentCommand,
-    },
-    /// Record the rig's key space to MCAP until interrupted.
-    Record(pwf_recorder::record::RecordArgs),
-    /// Publish a recording back on its keys.
-    Play(pwf_recorder::replay::PlayArgs),
-    /// Show a recording's channels, counts, rates, duration and gaps.
-    Info(info::InfoArgs),
-    /// Rebuild a complete recording from one cut off by a crash.
-    Recover {
-        /// The damaged file.
-        input: std::path::PathBuf,
-        /// Where to write the complete one.
-        output: std::path::PathBuf,
-    },
-    /// List live agents and their streams.
-    Ls(live::LsArgs),
-    /// Decode and print samples live, with per-stream rate and gaps.
-    Tap(live::TapArgs),
-    /// Measure every live agent's clock offset and round-trip time.
-    Clock(live::ClockArgs),
-    /// Emergency stop: every agent of the rig halts its motion now.
-    Stop(live::StopArgs),
-    /// Serve the live rig to Foxglove over its WebSocket protocol.
-    Foxglove(foxglove_bridge::FoxgloveArgs),
-    /// A microphone agent, as `pwf agent mic`; `pwf mic --list` shows the
-    /// input devices to capture from.
-    Mic(pwf_agents::microphone::MicArgs),
-    /// MFCCs of a WAV file, exactly as librosa computes them, into a .npy.
-    Mfcc(mfcc::MfccArgs),
-    /// The paper's per-trial features (P, A_play, labels) from recordings.
-    Features(features::FeaturesArgs),
-    /// Write recordings out as a dataset in the paper's layout (folders by
-    /// food, slice and trial: WAV, PNG, CSV, labels.json).
-    Export(dataset::export::ExportArgs),
-    /// Read a dataset in the paper's layout back into a recording.
-    Import(dataset::import::ImportArgs),
-    /// The paper's evaluation end to end: embeddings, Table 1, Table 2, Figure 7.
-    Eval(Box<eval::EvalArgs>),
-    /// Measure pwf against its baselines (`pwf bench fabric`).
-    Bench(bench::BenchArgs),
-    /// A secured rig's CA, certificates, Zenoh configs and access control.
-    Certs(secure::CertsArgs),
-}
-
-#[derive(Subcommand)]
-enum RigCommand {
-    /// Start the agents and the recorder, run the protocol, write the MCAP.
-    Up(Box<rig::UpArgs>),
-    /// Check a rig file and show what a host would start.
-    Check(rig::CheckArgs),
-}
-
-#[derive(Subcommand)]
-enum AgentCommand {
-    /// A simulated 7-DoF arm with the playing skills.
-    Arm(pwf_agents::arm::ArmArgs),
-    /// A camera (overhead RGB-D or side view): simulated or an image folder.
-    Camera(pwf_agents::camera::CameraArgs),
-    /// A contact microphone: simulated, a WAV file, or a real device.
-    Mic(pwf_agents::microphone::MicArgs),
-    /// The conductor: runs the playing protocol once.
-    Conductor(pwf_agents::conductor::ConductorArgs),
-    /// The live analyzer: each trial's features as it ends.
-    Analyzer(pwf_analyzer::agent::AnalyzerArgs),
-}
-
-fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("PWF_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,pwf=info"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
-}
-
-async fn dispatch(cli: Cli) -> Result<()> {
-    match cli.command {
-        Commands::Rig { command } => match command {
-            RigCommand::Up(args) => rig::up(*args).await,
-            RigCommand::Check(args) => rig::check(&args),
-        },
-        Commands::Agent { agent } => match agent {
-            AgentCommand::Arm(args) => pwf_agents::arm::run(args).await,
-            AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,
-            AgentCommand::Mic(args) => pwf_agents::microphone::run(args).await,
-            AgentCommand::Conductor(args) => pwf_agents::conductor::run(args).await,
-            AgentCommand::Analyzer(args) => pwf_analyzer::agent::run(args).await,
-        },
-        Commands::Record(args) => {
-            let summary = pwf_recorder::record::run(args).await?;
-            pwf_recorder::record::print_summary(&summary);
-            Ok(())
-        }
-        Commands::Play(args) => {
-            let summary = pwf_recorder::replay::run(args).await?;
-            println!(
-                "played {} messages on {} topics",
-                summary.messages, summary.topics
-            );
-            Ok(())
-        }
-        Commands::Info(args) => info::run(&args),
-        Commands::Recover { input, output } => {
-            let recovered = pwf_recorder::recover::recover(&input, &output)?;
-            print!("{}", recovery_report(&recovered, &output));
-            Ok(())
-        }
-        Commands::Ls(args) => live::ls(args).await,
-        Commands::Tap(args) => live::tap(args).await,
-        Commands::Clock(args) => live::clock(args).await,
-        Commands::Stop(args) => live::stop(args).await,
-        Commands::Mic(args) => pwf_agents::microphone::run(args).await,
-        Commands::Foxglove(args) => foxglove_bridge::run(args).await,
-        Commands::Bench(args) => bench::run(args).await,
-        Commands::Mfcc(args) => mfcc::run(&args),
-        Commands::Features(args) => features::run(&args),
-        Commands::Eval(args) => eval::run(&args),
-        Commands::Export(args) => {
-            let trials = dataset::export::run(&args)?;
-            println!("exported {trials} trials into {}", args.out.display());
-            Ok(())
-        }
-        Commands::Import(args) => {
-            let trials = dataset::import::run(&args)?;
-            println!("imported {trials} trials into {}", args.out.display());
-            Ok(())
-        }
-        Commands::Certs(args) => secure::run(&args),
-    }
-}
-
-/// What `pwf recover` salvaged and lost, a line each.
-fn recovery_report(r: &pwf_recorder::recover::Recovered, output: &std::path::Path) -> String {
-    let mut out = format!(
-        "recovered {} messages into {}\n",
-        r.messages,
-        output.display()
-    );
-    if r.truncated {
-        out += &format!(
-            "the input was cut off: {} bytes at its end held no whole record\n",
-            r.torn_tail
-        );
-    }
-    if !r.damaged.is_empty() {
-        let at: Vec<String> = r
-            .damaged
-            .iter()
-            .map(|(offset, len)| format!("{len} bytes at offset {offset}"))
-            .collect();
-        out += &format!(
-            "skipped {} damaged stretches, {} bytes: {}\n",
-            r.damaged.len(),
-            r.damaged_bytes(),
-            at.join(", ")
-        );
-    }
-    if r.orphans > 0 {
-        out += &format!(
-            "left out {} messages whose channel was defined in a damaged stretch\n",
-            r.orphans
-        );
-    }
-    out += &format!(
-        "samples missing by seq in the recovered streams: {}\n",
-        r.missed
-    );
-    out
-}
-
-/// The exit status for error `e`: [`EXIT_EXISTS`] when it refused to
-/// overwrite a recording, 1 otherwise.
-fn exit_code(e: &anyhow::Error) -> i32 {
-    let exists = e.chain().any(|cause| {
-        matches!(
-            cause.downcast_ref::<pwf_recorder::Error>(),
-            Some(pwf_recorder::Error::Exists { .. })
-        )
-    });
-    if exists {
-        EXIT_EXISTS
-    } else {
-        1
-    }
-}
-
-/// Exit status of a run that refused to overwrite an existing recording,
-/// so that a service manager can tell it from a crash and not restart
-/// into it (`RestartPreventExitStatus=3` in `deploy/systemd`).
-const EXIT_EXISTS: i32 = 3;
-
 #[tokio::main]
 async fn main() {
-    init_logging();
-    let cli = Cli::parse();
-    if let Err(e) = dispatch(cli).await {
+    pwf::cli::init_logging();
+    let cli = pwf::cli::Cli::parse();
+    if let Err(e) = pwf::cli::dispatch(cli).await {
         eprintln!("pwf: {e:#}");
-        std::process::exit(exit_code(&e));
+        std::process::exit(pwf::cli::exit_code(&e));
     }
 }

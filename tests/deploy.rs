@@ -175,6 +175,7 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
 
     let recorded = read(&recording);
     let mut seqs = BTreeMap::new();
+    let mut schemas = BTreeMap::new();
     for agent in ["ft", "ft-py"] {
         let key = format!("pwf/lab1/{agent}/wrench");
         let stats = &recorded.stats()[&key];
@@ -188,18 +189,28 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
             .collect();
         assert!(of_key.len() > 100, "{} wrenches on {key}", of_key.len());
         assert_eq!(of_key, (0..of_key.len() as u64).collect::<Vec<_>>());
-        let manifest = &recorded.metadata[&format!("pwf.agent.{agent}")]["manifest"];
-        assert!(manifest.contains("\"kind\":\"force-torque\""), "{manifest}");
+        let manifest: serde_json::Value =
+            serde_json::from_str(&recorded.metadata[&format!("pwf.agent.{agent}")]["manifest"])
+                .unwrap();
+        assert_eq!(manifest["kind"], "force-torque");
+        let schema = manifest["streams"][0]["json_schema"].as_str().unwrap();
+        assert!(
+            schema.contains("force_n") && schema.contains("torque_nm"),
+            "{schema}"
+        );
         assert!(dir.join(format!("logs/{agent}.log")).exists());
         seqs.insert(agent, of_key);
+        schemas.insert(agent, schema.to_owned());
     }
     let key = "pwf/lab1/ft/wrench";
-    // The file describes the type with the schema the first agent's
-    // manifest gave: both agents' wrenches share one schema name.
-    let schema = &recorded.schemas["pwf.Wrench/1"];
+    // Both agents' wrenches are `pwf.Wrench/1`, each described in the file
+    // by the schema its own manifest gave.
     assert!(
-        schema.contains("force_n") && schema.contains("torque_nm"),
-        "{schema}"
+        schemas
+            .values()
+            .any(|s| *s == recorded.schemas["pwf.Wrench/1"]),
+        "{}",
+        recorded.schemas["pwf.Wrench/1"]
     );
 
     // Python reads the type it was never told of, by its envelope.
@@ -288,8 +299,8 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
     let copied = read(&copy);
     assert_eq!(copied.stats()[key].received, seqs["ft"].len() as u64);
     assert_eq!(
-        copied.schemas["pwf.Wrench/1"], *schema,
-        "the file's schema, replayed"
+        copied.schemas["pwf.Wrench/1"], schemas["ft"],
+        "the file's schema of the Rust agent's wrenches, replayed"
     );
 }
 

@@ -26,7 +26,9 @@ class RecordingWriter:
         self._channels = {}
         self._seqs = {}
 
-    def put(self, topic: str, schema: str, t_ns: int, body) -> None:
+    def put(self, topic: str, schema: str, t_ns: int, body, log_time: int | None = None) -> None:
+        """Writes one sample captured at ``t_ns``, received at ``log_time``
+        (by default, just after)."""
         if topic not in self._channels:
             schema_id = self._writer.register_schema(schema, "jsonschema", b"{}")
             self._channels[topic] = self._writer.register_channel(
@@ -35,7 +37,8 @@ class RecordingWriter:
         seq = self._seqs.get(topic, 0)
         self._seqs[topic] = seq + 1
         data = pwf.encode_sample(seq, t_ns, body)
-        self._writer.add_message(self._channels[topic], t_ns + 1_000, data, t_ns, seq)
+        received = t_ns + 1_000 if log_time is None else log_time
+        self._writer.add_message(self._channels[topic], received, data, t_ns, seq)
 
     def manifest(self, agent: str, keys: list[str]) -> None:
         info = {"name": agent, "streams": [{"key": k} for k in keys]}

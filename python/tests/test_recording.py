@@ -84,3 +84,26 @@ def test_a_trial_dataset_serves_each_trial_as_arrays(split_recording):
     assert item["arm"]["pwf/lab1/arm/state"].shape == (10, len(dataset.arm_columns))
     assert item["audio"]["pwf/lab1/mic-board/audio"].shape == (40, 1)
     assert pwf.TrialDataset(split_recording, transform=lambda i: i["id"])[0] == "apple/s01/t0"
+
+
+def test_a_sample_recorded_long_after_its_trial_was_handed_out_is_an_error(tmp_path):
+    writer = RecordingWriter(tmp_path / "late.mcap")
+    play_trial(writer, "apple/s01/t0", "apple", 100 * SECOND)
+    play_trial(writer, "apple/s01/t1", "apple", 200 * SECOND)
+    # A state of the first trial, recovered only after the second trial.
+    writer.put("pwf/lab1/arm/state", "pwf.ArmState/1", 100 * SECOND + 50, {"late": True}, log_time=300 * SECOND)
+    writer.close()
+    trials = pwf.Recording(tmp_path / "late.mcap").iter_trials()
+    assert next(trials).trial.id == "apple/s01/t0"
+    with pytest.raises(pwf.PwfError, match="captured in trial apple/s01/t0 but recorded"):
+        list(trials)
+
+
+def test_a_sample_recovered_soon_after_joins_its_trial(tmp_path):
+    writer = RecordingWriter(tmp_path / "soon.mcap")
+    play_trial(writer, "apple/s01/t0", "apple", 100 * SECOND)
+    play_trial(writer, "apple/s01/t1", "apple", 110 * SECOND)
+    writer.put("pwf/lab1/arm/state", "pwf.ArmState/1", 100 * SECOND + 50, {"late": True}, log_time=120 * SECOND)
+    writer.close()
+    first, second = pwf.Recording(tmp_path / "soon.mcap").iter_trials()
+    assert len(first.samples["pwf/lab1/arm/state"]) == 11 and len(second.samples["pwf/lab1/arm/state"]) == 10

@@ -54,6 +54,26 @@ pub fn split(samples: &[&Sample], seed: u64) -> Split {
     Split { train, test }
 }
 
+/// The leave-one-food-out folds: for each food, in name order, a split
+/// that tests on all of its trials (raw and boiled together) and trains on
+/// every other food's.
+pub fn food_folds(samples: &[&Sample]) -> Vec<(String, Split)> {
+    let foods: Vec<&str> = samples
+        .iter()
+        .map(|s| s.features.trial.food.as_str())
+        .collect();
+    let mut distinct = foods.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    distinct
+        .into_iter()
+        .map(|held_out| {
+            let (test, train) = (0..samples.len()).partition(|&i| foods[i] == held_out);
+            (held_out.to_owned(), Split { train, test })
+        })
+        .collect()
+}
+
 /// What is predicted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -229,24 +249,113 @@ pub fn score(
             folds: 1,
         };
     }
-    let items: Vec<&str> = samples
+    let folds: Vec<f64> = food_folds(samples)
         .iter()
-        .map(|s| s.features.trial.food.as_str())
-        .collect();
-    let mut distinct = items.clone();
-    distinct.sort();
-    distinct.dedup();
-    let folds: Vec<f64> = distinct
-        .iter()
-        .map(|held_out| {
-            let (test, train): (Vec<usize>, Vec<usize>) =
-                (0..samples.len()).partition(|&i| items[i] == *held_out);
-            accuracy(&train, &test)
-        })
+        .map(|(_, fold)| accuracy(&fold.train, &fold.test))
         .collect();
     Score {
         value: folds.iter().sum::<f64>() / folds.len().max(1) as f64,
         tested: samples.len(),
         folds: folds.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pwf_agents::world::catalog;
+    use pwf_protocol::messages::TrialFeatures;
+
+    /// Trials of `foods` (name, boiled), `slices` slice numbers each and
+    /// `trials` trials a slice.
+    fn samples(foods: &[(&str, bool)], slices: u8, trials: u32) -> Vec<Sample> {
+        let mut out = Vec::new();
+        for &(name, cooked) in foods {
+            let food = catalog::food(name, cooked).unwrap();
+            for slice in 1..=slices {
+                for trial in 0..trials {
+                    let features = TrialFeatures {
+                        trial: catalog::trial(&food, slice, trial),
+                        windows: Vec::new(),
+                        z_f_m: None,
+                        delta_z_m: None,
+                        w_g_m: None,
+                        a_play_mics: Vec::new(),
+                        n_mfcc: 0,
+                        a_play: None,
+                        a_play_pca: None,
+                        a_cut_mics: Vec::new(),
+                        a_cut: None,
+                        a_cut_pca: None,
+                        missing: Vec::new(),
+                    };
+                    let image = image::RgbImage::new(1, 1);
+                    out.push(Sample { features, image });
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_split_tests_one_trial_of_every_item_and_slice_type() {
+        let owned = samples(
+            &[("apple", false), ("apple", true), ("carrot", false)],
+            3,
+            5,
+        );
+        let all: Vec<&Sample> = owned.iter().collect();
+        let split = split(&all, 7);
+        let mut tested: BTreeMap<(String, u8), usize> = BTreeMap::new();
+        for &i in &split.test {
+            let key = (all[i].food_item(), all[i].features.trial.slice_type);
+            *tested.entry(key).or_default() += 1;
+        }
+        let groups: std::collections::BTreeSet<(String, u8)> = all
+            .iter()
+            .map(|s| (s.food_item(), s.features.trial.slice_type))
+            .collect();
+        assert_eq!(tested.len(), groups.len(), "{tested:?}");
+        assert!(tested.values().all(|&n| n == 1), "{tested:?}");
+        // Disjoint, and together every trial.
+        let mut every: Vec<usize> = split.train.iter().chain(&split.test).copied().collect();
+        every.sort_unstable();
+        assert_eq!(every, (0..all.len()).collect::<Vec<_>>());
+        // Seeded: the same seed draws the same split, another seed another.
+        assert_eq!(super::split(&all, 7).test, split.test);
+        assert_ne!(super::split(&all, 8).test, split.test);
+    }
+
+    #[test]
+    fn a_trial_alone_in_its_group_stays_in_training() {
+        let owned = samples(&[("apple", false)], 2, 1);
+        let all: Vec<&Sample> = owned.iter().collect();
+        let split = split(&all, 1);
+        assert!(split.test.is_empty());
+        assert_eq!(split.train, [0, 1]);
+    }
+
+    #[test]
+    fn each_food_is_held_out_once_raw_and_boiled_together() {
+        let owned = samples(
+            &[("carrot", false), ("apple", true), ("apple", false)],
+            2,
+            2,
+        );
+        let all: Vec<&Sample> = owned.iter().collect();
+        let folds = food_folds(&all);
+        let held: Vec<&str> = folds.iter().map(|(food, _)| food.as_str()).collect();
+        assert_eq!(held, ["apple", "carrot"]);
+        let (_, apple) = &folds[0];
+        assert_eq!(apple.test.len(), 8, "raw and boiled apple");
+        assert!(apple
+            .test
+            .iter()
+            .all(|&i| all[i].features.trial.food == "apple"));
+        assert!(apple
+            .train
+            .iter()
+            .all(|&i| all[i].features.trial.food == "carrot"));
+        assert_eq!(apple.train.len() + apple.test.len(), all.len());
     }
 }

@@ -366,7 +366,7 @@ impl Rig {
                 Kind::Exec => self.exec_plan(name, agent)?,
                 _ => {
                     let args = self.command_line(name, agent)?;
-                    crate::Cli::try_parse_from(
+                    crate::cli::Cli::try_parse_from(
                         std::iter::once("pwf".to_owned()).chain(args.clone()),
                     )
                     .map_err(|e| anyhow!("agent {name}: {}", first_line(&e)))?;

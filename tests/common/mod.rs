@@ -1,8 +1,7 @@
 //! What the multi-process tests share: the `pwf` binary, a real zenohd from
 //! PATH, the Python venv, and reading recordings back.
 
-#[path = "../../src/netns.rs"]
-pub mod netns;
+pub use pwf::netns;
 
 use std::collections::BTreeMap;
 use std::net::TcpStream;

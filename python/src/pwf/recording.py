@@ -20,6 +20,7 @@ more than the trials still open.
 
 from __future__ import annotations
 
+import bisect
 import json
 import os
 from collections.abc import Iterable, Iterator
@@ -39,6 +40,12 @@ ARM_STATE = "pwf.ArmState/1"
 AUDIO_CHUNK = "pwf.AudioChunk/1"
 IMAGE = "pwf.Image/1"
 EVENT = "pwf.Event/1"
+
+#: How far past a trial's end every stream must have moved, in capture time,
+#: before :meth:`Recording.iter_trials` hands the trial out: samples the
+#: recorder recovered come after later ones, by about a second of real
+#: time, which a simulated rig at full speed makes tens of seconds.
+RELEASE_AFTER_NS = 60 * 1_000_000_000
 
 _VIEWS = "/foxglove/"
 _PUBLISHER = "pwf.publisher"
@@ -245,8 +252,14 @@ class Recording:
 
     def iter_trials(self, topics: Iterable[str] | None = None, aligned: bool = False) -> Iterator[TrialData]:
         """Each trial with the samples of ``topics`` (default: every data
-        topic) captured during it, in one pass over the files. A trial is
-        handed out once every topic has moved past its end."""
+        topic) captured during it, in one pass over the files.
+
+        Samples are in the file in the order they arrived, and one the
+        recorder recovered arrives after later ones of its stream. So a
+        trial is handed out once every topic has moved
+        :data:`RELEASE_AFTER_NS` of capture time past its end (or has no
+        messages left); a sample that still falls in a trial handed out
+        raises :class:`PwfError` rather than go missing."""
         trials = self.trials(aligned)
         if topics is None:
             topics = [t for t, e in self._topics.items() if e["schema"] not in (EVENT, CLOCK_OFFSET_SCHEMA)]
@@ -254,22 +267,31 @@ class Recording:
         schemas = {t: self._topics[t]["schema"] for t in topics}
         left = {t: self._topics[t]["messages"] for t in topics}
         latest = dict.fromkeys(topics, -(2**63))
-        open_trials = [TrialData(t, {}, schemas) for t in trials]
+        gathered = [TrialData(t, {}, schemas) for t in trials]
+        starts = [t.start_ns for t in trials]
+        released = 0  # gathered[:released] are handed out
 
-        def done(data: TrialData) -> bool:
-            end = data.trial.end_ns
-            return end is not None and all(left[t] == 0 or latest[t] > end for t in topics)
+        def over(trial: Trial) -> bool:
+            if trial.end_ns is None:
+                return False
+            return all(left[t] == 0 or latest[t] > trial.end_ns + RELEASE_AFTER_NS for t in topics)
 
         for m in self.messages(topics, aligned):
             left[m.topic] -= 1
             latest[m.topic] = max(latest[m.topic], m.t_ns)
-            for data in open_trials:
-                if data.trial.contains(m.t_ns):
-                    data.samples.setdefault(m.topic, []).append(Sample(m.seq, m.t_ns, m.body))
-                    break
-            while open_trials and done(open_trials[0]):
-                yield open_trials.pop(0)
-        yield from open_trials
+            at = bisect.bisect_right(starts, m.t_ns) - 1
+            if at >= 0 and trials[at].contains(m.t_ns):
+                if at < released:
+                    raise PwfError(
+                        f"{m.topic} seq {m.seq}: captured in trial {trials[at].id} but recorded "
+                        f"more than {RELEASE_AFTER_NS / 1e9:.0f} s of capture time after its stream moved on"
+                    )
+                gathered[at].samples.setdefault(m.topic, []).append(Sample(m.seq, m.t_ns, m.body))
+            while released < len(gathered) and over(trials[released]):
+                yield gathered[released]
+                gathered[released] = None  # its samples are the caller's now
+                released += 1
+        yield from gathered[released:]
 
     def _read(self, topics: list[str], aligned: bool) -> Iterator[Message]:
         if not topics:
