@@ -133,21 +133,11 @@ impl Extractor {
             .collect();
         self.ahead.retain(|(id, _), _| *id != data.trial.id);
         let mics: Vec<String> = data.audio.iter().map(|(mic, _)| mic.clone()).collect();
-        let mut features = TrialFeatures {
-            trial: data.trial.clone(),
-            windows: data.windows.clone(),
-            z_f_m: None,
-            delta_z_m: None,
-            w_g_m: None,
-            a_play_mics: Vec::new(),
-            n_mfcc: self.config.mfcc.n_mfcc as u32,
-            a_play: None,
-            a_play_pca: None,
-            a_cut_mics: Vec::new(),
-            a_cut: None,
-            a_cut_pca: None,
-            missing: Vec::new(),
-        };
+        let mut features = TrialFeatures::of_trial(
+            data.trial.clone(),
+            data.windows.clone(),
+            self.config.mfcc.n_mfcc as u32,
+        );
         match kind {
             TrialKind::Play => {
                 let [push, grasp, _release] = [0, 1, 2].map(|i| &windows[i]);

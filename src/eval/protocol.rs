@@ -274,23 +274,11 @@ mod tests {
             let food = catalog::food(name, cooked).unwrap();
             for slice in 1..=slices {
                 for trial in 0..trials {
-                    let features = TrialFeatures {
-                        trial: catalog::trial(&food, slice, trial),
-                        windows: Vec::new(),
-                        z_f_m: None,
-                        delta_z_m: None,
-                        w_g_m: None,
-                        a_play_mics: Vec::new(),
-                        n_mfcc: 0,
-                        a_play: None,
-                        a_play_pca: None,
-                        a_cut_mics: Vec::new(),
-                        a_cut: None,
-                        a_cut_pca: None,
-                        missing: Vec::new(),
-                    };
-                    let image = image::RgbImage::new(1, 1);
-                    out.push(Sample { features, image });
+                    let trial = catalog::trial(&food, slice, trial);
+                    out.push(Sample {
+                        features: TrialFeatures::of_trial(trial, Vec::new(), 0),
+                        image: image::RgbImage::new(1, 1),
+                    });
                 }
             }
         }

@@ -51,6 +51,28 @@ pub struct TrialFeatures {
 }
 
 /// One action of a trial as bracketed by the conductor's events.
+impl TrialFeatures {
+    /// A trial's features before any is computed: the analyzer's start,
+    /// and a test's sample of labels alone.
+    pub fn of_trial(trial: Trial, windows: Vec<ActionWindow>, n_mfcc: u32) -> Self {
+        Self {
+            trial,
+            windows,
+            z_f_m: None,
+            delta_z_m: None,
+            w_g_m: None,
+            a_play_mics: Vec::new(),
+            n_mfcc,
+            a_play: None,
+            a_play_pca: None,
+            a_cut_mics: Vec::new(),
+            a_cut: None,
+            a_cut_pca: None,
+            missing: Vec::new(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ActionWindow {
     /// The action.
