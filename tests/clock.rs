@@ -106,6 +106,23 @@ fn a_skewed_agent_s_offset_is_measured_within_2_ms_recorded_and_shown() {
         assert!((aligned - captured).abs() <= TOLERANCE_NS, "chunk {k}");
     }
 
+    // pwf's Python reader moves them by the same rule, to the nanosecond.
+    let by_python = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("aligned_times.py"))
+            .arg(&out)
+            .arg("pwf/lab1/mic-board/audio"),
+    );
+    let times: Vec<(i64, i64)> = serde_json::from_slice(&by_python.stdout).unwrap();
+    let expected: Vec<(i64, i64)> = audio
+        .iter()
+        .map(|chunk| {
+            let t_ns = chunk.t_ns();
+            (t_ns, offsets.to_recorder_clock("mic-board", t_ns).unwrap())
+        })
+        .collect();
+    assert_eq!(times, expected);
+
     // `pwf info` shows the offsets per agent.
     let info = run_ok(pwf().arg("info").arg(&out));
     let info = String::from_utf8_lossy(&info.stdout);
