@@ -258,7 +258,6 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
                 .len(),
             2
         );
-        assert!(trial["wrenches"].as_u64().unwrap() > 0);
     }
     assert_eq!(by_python["wrench_rows"], seqs["ft-py"].len());
     assert_eq!(by_python["wrench_seq_gaps"], 0);

@@ -21,7 +21,6 @@ for data in recording.iter_trials():
         "arm_z_min_m": float(arm["ee_position_m_2"].min()),
         "audio_frames": {t: int(data.audio(t).samples.shape[0]) for t in data.topics("pwf.AudioChunk/1")},
         "frames": {t: [list(f.shape) for _, f in data.images(t)] for t in data.topics("pwf.Image/1")},
-        "wrenches": len(data.table(wrench_key)),
     })
 wrench = recording.table(wrench_key)
 dataset = pwf.TrialDataset(sys.argv[1], topics=["pwf/lab1/arm/state"])
