@@ -48,7 +48,7 @@ pub use ask::{
 pub use connect::{ConnectArgs, Mode};
 pub use error::{BoxError, Error, Result};
 pub use goals::Goals;
-pub use lockstep::{serve_lock_step, Grid, OnTick, Window};
+pub use lockstep::{serve_lock_step, Grid, OnTick, RigClock, Window};
 pub use runtime::{encoding_of, shutdown_signal, Agent, RawStream, Stream, StreamSpec};
 pub use serve::{answer_command, serve_free_running, OnCommand, StatusOnly};
 

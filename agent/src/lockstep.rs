@@ -28,6 +28,45 @@ pub const EPOCH_ENV: &str = "PWF_EPOCH_NS";
 /// The world's seed, as `pwf rig up` hands it to a clocked `exec` agent.
 pub const SEED_ENV: &str = "PWF_SEED";
 
+/// What `pwf rig up` hands a clocked (`ticked = true`) `exec` agent besides
+/// its connection: where the rig clock starts, and the world's seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RigClock {
+    /// The rig clock at the start of the run, ns since the UNIX epoch: the
+    /// agent's [`LockStep::new`].
+    pub epoch_ns: i64,
+    /// The world's seed, for an agent that simulates what it publishes.
+    pub seed: u64,
+}
+
+impl RigClock {
+    /// From [`EPOCH_ENV`] and [`SEED_ENV`].
+    pub fn from_env() -> Result<Self> {
+        Self::from_vars(|name| std::env::var(name).ok())
+    }
+
+    fn from_vars(var: impl Fn(&str) -> Option<String>) -> Result<Self> {
+        let read = |name: &str| {
+            var(name).ok_or_else(|| {
+                Error::Options(format!(
+                    "{name} is not set: `pwf rig up` sets it for an agent with `ticked = true`"
+                ))
+            })
+        };
+        let epoch = read(EPOCH_ENV)?;
+        let epoch_ns = epoch.parse().map_err(|_| {
+            Error::Options(format!(
+                "{EPOCH_ENV}={epoch:?} is not ns since the UNIX epoch"
+            ))
+        })?;
+        let seed = read(SEED_ENV)?;
+        let seed = seed.parse().map_err(|_| {
+            Error::Options(format!("{SEED_ENV}={seed:?} is not an unsigned integer"))
+        })?;
+        Ok(Self { epoch_ns, seed })
+    }
+}
+
 /// Longest step of rig time one tick may take: the conductor's ticks are
 /// tens of milliseconds, and each step's samples are made at once (a tick
 /// to the end of time would never end).
@@ -192,6 +231,32 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_rig_clock_is_read_from_what_rig_up_sets() {
+        let vars = |epoch: &'static str| {
+            move |name: &str| match name {
+                EPOCH_ENV => Some(epoch.to_owned()),
+                SEED_ENV => Some("7".to_owned()),
+                _ => None,
+            }
+        };
+        assert_eq!(
+            RigClock::from_vars(vars("1767225600000000000")).unwrap(),
+            RigClock {
+                epoch_ns: 1_767_225_600_000_000_000,
+                seed: 7
+            }
+        );
+        assert_eq!(
+            RigClock::from_vars(vars("soon")).unwrap_err().to_string(),
+            "PWF_EPOCH_NS=\"soon\" is not ns since the UNIX epoch"
+        );
+        assert!(RigClock::from_vars(|_| None)
+            .unwrap_err()
+            .to_string()
+            .contains("PWF_EPOCH_NS is not set"));
+    }
 
     #[test]
     fn a_grid_yields_each_sample_once_whatever_the_windows() {
