@@ -231,9 +231,11 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
     let by_python: serde_json::Value = serde_json::from_slice(&read_trials.stdout).unwrap();
     let trials = by_python["trials"].as_array().unwrap();
     let windows = trial_windows(&recorded);
-    let arm_times: Vec<i64> = decoded(&recorded)["pwf/lab1/arm/state"]
+    let arm_times: Vec<i64> = recorded
+        .messages
         .iter()
-        .map(AnySample::t_ns)
+        .filter(|m| m.topic == "pwf/lab1/arm/state")
+        .map(|m| codec::peek_header(&m.data).unwrap().t_ns)
         .collect();
     assert_eq!(trials.len(), windows.len(), "{by_python}");
     for (trial, (id, (start, end))) in trials.iter().zip(&windows) {
@@ -306,9 +308,13 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
 /// Each trial's id and capture-time span, from the conductor's events.
 fn trial_windows(recording: &Recording) -> Vec<(String, (i64, i64))> {
     let mut windows: Vec<(String, (i64, i64))> = Vec::new();
-    for sample in &decoded(recording)["pwf/lab1/events"] {
-        let AnySample::Event(event) = sample else {
-            continue;
+    let events = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == "pwf/lab1/events");
+    for message in events {
+        let Ok(AnySample::Event(event)) = AnySample::decode(&message.schema, &message.data) else {
+            panic!("an event that does not decode");
         };
         let Some(trial) = &event.body.trial else {
             continue;

@@ -199,10 +199,13 @@ class Agent:
         self._stop_hook: Callable[[], None] | None = None
         self._token = None
         self._shutdown = threading.Event()
+        # Each answers on its own key, not the query's: one query to
+        # `pwf/<rig>/*/@cmd` (the emergency stop) tells the agents apart so.
+        self._keys = {c: control_key(self.rig, self.name, c) for c in ("info", "time", "cmd")}
         self._queryables = [
-            self.session.declare_queryable(control_key(self.rig, self.name, "info"), self._answer_info),
-            self.session.declare_queryable(control_key(self.rig, self.name, "time"), self._answer_time),
-            self.session.declare_queryable(control_key(self.rig, self.name, "cmd"), self._answer_command),
+            self.session.declare_queryable(self._keys["info"], self._answer_info),
+            self.session.declare_queryable(self._keys["time"], self._answer_time),
+            self.session.declare_queryable(self._keys["cmd"], self._answer_command),
         ]
 
     def stream(
@@ -317,12 +320,12 @@ class Agent:
 
     def _answer_info(self, query: zenoh.Query) -> None:
         payload = encode_sample(0, now_ns(), self.manifest())
-        query.reply(query.key_expr, payload, encoding=zenoh.Encoding(encoding_of(_INFO)))
+        query.reply(self._keys["info"], payload, encoding=zenoh.Encoding(encoding_of(_INFO)))
 
     def _answer_time(self, query: zenoh.Query) -> None:
         received = now_ns()
         reading = {"received_ns": received, "sent_ns": now_ns()}
-        query.reply(query.key_expr, cbor2.dumps(reading), encoding=zenoh.Encoding(encoding_of(_CLOCK)))
+        query.reply(self._keys["time"], cbor2.dumps(reading), encoding=zenoh.Encoding(encoding_of(_CLOCK)))
 
     def _answer_command(self, query: zenoh.Query) -> None:
         try:
@@ -332,7 +335,7 @@ class Agent:
             reply = self.answer(command)
         except Exception as e:  # a bad payload or a handler's failure: refused
             reply = _reply(False, f"{type(e).__name__}: {e}" if not isinstance(e, PwfError) else str(e))
-        query.reply(query.key_expr, cbor2.dumps(reply), encoding=zenoh.Encoding(encoding_of(_REPLY)))
+        query.reply(self._keys["cmd"], cbor2.dumps(reply), encoding=zenoh.Encoding(encoding_of(_REPLY)))
 
     def answer(self, command: dict) -> dict:
         """The reply to one command (a decoded ``pwf.Command/1``)."""
