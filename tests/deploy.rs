@@ -5,6 +5,7 @@ use std::process::Stdio;
 
 use std::collections::BTreeMap;
 
+use pwf::rig::AgentDef;
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::messages::EventKind;
 use pwf_recorder::read::Recording;
@@ -25,17 +26,16 @@ fn a_rig_split_over_two_hosts_records_completely() {
         ),
         ("control", &["conductor", "analyzer", "recorder"]),
     ];
-    std::fs::write(
+    write_rig_file(
         &rig_file,
-        sim_rig_file(
+        &sim_rig(
             &zenohd.endpoint,
             None,
             &recording,
-            &protocol_toml("apple,carrot", "1,2", 1, "max"),
+            protocol("apple,carrot", "1,2", 1, "max"),
             &hosts,
         ),
-    )
-    .unwrap();
+    );
     let mut sensors = pwf()
         .args(["rig", "up", "--rig-file"])
         .arg(&rig_file)
@@ -133,17 +133,24 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
             "ft-py",
         ],
     )];
-    let rig = sim_rig_file(
+    let mut rig = sim_rig(
         &zenohd.endpoint,
         None,
         &recording,
-        &protocol_toml("apple", "1", 1, "max"),
+        protocol("apple", "1", 1, "max"),
         &hosts,
-    ) + &format!(
-        "ft = {{ kind = \"exec\", command = [{force_torque:?}] }}\n\
-         ft-py = {{ kind = \"exec\", command = [{python:?}, {python_agent:?}] }}\n"
     );
-    std::fs::write(&rig_file, rig).unwrap();
+    let path = |p: &std::path::Path| p.to_str().expect("a UTF-8 path").to_owned();
+    let commands = [
+        ("ft", vec![path(&force_torque)]),
+        ("ft-py", vec![path(&python), path(&python_agent)]),
+    ];
+    for (name, command) in commands {
+        let command: Vec<&str> = command.iter().map(String::as_str).collect();
+        rig.agents
+            .insert(name.to_owned(), AgentDef::exec(&command, false));
+    }
+    write_rig_file(&rig_file, &rig);
 
     let checked = run_ok(
         pwf()

@@ -124,17 +124,16 @@ fn full_run() -> &'static Run {
         let zenohd = Zenohd::start_in(&lab);
         let recording = dir.join("lab1.mcap");
         let rig_file = dir.join("rig.toml");
-        std::fs::write(
+        write_rig_file(
             &rig_file,
-            sim_rig_file(
+            &sim_rig(
                 &zenohd.endpoint,
                 None,
                 &recording,
-                &protocol_toml("apple,carrot", "1,2", 2, "max"),
+                protocol("apple,carrot", "1,2", 2, "max"),
                 &PLACEMENT,
             ),
-        )
-        .unwrap();
+        );
 
         // The laptop taps before anything runs: pwf tap and Python.
         let tap = LaptopTap::start(&lab, &zenohd.endpoint);
@@ -306,9 +305,8 @@ const DISTURBED_PLACEMENT: [(&str, &[&str]); 3] = [
 /// The camera host's agents in a disturbed run.
 const CAMERAS: [&str; 3] = ["cam-overhead", "cam-side", WRIST_CAMERA];
 
-/// A folder of a few small PNGs, and the wrist camera's rig-file entry
-/// streaming it.
-fn wrist_camera(dir: &std::path::Path) -> String {
+/// A folder of a few small PNGs, and the wrist camera streaming it.
+fn wrist_camera(dir: &std::path::Path) -> pwf::rig::AgentDef {
     let images = dir.join("wrist-images");
     std::fs::create_dir_all(&images).unwrap();
     for i in 0..5u8 {
@@ -316,9 +314,12 @@ fn wrist_camera(dir: &std::path::Path) -> String {
             .save(images.join(format!("frame-{i}.png")))
             .unwrap();
     }
-    format!(
-        "{WRIST_CAMERA} = {{ kind = \"camera\", role = \"side\", fps = 10, folder = {:?}, repeat = true }}\n",
-        images.display().to_string()
+    let folder = images.to_str().expect("a UTF-8 path");
+    pwf::rig::AgentDef::new(
+        pwf::rig::Kind::Camera,
+        &[
+            "--role", "side", "--fps", "10", "--folder", folder, "--repeat",
+        ],
     )
 }
 
@@ -354,7 +355,6 @@ fn disturbed_run(
     let mut zenohd = Zenohd::start_in_with_lease(&lab, lease_ms);
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
-    let protocol = protocol_toml("apple", "1", 2, "1");
     // With a lease, every agent's session declares the same short lease.
     let config = lease_ms.map(|ms| {
         let config = dir.join("lease.json5");
@@ -368,15 +368,16 @@ fn disturbed_run(
         .unwrap();
         config.display().to_string()
     });
-    // [agents] is the file's last table: the wrist camera joins it.
-    let text = sim_rig_file(
+    let mut rig = sim_rig(
         &zenohd.endpoint,
         config.as_deref(),
         &recording,
-        &protocol,
+        protocol("apple", "1", 2, "1"),
         &DISTURBED_PLACEMENT,
-    ) + &wrist_camera(&dir);
-    std::fs::write(&rig_file, text).unwrap();
+    );
+    rig.agents
+        .insert(WRIST_CAMERA.to_owned(), wrist_camera(&dir));
+    write_rig_file(&rig_file, &rig);
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir);
     agents_listed(
@@ -597,9 +598,14 @@ fn slow_laptop_run(test: &str) -> SlowLaptop {
     let zenohd = Zenohd::start_in_with(&lab, &["-l".to_owned(), laptop_endpoint.clone()]);
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
-    let protocol = protocol_toml("apple", "1", 2, "1");
-    let text = sim_rig_file(&zenohd.endpoint, None, &recording, &protocol, &PLACEMENT);
-    std::fs::write(&rig_file, text).unwrap();
+    let rig = sim_rig(
+        &zenohd.endpoint,
+        None,
+        &recording,
+        protocol("apple", "1", 2, "1"),
+        &PLACEMENT,
+    );
+    write_rig_file(&rig_file, &rig);
     let tap = LaptopTap::start(&lab, &laptop_endpoint);
     let mut hosts = start_agent_hosts(&lab, &rig_file, &dir);
     let control = start_control_host(&lab, &rig_file, &dir).join().unwrap();
@@ -711,11 +717,16 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let rig_file = dir.join("rig.toml");
     let tls = dir.join("tls");
     let endpoint = format!("tls/{}:7447", lab.router_ip());
-    let protocol = protocol_toml("apple", "1", 1, "1");
     // Every agent with its own config from `pwf certs`.
     let configs = format!("{}/{{agent}}.json5", tls.display());
-    let text = sim_rig_file(&endpoint, Some(&configs), &recording, &protocol, &PLACEMENT);
-    std::fs::write(&rig_file, text).unwrap();
+    let rig = sim_rig(
+        &endpoint,
+        Some(&configs),
+        &recording,
+        protocol("apple", "1", 1, "1"),
+        &PLACEMENT,
+    );
+    write_rig_file(&rig_file, &rig);
     run_ok(
         pwf()
             .args(["certs", "--rig-file"])

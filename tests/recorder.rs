@@ -705,11 +705,11 @@ fn a_full_disk_fails_the_run_at_once_with_the_cause_and_leaves_a_recoverable_fil
 
 /// `pwf rig up` of a rig file with the whole simulated playing rig on one
 /// host behind its own zenohd, two apple trials at `--speed max`, the
-/// recorder taking `recorder_options` (rig-file syntax) and the processes
+/// recorder taking `recorder_options` (its command-line options) and the processes
 /// `env`; returns the recording's path and rig up's output.
 fn one_host_rig(
     dir: &std::path::Path,
-    recorder_options: &str,
+    recorder_options: &[&str],
     env: &[(&str, &str)],
 ) -> (std::path::PathBuf, std::process::Output) {
     let zenohd = Zenohd::start();
@@ -725,18 +725,18 @@ fn one_host_rig(
         "analyzer",
         "conductor",
     ];
-    let rig = sim_rig_file(
+    let mut rig = sim_rig(
         &zenohd.endpoint,
         None,
         &recording,
-        &protocol_toml("apple", "1", 2, "max"),
+        protocol("apple", "1", 2, "max"),
         &[("control", all)],
-    )
-    .replace(
-        r#"kind = "recorder","#,
-        &format!(r#"kind = "recorder", {recorder_options}"#),
     );
-    std::fs::write(&rig_file, rig).unwrap();
+    let recorder = rig.agents.get_mut("recorder").unwrap();
+    recorder
+        .args
+        .extend(recorder_options.iter().map(|o| o.to_string()));
+    write_rig_file(&rig_file, &rig);
     let mut command = pwf();
     command
         .args(["rig", "up", "--rig-file"])
@@ -755,7 +755,12 @@ fn a_slow_writer_slows_the_lossless_publishers_within_the_memory_bound_and_loses
     // publishes at.
     let (recording, output) = one_host_rig(
         &dir,
-        &format!("queue-mb = {queue_mb}, queue-delay-ms = 1000,"),
+        &[
+            "--queue-mb",
+            &queue_mb.to_string(),
+            "--queue-delay-ms",
+            "1000",
+        ],
         &[(pwf_recorder::record::SLOW_WRITER_ENV, "1000")],
     );
     let stdout = String::from_utf8_lossy(&output.stdout);
@@ -985,7 +990,7 @@ fn hostile_samples_and_commands_injected_into_a_running_rig_are_refused_counted_
 #[test]
 fn a_split_recording_is_judged_read_and_analysed_whole() {
     let dir = scratch("split");
-    let (recording, output) = one_host_rig(&dir, "split-size-mb = 4,", &[]);
+    let (recording, output) = one_host_rig(&dir, &["--split-size-mb", "4"], &[]);
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
         stdout.contains("complete: every published sample is in the recording"),

@@ -105,15 +105,30 @@ pub async fn ask(
         agent: agent.to_string(),
         key: key.to_owned(),
     })?;
-    reply.into_result().map_err(|e| Error::Failed {
-        agent: agent.to_string(),
-        key: key.to_owned(),
-        reason: e
+    reply.into_result().map_err(|e| {
+        let reason = e
             .payload()
             .try_to_string()
-            .map_or_else(|_| format!("{e:?}"), |s| s.into_owned()),
+            .map_or_else(|_| format!("{e:?}"), |s| s.into_owned());
+        if reason == TIMED_OUT {
+            // Nobody answered in time: a busy agent, worth asking again.
+            Error::NoAnswer {
+                agent: agent.to_string(),
+                key: key.to_owned(),
+            }
+        } else {
+            Error::Failed {
+                agent: agent.to_string(),
+                key: key.to_owned(),
+                reason,
+            }
+        }
     })
 }
+
+/// The error reply Zenoh routes back when a query's time runs out before
+/// its queryable answered.
+const TIMED_OUT: &str = "Timeout";
 
 /// Names of the agents of `rig` whose liveliness token is up now.
 pub async fn live_agents(

@@ -81,6 +81,19 @@ pub enum Kind {
 }
 
 impl Kind {
+    /// Its name in rig files: `arm`, `exec`, …
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Arm => "arm",
+            Kind::Camera => "camera",
+            Kind::Mic => "mic",
+            Kind::Recorder => "recorder",
+            Kind::Analyzer => "analyzer",
+            Kind::Conductor => "conductor",
+            Kind::Exec => "exec",
+        }
+    }
+
     /// Kinds the simulated world can stand in for.
     fn simulated(self) -> bool {
         matches!(self, Kind::Arm | Kind::Camera | Kind::Mic | Kind::Conductor)
@@ -298,6 +311,48 @@ impl Rig {
         };
         rig.check()?;
         Ok(rig)
+    }
+
+    /// The rig file of this rig, which [`Rig::parse`] reads back as this
+    /// rig: how a program (a test, a deployment script) writes one. Paths
+    /// are written as the rig holds them, resolved.
+    pub fn to_toml(&self) -> String {
+        let path = |p: &Path| toml::Value::from(p.to_string_lossy().into_owned());
+        let mut file = toml::Table::new();
+        file.insert("rig".into(), self.name.to_string().into());
+        file.insert("connect".into(), self.connect.clone().into());
+        if let Some(config) = &self.config {
+            file.insert("config".into(), path(config));
+        }
+        file.insert("sim".into(), args_to_options(&self.sim_args).into());
+        file.insert(
+            "protocol".into(),
+            args_to_options(&self.protocol_args).into(),
+        );
+        let hosts = toml::Value::try_from(&self.hosts).expect("lists of names serialise");
+        file.insert("hosts".into(), hosts);
+        let agents: toml::Table = self
+            .agents
+            .iter()
+            .map(|(name, agent)| {
+                let mut table = match agent.kind {
+                    Kind::Exec => {
+                        let mut table = toml::Table::new();
+                        table.insert("command".into(), agent.args.clone().into());
+                        table.insert("ticked".into(), agent.ticked.into());
+                        table
+                    }
+                    _ => args_to_options(&agent.args),
+                };
+                table.insert("kind".into(), agent.kind.name().into());
+                if let Some(config) = &agent.config {
+                    table.insert("config".into(), path(config));
+                }
+                (name.clone(), table.into())
+            })
+            .collect();
+        file.insert("agents".into(), agents.into());
+        toml::to_string(&file).expect("a table of text serialises")
     }
 
     /// Every agent on exactly one host, names valid, at most one conductor.
@@ -635,6 +690,29 @@ fn options_to_args(table: &toml::Table) -> Result<Vec<String>> {
     Ok(args)
 }
 
+/// Command-line options as a TOML table: [`options_to_args`] the other
+/// way (`--mount board` is `mount = "board"`, a bare flag `true`, an
+/// option given twice an array).
+fn args_to_options(args: &[String]) -> toml::Table {
+    let mut table = toml::Table::new();
+    let mut args = args.iter().peekable();
+    while let Some(arg) = args.next() {
+        let key = arg.trim_start_matches("--").to_owned();
+        let value = match args.next_if(|next| !next.starts_with("--")) {
+            Some(value) => toml::Value::from(value.as_str()),
+            None => toml::Value::from(true),
+        };
+        match table.get_mut(&key) {
+            Some(toml::Value::Array(items)) => items.push(value),
+            Some(first) => *first = toml::Value::Array(vec![first.clone(), value]),
+            None => {
+                table.insert(key, value);
+            }
+        }
+    }
+    table
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -664,6 +742,39 @@ mod tests {
 
     fn rig() -> Rig {
         Rig::parse(THREE_HOSTS, Path::new("/deploy")).unwrap()
+    }
+
+    #[test]
+    fn a_rig_written_as_a_file_reads_back_as_the_same_rig() {
+        let mut rig = rig();
+        rig.agents.insert(
+            "ft".into(),
+            AgentDef::exec(&["/opt/ft/ft_sensor", "--port", "/dev/ttyUSB0"], true),
+        );
+        let recorder = rig.agents.get_mut("recorder").unwrap();
+        recorder.args.extend(["--split-size-mb".into(), "4".into()]);
+        rig.hosts.get_mut("arm-pc").unwrap().push("ft".into());
+        let text = rig.to_toml();
+        let again = Rig::parse(&text, Path::new("/elsewhere")).unwrap();
+        assert_eq!(again.to_toml(), text);
+        for host in rig.hosts.keys() {
+            let shown = |rig: &Rig| -> Vec<String> {
+                let plan = rig.plan(host).unwrap();
+                plan.local.iter().map(Planned::shown).collect()
+            };
+            assert_eq!(shown(&again), shown(&rig), "host {host}");
+        }
+        let options = args_to_options(&[
+            "--tag".into(),
+            "a".into(),
+            "--tag".into(),
+            "b".into(),
+            "--repeat".into(),
+        ]);
+        assert_eq!(
+            options_to_args(&options).unwrap(),
+            ["--repeat", "--tag", "a", "--tag", "b"]
+        );
     }
 
     #[test]

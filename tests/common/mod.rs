@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use pwf::rig::{AgentDef, Kind, Rig};
 use pwf_agent::runtime::encoding_of;
 use pwf_protocol::codec::{self, AnySample};
 use pwf_protocol::messages::{Command as PwfCommand, CommandReply, TrialFeatures};
@@ -469,48 +470,66 @@ pub fn tick(session: &zenoh::Session, agent: &str, until_ns: i64) {
     assert!(body.ok, "{agent} refused a tick: {body:?}");
 }
 
-/// The `[protocol]` of a rig file: `foods` × `slices` × `trials` at `speed`.
-pub fn protocol_toml(foods: &str, slices: &str, trials: u32, speed: &str) -> String {
-    format!("foods = \"{foods}\"\nslices = \"{slices}\"\ntrials = {trials}\nspeed = \"{speed}\"\n")
+/// The conductor's protocol options: `foods` × `slices` × `trials` at `speed`.
+pub fn protocol(foods: &str, slices: &str, trials: u32, speed: &str) -> Vec<String> {
+    let trials = trials.to_string();
+    [
+        "--foods", foods, "--slices", slices, "--trials", &trials, "--speed", speed,
+    ]
+    .map(str::to_owned)
+    .to_vec()
 }
 
-/// A rig file of the simulated playing rig running `protocol` (see
-/// [`protocol_toml`]) and joining `endpoint`, its agents placed on `hosts`,
-/// every agent with Zenoh config `config` if given (`{agent}` is its name).
-pub fn sim_rig_file(
+/// The simulated playing rig running `protocol` (see [`protocol`]) and
+/// joining `endpoint`, its agents placed on `hosts`, every agent with Zenoh
+/// config `config` if given (`{agent}` is its name): write it with
+/// [`Rig::to_toml`] for `pwf rig up --rig-file`.
+pub fn sim_rig(
     endpoint: &str,
     config: Option<&str>,
     recording: &Path,
-    protocol: &str,
+    protocol: Vec<String>,
     hosts: &[(&str, &[&str])],
-) -> String {
-    let hosts: String = hosts
-        .iter()
-        .map(|(host, agents)| format!("{host} = {agents:?}\n"))
-        .collect();
-    let config = config.map_or(String::new(), |c| format!("config = {c:?}\n"));
-    format!(
-        r#"
-rig = "lab1"
-connect = ["{endpoint}"]
-{config}
+) -> Rig {
+    let out = recording.to_str().expect("a UTF-8 path");
+    let agents = [
+        ("arm", AgentDef::new(Kind::Arm, &[])),
+        (
+            "cam-overhead",
+            AgentDef::new(Kind::Camera, &["--role", "overhead"]),
+        ),
+        ("cam-side", AgentDef::new(Kind::Camera, &["--role", "side"])),
+        ("mic-board", AgentDef::new(Kind::Mic, &["--mount", "board"])),
+        ("mic-hand", AgentDef::new(Kind::Mic, &["--mount", "hand"])),
+        ("recorder", AgentDef::new(Kind::Recorder, &["--out", out])),
+        ("analyzer", AgentDef::new(Kind::Analyzer, &[])),
+        ("conductor", AgentDef::new(Kind::Conductor, &[])),
+    ];
+    Rig {
+        name: "lab1".parse().unwrap(),
+        connect: vec![endpoint.to_owned()],
+        config: config.map(PathBuf::from),
+        sim_args: Vec::new(),
+        protocol_args: protocol,
+        hosts: hosts
+            .iter()
+            .map(|(host, agents)| {
+                (
+                    host.to_string(),
+                    agents.iter().map(|a| a.to_string()).collect(),
+                )
+            })
+            .collect(),
+        agents: agents
+            .into_iter()
+            .map(|(name, agent)| (name.to_owned(), agent))
+            .collect(),
+    }
+}
 
-[protocol]
-{protocol}
-[hosts]
-{hosts}
-[agents]
-arm = {{ kind = "arm" }}
-cam-overhead = {{ kind = "camera", role = "overhead" }}
-cam-side = {{ kind = "camera", role = "side" }}
-mic-board = {{ kind = "mic", mount = "board" }}
-mic-hand = {{ kind = "mic", mount = "hand" }}
-recorder = {{ kind = "recorder", out = "{}" }}
-analyzer = {{ kind = "analyzer" }}
-conductor = {{ kind = "conductor" }}
-"#,
-        recording.display()
-    )
+/// Writes `rig` as the rig file `path`.
+pub fn write_rig_file(path: &Path, rig: &Rig) {
+    std::fs::write(path, rig.to_toml()).expect("writing the rig file");
 }
 
 /// The agents of the simulated rig whose clocks the recorder measures.
