@@ -30,6 +30,8 @@
 //! [`Rig`] is checked whole before anything starts: every agent on exactly
 //! one host, and every agent's command line parsed as `pwf` would parse it,
 //! so a typo is one error line naming the agent, not a child that dies.
+//! A program builds a [`Rig`] through its fields and [`AgentDef`], and
+//! writes its file with [`Rig::to_toml`] (the tests do).
 //!
 //! Any other program joins a rig as kind `exec`:
 //!
