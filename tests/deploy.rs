@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use pwf::rig::AgentDef;
 use pwf_protocol::codec::{self, AnySample};
-use pwf_protocol::messages::EventKind;
+use pwf_protocol::messages::{Action, EventKind};
 use pwf_recorder::read::Recording;
 
 use crate::common::*;
@@ -112,6 +112,8 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
     // Rust SDK, built outside pwf's binary, and python/examples/
     // force_torque.py of the Python package.
     let force_torque = example_binary("force_torque");
+    // And examples/gel_sensor.rs, on the rig's lock-step clock.
+    let gel_sensor = example_binary("gel_sensor");
     let python = python();
     let python_agent = source_tree().join("python/examples/force_torque.py");
     let dir = scratch("exec-agent");
@@ -131,6 +133,7 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
             "recorder",
             "ft",
             "ft-py",
+            "gel",
         ],
     )];
     let mut rig = sim_rig(
@@ -150,6 +153,8 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
         rig.agents
             .insert(name.to_owned(), AgentDef::exec(&command, false));
     }
+    let gel = AgentDef::exec(&[&path(&gel_sensor)], true);
+    rig.agents.insert("gel".to_owned(), gel);
     write_rig_file(&rig_file, &rig);
 
     let checked = run_ok(
@@ -284,6 +289,38 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
     assert_eq!(by_python["dataset"], windows.len());
     assert_eq!(by_python["manifest_kind"], "force-torque");
 
+    // The ticked agent published on the rig clock's 100 Hz grid from its
+    // epoch, through the whole run, pressed exactly while the arm pushed.
+    let pressures: Vec<(i64, f64)> = recorded
+        .messages
+        .iter()
+        .filter(|m| m.topic == "pwf/lab1/gel/pressure")
+        .map(|m| {
+            let sample: pwf_protocol::Sample<Pressure> =
+                ciborium::from_reader(&m.data[..]).unwrap();
+            (sample.t_ns, sample.body.kpa)
+        })
+        .collect();
+    assert_eq!(recorded.stats()["pwf/lab1/gel/pressure"].missed, 0);
+    let times: Vec<i64> = pressures.iter().map(|p| p.0).collect();
+    let grid: Vec<i64> = (0..times.len() as i64)
+        .map(|k| RIG_EPOCH_NS + k * 10_000_000)
+        .collect();
+    assert_eq!(times, grid, "on the 100 Hz grid from the epoch");
+    let (_, (_, trial_end)) = windows.last().unwrap();
+    assert!(*times.last().unwrap() >= trial_end - 10_000_000);
+    for (start, end) in action_windows(&recorded, Action::Push) {
+        let pushed = pressures
+            .iter()
+            .filter(|(t, _)| (start + TICK_NS..end - TICK_NS).contains(t));
+        assert!(pushed.clone().count() > 10);
+        assert!(
+            pushed.clone().all(|(_, kpa)| *kpa == 12.5),
+            "pressed while pushing"
+        );
+    }
+    assert_eq!(pressures[0].1, 0.0, "not pressed before the first action");
+
     // Played back into another recorder, it keeps its schema.
     let copy = dir.join("copy.mcap");
     let mut copier = KillOnDrop(start_recorder(&copy, &zenohd.endpoint, "copier"));
@@ -310,6 +347,44 @@ fn programs_of_the_users_own_in_rust_and_python_join_from_the_rig_file_and_are_r
         copied.schemas["pwf.Wrench/1"], schemas["ft"],
         "the file's schema of the Rust agent's wrenches, replayed"
     );
+}
+
+/// Longest step of the conductor's ticks at `--speed max`, ns: a sample
+/// within one of an action's start or end may be in a tick of the action
+/// before or after.
+const TICK_NS: i64 = pwf_agents::conductor::MAX_SPEED_TICK_NS;
+
+/// The default epoch of the simulated rig clock (`--epoch-ns`).
+const RIG_EPOCH_NS: i64 = 1_767_225_600_000_000_000;
+
+/// A sample of `agent/examples/gel_sensor.rs`.
+#[derive(serde::Deserialize)]
+struct Pressure {
+    kpa: f64,
+}
+
+/// Each run of `action`, from the conductor's events: (start, end) ns.
+fn action_windows(recording: &Recording, action: Action) -> Vec<(i64, i64)> {
+    let mut windows = Vec::new();
+    for message in recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == "pwf/lab1/events")
+    {
+        let Ok(AnySample::Event(event)) = AnySample::decode(&message.schema, &message.data) else {
+            panic!("an event that does not decode");
+        };
+        match (event.body.kind, event.body.action) {
+            (EventKind::ActionStart, Some(a)) if a == action => {
+                windows.push((event.t_ns, i64::MAX))
+            }
+            (EventKind::ActionEnd, Some(a)) if a == action => {
+                windows.last_mut().expect("an action that started").1 = event.t_ns;
+            }
+            _ => {}
+        }
+    }
+    windows
 }
 
 /// Each trial's id and capture-time span, from the conductor's events.

@@ -226,13 +226,9 @@ fn e_a_laptop_taps_arm_state_and_audio_live_with_pwf_tap_and_python() {
         "{}",
         run.python
     );
-    assert!(run.python["counts"]["pwf/lab1/arm/state"].as_u64().unwrap() >= 2000);
-    assert!(
-        run.python["counts"]["pwf/lab1/mic-board/audio"]
-            .as_u64()
-            .unwrap()
-            >= 200
-    );
+    let count = |key: &str| run.python["counts"][key].as_u64().unwrap_or(0);
+    assert!(count("pwf/lab1/arm/state") >= 2000, "{}", run.python);
+    assert!(count("pwf/lab1/mic-board/audio") >= 200, "{}", run.python);
 }
 
 /// `pwf tap --stats-only`'s totals: stream → (samples, gaps).
@@ -459,7 +455,7 @@ fn assert_accounted(
 
 #[test]
 fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
-    // A 1 s lease: the cut (3 s, or up to 6 s if the router is slow to
+    // A 1 s lease: the cut (3 s, or up to 10 s if the router is slow to
     // see the lease run out) closes the cameras' sessions, which must
     // come back by themselves. (With zenoh's default 10 s lease, TCP holds
     // a 3 s cut and nothing needs recovering.)
@@ -471,12 +467,13 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
         let cut = Instant::now();
         cut_ns = pwf_protocol::time::now_ns() as u64;
         // The router drops the cameras once their lease has run out, which
-        // under load may take past the first look: look again until it
-        // has, keeping the link down for at least 3 s and at most 6 s.
+        // under load may take past the first look (a loaded CI has seen
+        // over 6 s): look again until it has, keeping the link down for at
+        // least 3 s and at most 10 s.
         std::thread::sleep(Duration::from_millis(1500));
         loop {
             during_cut = listed_on_laptop(lab, &zenohd.endpoint);
-            if !during_cut.contains_key("cam-side") || cut.elapsed() > Duration::from_secs(6) {
+            if !during_cut.contains_key("cam-side") || cut.elapsed() > Duration::from_secs(10) {
                 break;
             }
         }

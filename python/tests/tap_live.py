@@ -1,6 +1,6 @@
 """Taps a live pwf rig from Python with pwf's package: subscribes through
 the router and prints per-stream counts as JSON once it has seen enough
-arm state and audio (or times out)."""
+arm state and of every microphone's audio (or times out)."""
 import json
 import sys
 import time
@@ -22,7 +22,8 @@ with pwf.Rig(pwf.Connection.client_of(endpoint, rig="lab1")) as rig, rig.tap(tim
                 problems.append(f"{live.key}: not 48 kHz audio bytes")
             counts[live.key] = counts.get(live.key, 0) + 1
             arm = sum(n for k, n in counts.items() if k.endswith("/arm/state"))
-            audio = sum(n for k, n in counts.items() if k.endswith("/audio"))
+            # Enough of every microphone, not of them all together.
+            audio = min((n for k, n in counts.items() if k.endswith("/audio")), default=0)
             if (arm >= want_arm and audio >= want_audio) or time.monotonic() > deadline:
                 break
     except pwf.PwfError as e:  # a sample that is not pwf's envelope
