@@ -37,13 +37,18 @@ class ClockOffsets:
     """Every agent's clock measurements, in the order they were made."""
 
     by_agent: dict[str, list[Measurement]] = field(default_factory=dict)
+    # Each series' measured_ns, kept beside it: looked up for every sample.
+    _times: dict[str, list[int]] = field(default_factory=dict, repr=False)
 
     def add(self, measured_ns: int, body: dict) -> None:
         """Adds the body of a ``pwf.ClockOffset/1`` sample stamped ``measured_ns``."""
-        series = self.by_agent.setdefault(body["agent"], [])
+        agent = body["agent"]
+        series = self.by_agent.setdefault(agent, [])
+        times = self._times.setdefault(agent, [])
         measurement = Measurement(measured_ns, int(body["offset_ns"]), int(body["rtt_ns"]))
-        at = bisect.bisect_right([m.measured_ns for m in series], measured_ns)
+        at = bisect.bisect_right(times, measured_ns)
         series.insert(at, measurement)
+        times.insert(at, measured_ns)
 
     def to_recorder_clock(self, agent: str, t_ns: int) -> int | None:
         """``agent``'s capture time ``t_ns`` on the recorder's clock, or
@@ -54,7 +59,7 @@ class ClockOffsets:
         # Where t_ns falls on the recorder's clock, to pick the measurements
         # around it; the offset changes slowly, so one step is enough.
         near = t_ns - series[0].offset_ns
-        after = bisect.bisect_right([m.measured_ns for m in series], near)
+        after = bisect.bisect_right(self._times[agent], near)
         if 0 < after < len(series):
             a, b = series[after - 1], series[after]
             along = (near - a.measured_ns) / (b.measured_ns - a.measured_ns)
