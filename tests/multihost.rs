@@ -694,6 +694,21 @@ fn ls_with(lab: &Lab, config: &std::path::Path) -> Output {
         .unwrap()
 }
 
+/// The last lines of each log, for a failure's message: what the router
+/// and the agents said before it.
+fn log_tails(logs: &[std::path::PathBuf]) -> String {
+    const LINES: usize = 40;
+    logs.iter()
+        .map(|log| {
+            let text = std::fs::read_to_string(log).unwrap_or_else(|e| format!("({e})"));
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = lines[lines.len().saturating_sub(LINES)..].join("\n");
+            format!("--- the last {LINES} lines of {}:\n{tail}", log.display())
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// `python/tests/put_as.py`: `count` samples on `key` as the identity of
 /// `config`, from the laptop.
 fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq: u64) {
@@ -815,8 +830,13 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let report = String::from_utf8_lossy(&control.stdout);
     assert!(
         control.status.success(),
-        "the secured run failed:\n{report}\n{}",
-        String::from_utf8_lossy(&control.stderr)
+        "the secured run failed:\n{report}\n{}\n{}",
+        String::from_utf8_lossy(&control.stderr),
+        log_tails(&[
+            tls.join("zenohd.log"),
+            dir.join("control/logs/recorder.log"),
+            dir.join("control/logs/conductor.log"),
+        ])
     );
     assert!(
         report.contains("complete: every published sample is in the recording"),

@@ -148,14 +148,16 @@ impl Zenohd {
         let endpoint = format!("tcp/{}:7447", lab.router_ip());
         let mut args = vec!["-l".to_owned(), endpoint.clone()];
         args.extend_from_slice(extra);
-        Self::spawn_in(lab, &config, &args, endpoint)
+        Self::spawn_in(lab, &config, &args, endpoint, None)
     }
 
     /// Starts zenohd on the router host of `lab` with a secured config
-    /// (from `pwf certs`), which listens on `tls/<router>:7447`.
+    /// (from `pwf certs`), which listens on `tls/<router>:7447`. Its log
+    /// (links opened and closed) goes beside the config, as `zenohd.log`.
     pub fn start_secured_in(lab: &netns::Lab, config: &Path) -> Self {
         let endpoint = format!("tls/{}:7447", lab.router_ip());
-        Self::spawn_in(lab, config, &[] as &[&str], endpoint)
+        let log = config.with_file_name("zenohd.log");
+        Self::spawn_in(lab, config, &[] as &[&str], endpoint, Some(&log))
     }
 
     fn spawn_in(
@@ -163,14 +165,18 @@ impl Zenohd {
         config: &Path,
         args: &[impl AsRef<std::ffi::OsStr>],
         endpoint: String,
+        log: Option<&Path>,
     ) -> Self {
         let mut child = lab
             .command(lab.router_name(), "zenohd")
             .arg("-c")
             .arg(config)
             .args(args)
+            .env("RUST_LOG", "info")
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(log.map_or_else(Stdio::null, |path| {
+                Stdio::from(std::fs::File::create(path).expect("creating zenohd's log"))
+            }))
             .spawn()
             .expect("zenohd is not on PATH: .ci/run installs it");
         lab.wait_for_router_port(&mut child, 7447)
