@@ -81,6 +81,8 @@ enum RigCommand {
 enum AgentCommand {
     /// A simulated 7-DoF arm with the playing skills.
     Arm(pwf_agents::arm::ArmArgs),
+    /// A Franka FR3 or Panda over its own network protocol (FCI).
+    Franka(pwf_agents::franka::FrankaArgs),
     /// A camera (overhead RGB-D or side view): simulated or an image folder.
     Camera(pwf_agents::camera::CameraArgs),
     /// A contact microphone: simulated, a WAV file, or a real device.
@@ -111,6 +113,7 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
         },
         Commands::Agent { agent } => match agent {
             AgentCommand::Arm(args) => pwf_agents::arm::run(args).await,
+            AgentCommand::Franka(args) => pwf_agents::franka::run(args).await,
             AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,
             AgentCommand::Mic(args) => pwf_agents::microphone::run(args).await,
             AgentCommand::Conductor(args) => pwf_agents::conductor::run(args).await,

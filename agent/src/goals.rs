@@ -46,9 +46,15 @@ impl Goals {
     /// Marks running goal `goal` over in `state` at `end_ns`; a goal over
     /// already keeps its first ending.
     pub fn finish(&mut self, goal: &str, state: GoalState, end_ns: Option<i64>) {
-        if let Some(status) = self.book.get_mut(goal) {
-            if !status.state.is_over() {
-                *status = GoalStatus::over(goal, state, end_ns);
+        self.end(GoalStatus::over(goal, state, end_ns));
+    }
+
+    /// Records `status`, a running goal's end with its detail (why it
+    /// failed); a goal over already keeps its first ending.
+    pub fn end(&mut self, status: GoalStatus) {
+        if let Some(entry) = self.book.get_mut(&status.goal) {
+            if !entry.state.is_over() {
+                *entry = status;
             }
         }
     }

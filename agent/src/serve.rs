@@ -60,6 +60,14 @@ pub trait OnCommand: Send {
     fn on_stop(&mut self) -> impl Future<Output = Result<(), BoxError>> + Send {
         async { Ok(()) }
     }
+
+    /// `Resume` after a stop or a fault: a robot whose error state must be
+    /// cleared before it moves again (a reflex) clears it here, and only
+    /// here, so that it recovers when its commander says so. An error
+    /// leaves the agent stopped. By default there is nothing to clear.
+    fn on_resume(&mut self) -> impl Future<Output = Result<(), BoxError>> + Send {
+        async { Ok(()) }
+    }
 }
 
 /// The commands of an agent that takes none but `Status`.
@@ -95,12 +103,15 @@ async fn answer(handler: &mut impl OnCommand, command: Command) -> CommandReply 
             }
             Err(e) => refusal(e),
         },
-        Command::Resume => {
-            if let Some(goals) = handler.goals() {
-                goals.set_stopped(false);
+        Command::Resume => match handler.on_resume().await {
+            Ok(()) => {
+                if let Some(goals) = handler.goals() {
+                    goals.set_stopped(false);
+                }
+                CommandReply::done(pwf_protocol::time::now_ns())
             }
-            CommandReply::done(pwf_protocol::time::now_ns())
-        }
+            Err(e) => refusal(e),
+        },
         Command::Result { goal } => match handler.goals().map(|g| g.get(&goal).cloned()) {
             Some(Some(status)) => CommandReply::of_goal(status),
             Some(None) => CommandReply::refused(format!("no goal {goal} was given here")),

@@ -16,6 +16,8 @@ pub mod arm;
 pub mod camera;
 pub mod conductor;
 pub mod dmp;
+pub mod frame_clock;
+pub mod franka;
 pub mod microphone;
 pub mod sim;
 pub mod world;

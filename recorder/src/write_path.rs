@@ -241,7 +241,7 @@ pub fn prepare(stats: &Mutex<Stats>, received: Received, views: bool) -> Option<
         Ok(None) => None,
         Err(reason) => {
             let count = stats.lock().unwrap_or_else(|e| e.into_inner())[&received.key].malformed;
-            if count <= 10 || count % 1000 == 0 {
+            if count <= 10 || count.is_multiple_of(1000) {
                 tracing::warn!("malformed payload #{count} on {}: {reason}", received.key);
             }
             None

@@ -13,7 +13,7 @@ use super::dataset::Sample;
 /// Distinct colours for up to a few dozen foods: hues around the circle,
 /// alternating in lightness.
 fn palette(i: usize, n: usize) -> HSLColor {
-    let lightness = if i % 2 == 0 { 0.42 } else { 0.6 };
+    let lightness = if i.is_multiple_of(2) { 0.42 } else { 0.6 };
     HSLColor(i as f64 / n.max(1) as f64, 0.75, lightness)
 }
 

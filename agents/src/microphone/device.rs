@@ -27,8 +27,8 @@ use pwf_protocol::messages::{AudioChunk, SampleFormat};
 use pwf_protocol::time;
 use tokio::sync::mpsc;
 
-use super::frame_clock::FrameClock;
 use super::CHUNKS_PER_S;
+use crate::frame_clock::FrameClock;
 use pwf_agent::{Agent, Stream};
 
 /// No frames for this long: the device is gone, reopen it.

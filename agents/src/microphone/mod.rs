@@ -8,7 +8,6 @@
 //!   times from the stream position anchored to the wall clock.
 
 mod device;
-mod frame_clock;
 mod sim;
 mod wav;
 
@@ -106,7 +105,7 @@ pub async fn run(args: MicArgs) -> Result<()> {
         return Ok(agent.close().await?);
     }
     anyhow::ensure!(
-        args.sample_rate_hz % CHUNKS_PER_S == 0 && args.sample_rate_hz > 0,
+        args.sample_rate_hz.is_multiple_of(CHUNKS_PER_S) && args.sample_rate_hz > 0,
         "--sample-rate-hz {} is not a positive multiple of {CHUNKS_PER_S}",
         args.sample_rate_hz
     );

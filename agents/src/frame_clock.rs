@@ -1,4 +1,5 @@
-//! Capture times of an audio stream from its frame position.
+//! Capture times of a device's stream from its own sample counter: a sound
+//! card's frame position, a robot controller's millisecond clock.
 //!
 //! A sound card counts frames on its own crystal, and the callbacks that
 //! hand them over come late by a varying scheduling delay; the backend's
@@ -32,10 +33,28 @@ pub const SETTLE_S: f64 = 1.0;
 /// Fastest the offset may move once settled, ns per second of stream.
 pub const MAX_SLEW_NS_PER_S: f64 = 500_000.0;
 
+/// What kind of counter a stream's frame positions come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tracking {
+    /// A crystal, whose rate is nominal within ppm: the slope is fitted
+    /// over the whole stream and the offset slews (see the module doc).
+    Crystal,
+    /// A counter that may fall behind real time for seconds (a simulator
+    /// stepping slower than its nominal rate under load): the line is
+    /// fitted to the last `window_s` of observations alone and read at the
+    /// newest, so it smooths the arrival jitter and follows the rate as it
+    /// changes.
+    Stepped {
+        /// Seconds of recent observations the line is fitted to.
+        window_s: f64,
+    },
+}
+
 /// Maps frame positions of one capture stream to wall-clock time.
 #[derive(Debug, Clone)]
 pub struct FrameClock {
     rate_hz: f64,
+    tracking: Tracking,
     nominal_ns_per_frame: f64,
     /// The first observation: coordinates are relative to it.
     origin: Option<(u64, i64)>,
@@ -50,11 +69,19 @@ pub struct FrameClock {
 }
 
 impl FrameClock {
-    /// A clock for a stream of `rate_hz` frames per second.
+    /// A clock for a stream of `rate_hz` frames per second, counted on a
+    /// crystal.
     pub fn new(rate_hz: u32) -> Self {
+        Self::tracking(rate_hz, Tracking::Crystal)
+    }
+
+    /// A clock for a stream of `rate_hz` frames per second, following the
+    /// observations as `tracking` says.
+    pub fn tracking(rate_hz: u32, tracking: Tracking) -> Self {
         let rate_hz = f64::from(rate_hz.max(1));
         Self {
             rate_hz,
+            tracking,
             nominal_ns_per_frame: 1e9 / rate_hz,
             origin: None,
             sums: [0.0; 5],
@@ -72,6 +99,27 @@ impl FrameClock {
         let (frame0, wall0) = *self.origin.get_or_insert((frame, wall_ns));
         let x = frame as f64 - frame0 as f64;
         let y = (wall_ns - wall0) as f64;
+        match self.tracking {
+            Tracking::Crystal => self.follow_crystal(x, y),
+            Tracking::Stepped { window_s } => self.follow_steps(x, y, window_s),
+        }
+        self.last_x = self.last_x.max(x);
+    }
+
+    /// Keeps `recent` to the observations of the last `window_s`.
+    fn remember(&mut self, x: f64, y: f64, window_s: f64) {
+        self.recent.push_back((x, y));
+        let window = window_s * self.rate_hz;
+        while self
+            .recent
+            .front()
+            .is_some_and(|&(first, _)| x - first > window)
+        {
+            self.recent.pop_front();
+        }
+    }
+
+    fn follow_crystal(&mut self, x: f64, y: f64) {
         for (sum, term) in self.sums.iter_mut().zip([1.0, x, y, x * x, x * y]) {
             *sum += term;
         }
@@ -85,15 +133,7 @@ impl FrameClock {
             (sxy - sx * sy / n + prior * self.nominal_ns_per_frame) / (sxx - sx * sx / n + prior);
         self.offset = pivot - self.slope * self.last_x;
 
-        self.recent.push_back((x, y));
-        let window = OFFSET_WINDOW_S * self.rate_hz;
-        while self
-            .recent
-            .front()
-            .is_some_and(|&(first, _)| x - first > window)
-        {
-            self.recent.pop_front();
-        }
+        self.remember(x, y, OFFSET_WINDOW_S);
         let target = self
             .recent
             .iter()
@@ -106,7 +146,27 @@ impl FrameClock {
             let limit = MAX_SLEW_NS_PER_S * (x - self.last_x).max(0.0) / self.rate_hz;
             self.offset += (target - self.offset).clamp(-limit, limit);
         }
-        self.last_x = self.last_x.max(x);
+    }
+
+    fn follow_steps(&mut self, x: f64, y: f64, window_s: f64) {
+        self.remember(x, y, window_s);
+        let n = self.recent.len() as f64;
+        let (mean_x, mean_y) = self
+            .recent
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x / n, b + y / n));
+        let (cov, var) = self.recent.iter().fold((0.0, 0.0), |(c, v), &(x, y)| {
+            (
+                c + (x - mean_x) * (y - mean_y),
+                v + (x - mean_x) * (x - mean_x),
+            )
+        });
+        self.slope = if var > 0.0 {
+            cov / var
+        } else {
+            self.nominal_ns_per_frame
+        };
+        self.offset = mean_y - self.slope * mean_x;
     }
 
     /// Where the line puts frame `frame` on the wall clock, ns; `None`
@@ -234,5 +294,28 @@ mod tests {
             "{}",
             clock.drift_ppm()
         );
+    }
+
+    #[test]
+    fn a_stepped_counter_that_falls_behind_real_time_is_followed_within_10_ms() {
+        // A simulator's 1 kHz step counter: real time for 2 s, then 60 % of
+        // it for 5 s, then real time again; each state arrives 0-1 ms late.
+        let mut clock = FrameClock::tracking(1000, Tracking::Stepped { window_s: 0.05 });
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut wall_ns, mut worst_ns) = (START_NS, 0i64);
+        for step in 0..6_000u64 {
+            let ms_per_step = if (2_000..5_000).contains(&step) {
+                1.0 / 0.6
+            } else {
+                1.0
+            };
+            wall_ns += (ms_per_step * 1e6) as i64;
+            clock.observe(step, wall_ns + rng.random_range(0..1_000_000));
+            let stamped = clock.time_of(step).unwrap();
+            if step > 500 {
+                worst_ns = worst_ns.max((stamped - wall_ns).abs());
+            }
+        }
+        assert!(worst_ns < 10_000_000, "{worst_ns} ns off the wall clock");
     }
 }
