@@ -2,7 +2,9 @@
 //! binary (`src/main.rs`) parses it and calls [`dispatch`]; the rig file's
 //! agents are checked against it as `pwf` would parse them.
 
-use crate::{bench, dataset, eval, features, foxglove_bridge, info, live, mfcc, rig, secure};
+use crate::{
+    bench, dataset, eval, features, foxglove_bridge, franka_sim, info, live, mfcc, rig, secure,
+};
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
@@ -49,6 +51,9 @@ enum Commands {
     Stop(live::StopArgs),
     /// Serve the live rig to Foxglove over its WebSocket protocol.
     Foxglove(foxglove_bridge::FoxgloveArgs),
+    /// A simulated Franka FR3 (franka-sim, MuJoCo) with a food item, for
+    /// `pwf agent franka` to play with.
+    FrankaSim(franka_sim::FrankaSimArgs),
     /// A microphone agent, as `pwf agent mic`; `pwf mic --list` shows the
     /// input devices to capture from.
     Mic(pwf_agents::microphone::MicArgs),
@@ -144,6 +149,7 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Stop(args) => live::stop(args).await,
         Commands::Mic(args) => pwf_agents::microphone::run(args).await,
         Commands::Foxglove(args) => foxglove_bridge::run(args).await,
+        Commands::FrankaSim(args) => franka_sim::run(args).await,
         Commands::Bench(args) => bench::run(args).await,
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),

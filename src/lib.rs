@@ -14,6 +14,7 @@ pub mod dataset;
 pub mod eval;
 pub mod features;
 pub mod foxglove_bridge;
+pub mod franka_sim;
 pub mod info;
 pub mod live;
 pub mod mfcc;

@@ -19,6 +19,7 @@ mod embed;
 mod eval;
 mod fabric;
 mod foxglove;
+mod franka;
 mod handlers_fuzz;
 mod interop;
 mod microphone;

@@ -43,9 +43,14 @@ impl GripperLink {
     /// Connects to the gripper at `address` (`host` or `host:port`).
     pub fn connect(address: &str) -> Result<Self, franka::FrankaError> {
         let gripper = Arc::new(Gripper::new(address)?);
+        // Read once before anything is published: no state says 0 mm.
+        let first = gripper.read_once()?;
         let link = Self {
             gripper,
-            reading: Arc::default(),
+            reading: Arc::new(Mutex::new(GripperReading {
+                width_m: first.width,
+                force_n: 0.0,
+            })),
             grasp_force_n: Arc::default(),
             polling: Arc::new(AtomicBool::new(true)),
         };

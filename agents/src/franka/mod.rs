@@ -148,6 +148,7 @@ impl FrankaArgs {
             approach_height_m: self.approach_height,
             grasp_height_m: self.grasp_height,
             open_width_m: self.open_width,
+            gripper: !self.no_gripper,
         }
     }
 

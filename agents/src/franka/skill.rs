@@ -50,6 +50,9 @@ pub struct Site {
     pub grasp_height_m: f64,
     /// Finger opening before a grasp and after a release, m.
     pub open_width_m: f64,
+    /// Whether the arm has a gripper: its push presses with the fingers
+    /// closed, as the paper's does.
+    pub gripper: bool,
 }
 
 impl Site {
@@ -147,9 +150,15 @@ impl Skill {
             })
         };
         let steps = match action {
-            Action::Push => vec![
-                fast(home),
-                fast(site.above_food(site.approach_height_m)),
+            Action::Push => [
+                site.gripper
+                    .then_some(Step::Gripper(GripperCommand::MoveTo(0.0))),
+                Some(fast(home)),
+                Some(fast(site.above_food(site.approach_height_m))),
+            ]
+            .into_iter()
+            .flatten()
+            .chain([
                 Step::Arm(Segment::PressUntil {
                     force_n: CONTACT_FORCE_N,
                     speed_m_s: APPROACH_M_S,
@@ -162,7 +171,8 @@ impl Skill {
                     seconds: PRESS_HOLD_S,
                 }),
                 fast(home),
-            ],
+            ])
+            .collect(),
             Action::Reset => vec![fast(home)],
             Action::Grasp => vec![
                 fast(home),
@@ -405,6 +415,7 @@ mod tests {
             approach_height_m: 0.06,
             grasp_height_m: 0.01,
             open_width_m: 0.08,
+            gripper: true,
         }
     }
 
