@@ -128,7 +128,9 @@ impl FoodModel {
   <include file="fr3.xml"/>
   <worldbody>
     <geom name="board" type="box" size="0.25 0.25 0.01" pos="{x} {y} {board_z}" rgba="0.6 0.45 0.3 1"/>
-    <body name="food_mount" pos="{x} {y} {food_z}">
+    <body name="slide" pos="{x} {y} {food_z}">
+      <joint name="slide_lift" type="slide" axis="0 0 1" limited="true" range="0 0.3" solreflimit="0.002 1"/>
+      <geom name="slide_carriage" type="box" size="0.001 0.001 0.001" mass="1" contype="0" conaffinity="0"/>
       <body name="food">
         <joint name="food_press" type="slide" axis="0 0 1" limited="true" range="{press_min} 0.001" stiffness="{k}" damping="{c}"/>
         <geom name="food_core" type="box" size="{half_l} {core_half_w} {half_h}" mass="{m}" {stiff_contact} rgba="0.95 0.8 0.3 1"/>

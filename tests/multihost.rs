@@ -24,14 +24,6 @@ const PLACEMENT: [(&str, &[&str]); 3] = [
     ("control", &["recorder", "analyzer", "conductor"]),
 ];
 
-/// One lab at a time: each runs a whole rig on this machine's 2 cores, and
-/// the timings the tests assert (reconnection, silence) must not compete
-/// with another lab's rig.
-fn one_lab_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LAB: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LAB.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
 /// `pwf ARGS` on a lab host.
 fn pwf_on(lab: &Lab, host: &str) -> std::process::Command {
     lab.command(host, env!("CARGO_BIN_EXE_pwf"))
@@ -119,7 +111,7 @@ fn full_run() -> &'static Run {
     static RUN: OnceLock<Run> = OnceLock::new();
     RUN.get_or_init(|| {
         let dir = scratch("multihost");
-        let _one = one_lab_at_a_time();
+        let _one = one_heavy_rig_at_a_time();
         let lab = Lab::new("full", &HOSTS).unwrap();
         let zenohd = Zenohd::start_in(&lab);
         let recording = dir.join("lab1.mcap");
@@ -346,7 +338,7 @@ fn disturbed_run(
     disturb: impl FnOnce(&Lab, &mut Zenohd),
 ) -> (Recording, String, BTreeMap<String, BTreeMap<String, u64>>) {
     let dir = scratch(test);
-    let _one = one_lab_at_a_time();
+    let _one = one_heavy_rig_at_a_time();
     let lab = Lab::new(test, &HOSTS).unwrap();
     let mut zenohd = Zenohd::start_in_with_lease(&lab, lease_ms);
     let recording = dir.join("lab1.mcap");
@@ -587,7 +579,7 @@ struct SlowLaptop {
 /// zenohd-lan.json5.
 fn slow_laptop_run(test: &str) -> SlowLaptop {
     let dir = scratch(test);
-    let _one = one_lab_at_a_time();
+    let _one = one_heavy_rig_at_a_time();
     let mut lab = Lab::new(test, &HOSTS).unwrap();
     let router_for_laptop = lab.give_own_link("laptop", VIEWER_INTERFACE).unwrap();
     lab.limit_rate_to("laptop", "1mbit").unwrap();
@@ -723,7 +715,7 @@ fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq:
 #[test]
 fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let dir = scratch("secured");
-    let _one = one_lab_at_a_time();
+    let _one = one_heavy_rig_at_a_time();
     let lab = Lab::new("secure", &HOSTS).unwrap();
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");

@@ -197,6 +197,12 @@ pub struct ConductorArgs {
     /// Agents that follow the rig clock (serve `@tick`), comma-separated.
     #[arg(long, default_value = "arm,cam-side,mic-board,mic-hand")]
     pub clocked: String,
+    /// The rig clock is the wall clock: it starts at `--epoch-ns` (the
+    /// rig's start, in the past) and keeps pace with the wall clock, so
+    /// that events bracket what agents moving in real time (a Franka)
+    /// did. Needs `--speed 1`.
+    #[arg(long)]
+    pub wall_clock: bool,
     /// Other agents to wait for before starting (the recorder), comma-separated.
     #[arg(long, default_value = "")]
     pub wait_for: String,
@@ -449,6 +455,26 @@ fn event(kind: EventKind, trial: Option<&Trial>, action: Option<Action>) -> Even
     }
 }
 
+/// The instant the rig clock's epoch stands for: now, or with
+/// `--wall-clock` the wall clock's own instant of the epoch.
+fn wall_start(args: &ConductorArgs) -> Result<Instant> {
+    if !args.wall_clock {
+        return Ok(Instant::now());
+    }
+    if args.protocol.speed != Speed::Factor(1.0) {
+        bail!("--wall-clock needs --speed 1, not {}", args.protocol.speed);
+    }
+    let since_epoch_ns = pwf_protocol::time::now_ns() - args.sim.epoch_ns;
+    let since_epoch = u64::try_from(since_epoch_ns)
+        .ok()
+        .map(Duration::from_nanos)
+        .filter(|d| *d < Duration::from_secs(3600))
+        .ok_or_else(|| {
+            anyhow!("--wall-clock: --epoch-ns must be the rig's start, within the last hour")
+        })?;
+    Ok(Instant::now() - since_epoch)
+}
+
 /// Runs the protocol once and returns; the agents keep running.
 pub async fn run(args: ConductorArgs) -> Result<()> {
     let trials = args.protocol.trials()?;
@@ -497,7 +523,7 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
         speed: args.protocol.speed,
         epoch_ns: args.sim.epoch_ns,
         now_ns: args.sim.epoch_ns,
-        wall_start: Instant::now(),
+        wall_start: wall_start(&args)?,
         stopped,
     };
     let mut goal_ids = GoalIds::new(&agent);
@@ -547,7 +573,20 @@ pub async fn run(args: ConductorArgs) -> Result<()> {
                 trial: trial.clone(),
                 phase: Some(ActionPhase { action, start_ns }),
             };
-            let end_ns = until_over(&mut clock, by, taken, &scene).await?;
+            let end_ns = match until_over(&mut clock, by, taken, &scene).await {
+                Ok(end_ns) => end_ns,
+                Err(e) => {
+                    // The trial's events say why the run stopped.
+                    let why = Some(format!("{e:#}"));
+                    let mut failed = event(EventKind::ActionEnd, Some(trial), Some(action));
+                    failed.detail = why.clone();
+                    events.publish(clock.now_ns, &failed).await?;
+                    let mut end = event(EventKind::RunEnd, None, None);
+                    end.detail = why;
+                    events.publish(clock.now_ns, &end).await?;
+                    return Err(e);
+                }
+            };
             clock.advance_to(end_ns, Some(&scene)).await?;
             events
                 .publish(

@@ -7,7 +7,8 @@ MuJoCo's contact forces between the robot's bodies and the rest of the
 scene, as a wrench about the end effector in the base frame, with the
 joint torques J^T w that it takes. It is a test fixture: a real robot
 estimates the wrench from its joint torques, with an offset and noise
-this does not model.
+this does not model. It also lets the food fall under gravity (franka-sim
+compensates it on every body), so that the release drops it.
 
 Sign: the force the robot exerts on what it touches (pressing down on the
 food reads negative z), which `pwf agent franka --wrench-sign exerted`
@@ -36,6 +37,20 @@ def subtree(model, root):
     for body in range(model.nbody):
         inside[body] = body == root or (body > 0 and inside[model.body_parentid[body]])
     return inside
+
+
+original_build = franka_mujoco.build_model
+
+
+def build_with_weighty_food(*args, **kwargs):
+    """franka-sim compensates gravity on every body; the food's must fall
+    when the gripper lets it go."""
+    model, prefix = original_build(*args, **kwargs)
+    for body in range(model.nbody):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        if name.startswith("food"):
+            model.body_gravcomp[body] = 0.0
+    return model, prefix
 
 
 original_publish = franka_mujoco.MujocoFrankaSim._read_and_publish_state
@@ -87,6 +102,7 @@ def publish_with_wrench(self):
     self._state_snapshot = snapshot
 
 
+franka_mujoco.build_model = build_with_weighty_food
 franka_mujoco.MujocoFrankaSim._read_and_publish_state = publish_with_wrench
 
 def interrupt(signum, frame):

@@ -68,6 +68,8 @@ const CONDUCTOR: &str = "conductor";
 pub enum Kind {
     /// `pwf agent arm`.
     Arm,
+    /// `pwf agent franka`: a real arm, on the wall clock.
+    Franka,
     /// `pwf agent camera`.
     Camera,
     /// `pwf agent mic`.
@@ -87,6 +89,7 @@ impl Kind {
     pub fn name(self) -> &'static str {
         match self {
             Kind::Arm => "arm",
+            Kind::Franka => "franka",
             Kind::Camera => "camera",
             Kind::Mic => "mic",
             Kind::Recorder => "recorder",
@@ -105,7 +108,7 @@ impl Kind {
     pub fn publishes_data(self) -> bool {
         matches!(
             self,
-            Kind::Arm | Kind::Camera | Kind::Mic | Kind::Analyzer | Kind::Exec
+            Kind::Arm | Kind::Franka | Kind::Camera | Kind::Mic | Kind::Analyzer | Kind::Exec
         )
     }
 }
@@ -384,6 +387,12 @@ impl Rig {
                 bail!("the analyzer, and only it, must be named analyzer (not {name})");
             }
         }
+        if self.runs_in_real_time() && self.of_kind(Kind::Conductor).next().is_some() {
+            let speed = self.protocol()?.speed;
+            if speed != pwf_agents::conductor::Speed::Factor(1.0) {
+                bail!("a rig with a Franka runs its protocol in real time: [protocol] speed must be 1, not {speed}");
+            }
+        }
         let conductors: Vec<&str> = self.of_kind(Kind::Conductor).collect();
         match conductors[..] {
             [] => {}
@@ -410,8 +419,26 @@ impl Rig {
             .map(|(n, _)| n.as_str())
     }
 
+    /// Whether an agent of the rig moves in real time (a Franka): then the
+    /// rig clock is the wall clock, so that the conductor's events bracket
+    /// what the arm did.
+    fn runs_in_real_time(&self) -> bool {
+        self.of_kind(Kind::Franka).next().is_some()
+    }
+
     /// What `host` starts, each command line checked as `pwf` parses it.
+    /// A rig that runs in real time starts its rig clock now, unless
+    /// `[sim]` says when (one host resolves it for its own agents: a rig
+    /// with ticked agents on other hosts must give `epoch_ns`).
     pub fn plan(&self, host: &str) -> Result<Plan> {
+        if self.runs_in_real_time() && !self.sim_args.iter().any(|a| a == "--epoch-ns") {
+            let mut now = self.clone();
+            now.sim_args.extend([
+                "--epoch-ns".into(),
+                pwf_protocol::time::now_ns().to_string(),
+            ]);
+            return now.plan(host);
+        }
         let names = self.hosts.get(host).ok_or_else(|| {
             let known: Vec<&str> = self.hosts.keys().map(String::as_str).collect();
             anyhow!("no host {host} in the rig (hosts: {})", known.join(", "))
@@ -515,6 +542,12 @@ impl Rig {
     fn command_line(&self, name: &str, agent: &AgentDef) -> Result<Vec<String>> {
         let mut args: Vec<String> = match agent.kind {
             Kind::Arm => vec!["agent".into(), "arm".into(), "--name".into(), name.into()],
+            Kind::Franka => vec![
+                "agent".into(),
+                "franka".into(),
+                "--name".into(),
+                name.into(),
+            ],
             Kind::Camera => vec![
                 "agent".into(),
                 "camera".into(),
@@ -526,6 +559,9 @@ impl Rig {
             Kind::Analyzer => vec!["agent".into(), "analyzer".into()],
             Kind::Conductor => {
                 let mut args = vec!["agent".into(), "conductor".into()];
+                if self.runs_in_real_time() {
+                    args.push("--wall-clock".into());
+                }
                 args.extend(self.conductor_roles(name, agent));
                 args.extend(self.protocol_args.iter().cloned());
                 args
@@ -581,6 +617,7 @@ impl Rig {
             .collect();
         let arm_with = |tool: &str| {
             self.of_kind(Kind::Arm)
+                .chain(self.of_kind(Kind::Franka))
                 .find(|n| self.agents[*n].option("tool").unwrap_or("gripper") == tool)
                 .map(str::to_owned)
         };
@@ -718,6 +755,7 @@ fn args_to_options(args: &[String]) -> toml::Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rig::option_value;
 
     const THREE_HOSTS: &str = r#"
         rig = "lab1"
@@ -776,6 +814,49 @@ mod tests {
         assert_eq!(
             options_to_args(&options).unwrap(),
             ["--repeat", "--tag", "a", "--tag", "b"]
+        );
+    }
+
+    #[test]
+    fn a_rig_with_a_franka_runs_on_the_wall_clock_from_one_epoch_and_in_real_time() {
+        let one_host = |speed: &str| {
+            format!(
+                "rig = \"lab1\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\
+                 [protocol]\nfoods = \"banana\"\nspeed = \"{speed}\"\n\
+                 [hosts]\nlab = [\"recorder\", \"arm\", \"mic-board\", \"cam-overhead\", \"conductor\"]\n\
+                 [agents]\nrecorder = {{ kind = \"recorder\", out = \"r.mcap\" }}\n\
+                 arm = {{ kind = \"franka\", robot = \"192.0.2.2\", board_z = 0.25 }}\n\
+                 mic-board = {{ kind = \"mic\", mount = \"board\" }}\n\
+                 cam-overhead = {{ kind = \"camera\", role = \"overhead\" }}\n\
+                 conductor = {{ kind = \"conductor\" }}\n"
+            )
+        };
+        let before = pwf_protocol::time::now_ns();
+        let plan = Rig::parse(&one_host("1"), Path::new("/deploy"))
+            .unwrap()
+            .plan("lab")
+            .unwrap();
+        let epochs: BTreeSet<i64> = plan
+            .local
+            .iter()
+            .filter_map(|p| option_value(&p.args, "epoch-ns"))
+            .map(|e| e.parse().unwrap())
+            .collect();
+        // The simulated mic, camera and conductor share one epoch: now.
+        assert_eq!(epochs.len(), 1, "{epochs:?}");
+        assert!(*epochs.first().unwrap() >= before);
+        let conductor = plan.local(Kind::Conductor).unwrap().args.join(" ");
+        assert!(conductor.contains("--wall-clock --arm arm "), "{conductor}");
+        assert!(!conductor.contains("--clocked arm"), "{conductor}");
+        let franka = plan.local.iter().find(|p| p.kind == Kind::Franka).unwrap();
+        assert!(franka
+            .args
+            .join(" ")
+            .starts_with("agent franka --name arm --board-z 0.25 --robot 192.0.2.2"));
+        let fast = Rig::parse(&one_host("max"), Path::new("/deploy")).unwrap_err();
+        assert!(
+            format!("{fast:#}").contains("speed must be 1, not max"),
+            "{fast:#}"
         );
     }
 

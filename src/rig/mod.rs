@@ -396,7 +396,7 @@ fn refuse_existing_recording(plan: &Plan) -> Result<()> {
 }
 
 /// The value after `--name` in a command line, if there is one.
-fn option_value<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
+pub(crate) fn option_value<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
     let flag = format!("--{name}");
     let at = args.iter().position(|a| *a == flag)?;
     args.get(at + 1).map(String::as_str)

@@ -81,7 +81,7 @@ fn viewers_never_block(interfaces: &[String]) -> serde_json::Value {
 fn role_of(kind: Kind) -> Role {
     match kind {
         // A program of the user's publishes its own streams, as a sensor does.
-        Kind::Arm | Kind::Camera | Kind::Mic | Kind::Exec => Role::Sensor,
+        Kind::Arm | Kind::Franka | Kind::Camera | Kind::Mic | Kind::Exec => Role::Sensor,
         Kind::Recorder => Role::Recorder,
         Kind::Analyzer => Role::Analyzer,
         Kind::Conductor => Role::Conductor,

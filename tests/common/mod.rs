@@ -391,6 +391,17 @@ pub fn on_router(endpoint: &str) -> [&str; 6] {
     ["--rig", "lab1", "--mode", "client", "--connect", endpoint]
 }
 
+/// One heavy rig at a time: a multi-host lab runs a whole rig on this
+/// machine's 2 cores, the Franka simulator takes 1–1.4 of them, and the
+/// timings their tests assert (reconnection, silence, a lease running
+/// out) must not compete with another such rig.
+pub fn one_heavy_rig_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static HEAVY: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    HEAVY
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// Starts `pwf ARGS` as a client of the router at `endpoint`.
 pub fn spawn_pwf(args: &[&str], endpoint: &str, stdout: Stdio) -> Child {
     pwf()

@@ -130,10 +130,10 @@ impl RobotLink {
             })
             .is_err()
         {
-            return MotionEnd::Robot("the robot connection is closed".into());
+            return MotionEnd::Robot("lost the Franka: its connection is closed".into());
         }
         end.await
-            .unwrap_or_else(|_| MotionEnd::Robot("the robot connection closed mid-motion".into()))
+            .unwrap_or_else(|_| MotionEnd::Robot("lost the Franka mid-motion".into()))
     }
 
     /// Brings the running motion to rest (it ends [`Halt::Asked`]).

@@ -372,8 +372,10 @@ impl Motion {
             } => {
                 let error: Vec<f64> = (0..3).map(|i| target_m[i] - sensed.position_m[i]).collect();
                 let distance = error.iter().map(|e| e * e).sum::<f64>().sqrt();
-                if distance < ARRIVED_M && !moving {
-                    return None;
+                if distance < ARRIVED_M {
+                    // Arrived: come to rest here (a steady load may hold
+                    // the hand a fraction of a millimetre off).
+                    return moving.then_some([0.0; 3]);
                 }
                 // Fast enough to stop on the target at the ramp's rate.
                 let speed = speed_m_s
