@@ -38,6 +38,10 @@ pub const BOARD_Z_M: f64 = BOARD_TOP_M + FINGERTIPS_BELOW_EE_M;
 /// The simulator's physics step, s: it bounds how stiff a joint may be for
 /// its mass.
 const PHYSICS_STEP_S: f64 = 0.001;
+/// A joint of stiffness `k` behind mass `m` is integrated stably while
+/// `sqrt(k/m)·dt` stays well under 2: every body weighs at least
+/// `k·dt²` times this (`sqrt(k/m)·dt` ≤ 0.5).
+const STABLE_MASS_FACTOR: f64 = 4.0;
 /// Thickness of each squeezable side plate, m.
 const PLATE_M: f64 = 0.004;
 
@@ -75,9 +79,13 @@ pub struct FoodModel {
     pub plate_stiffness_n_m: f64,
     /// Damping of every joint, N·s/m: the world's viscous term.
     pub damping_n_s_m: f64,
-    /// Mass of the moving block, kg: the slice's, or more where a stiff
-    /// joint needs it to stay stable at the physics step.
+    /// Mass of the block, kg: the slice's, or more where its stiff joint
+    /// needs it to stay stable at the physics step.
     pub mass_kg: f64,
+    /// Mass of each side plate, kg: as much as its joint needs. The plates
+    /// are weightless (franka-sim compensates gravity on them); only the
+    /// block's weight pulls the item down.
+    pub plate_mass_kg: f64,
 }
 
 impl FoodModel {
@@ -94,7 +102,7 @@ impl FoodModel {
         let plate_stiffness_n_m = 2.0 * GRASP_FORCE_N / squeeze.depth_for_force_m(GRASP_FORCE_N);
         let length_m = food.size_mm * 1e-3;
         let real_kg = food.density_kg_m3 * length_m * thickness_m * thickness_m;
-        let stable_kg = press_stiffness_n_m.max(plate_stiffness_n_m) * PHYSICS_STEP_S.powi(2);
+        let stable_kg = |stiffness: f64| STABLE_MASS_FACTOR * stiffness * PHYSICS_STEP_S.powi(2);
         Ok(Self {
             food: food.name.clone(),
             thickness_m,
@@ -102,7 +110,8 @@ impl FoodModel {
             press_stiffness_n_m,
             plate_stiffness_n_m,
             damping_n_s_m: 2.0 + 0.4 * food.water_pct,
-            mass_kg: real_kg.max(stable_kg),
+            mass_kg: real_kg.max(stable_kg(press_stiffness_n_m)),
+            plate_mass_kg: stable_kg(plate_stiffness_n_m),
         })
     }
 
@@ -114,13 +123,13 @@ impl FoodModel {
         let (half_h, half_l) = (h / 2.0, self.length_m / 2.0);
         let core_half_w = (half_h - PLATE_M).max(0.0005);
         let plate_y = half_h - PLATE_M / 2.0;
-        let (k, kp, c, m) = (
+        let (k, kp, c, m, plate_m) = (
             self.press_stiffness_n_m,
             self.plate_stiffness_n_m,
             self.damping_n_s_m,
             self.mass_kg,
+            self.plate_mass_kg,
         );
-        let plate_m = m / 4.0;
         let stiff_contact =
             r#"solref="0.002 1" solimp="0.95 0.99 0.001" priority="1" friction="1 0.005 0.0001""#;
         format!(
@@ -134,12 +143,12 @@ impl FoodModel {
       <body name="food">
         <joint name="food_press" type="slide" axis="0 0 1" limited="true" range="{press_min} 0.001" stiffness="{k}" damping="{c}"/>
         <geom name="food_core" type="box" size="{half_l} {core_half_w} {half_h}" mass="{m}" {stiff_contact} rgba="0.95 0.8 0.3 1"/>
-        <body name="food_side_neg" pos="0 {neg_y} 0">
-          <joint name="food_squeeze_neg" type="slide" axis="0 1 0" limited="true" range="-0.001 {squeeze_max}" stiffness="{kp}" damping="{c}"/>
+        <body name="plate_neg" pos="0 {neg_y} 0">
+          <joint name="squeeze_neg" type="slide" axis="0 1 0" limited="true" range="-0.001 {squeeze_max}" stiffness="{kp}" damping="{c}"/>
           <geom type="box" size="{half_l} {half_plate} {half_h}" mass="{plate_m}" {stiff_contact} rgba="0.9 0.7 0.2 1"/>
         </body>
-        <body name="food_side_pos" pos="0 {plate_y} 0">
-          <joint name="food_squeeze_pos" type="slide" axis="0 -1 0" limited="true" range="-0.001 {squeeze_max}" stiffness="{kp}" damping="{c}"/>
+        <body name="plate_pos" pos="0 {plate_y} 0">
+          <joint name="squeeze_pos" type="slide" axis="0 -1 0" limited="true" range="-0.001 {squeeze_max}" stiffness="{kp}" damping="{c}"/>
           <geom type="box" size="{half_l} {half_plate} {half_h}" mass="{plate_m}" {stiff_contact} rgba="0.9 0.7 0.2 1"/>
         </body>
       </body>
@@ -147,11 +156,11 @@ impl FoodModel {
   </worldbody>
   <contact>
     <exclude body1="world" body2="food"/>
-    <exclude body1="world" body2="food_side_neg"/>
-    <exclude body1="world" body2="food_side_pos"/>
-    <exclude body1="food" body2="food_side_neg"/>
-    <exclude body1="food" body2="food_side_pos"/>
-    <exclude body1="food_side_neg" body2="food_side_pos"/>
+    <exclude body1="world" body2="plate_neg"/>
+    <exclude body1="world" body2="plate_pos"/>
+    <exclude body1="food" body2="plate_neg"/>
+    <exclude body1="food" body2="plate_pos"/>
+    <exclude body1="plate_neg" body2="plate_pos"/>
   </contact>
 </mujoco>
 "#,
@@ -327,8 +336,8 @@ mod tests {
         for part in [
             "fr3.xml",
             "food_press",
-            "food_squeeze_neg",
-            "food_squeeze_pos",
+            "squeeze_neg",
+            "squeeze_pos",
             "board",
         ] {
             assert!(scene.contains(part), "{part}");
