@@ -39,9 +39,11 @@ pub const BOARD_Z_M: f64 = BOARD_TOP_M + FINGERTIPS_BELOW_EE_M;
 /// its mass.
 const PHYSICS_STEP_S: f64 = 0.001;
 /// A joint of stiffness `k` behind mass `m` is integrated stably while
-/// `sqrt(k/m)·dt` stays well under 2: every body weighs at least
-/// `k·dt²` times this (`sqrt(k/m)·dt` ≤ 0.5).
-const STABLE_MASS_FACTOR: f64 = 4.0;
+/// `sqrt(k/m)·dt` stays under 2. The block weighs at least `k·dt²`
+/// (`sqrt(k/m)·dt` ≤ 1; heavier, a hard item's contact rings when the hand
+/// lands on it); the plates, which the fingers squeeze from both sides,
+/// at least this times more (≤ 0.5).
+const PLATE_MASS_FACTOR: f64 = 4.0;
 /// Thickness of each squeezable side plate, m.
 const PLATE_M: f64 = 0.004;
 
@@ -60,6 +62,10 @@ pub struct FrankaSimArgs {
     /// The arm's TCP port (the gripper's is always 1338).
     #[arg(long, default_value_t = 1337)]
     pub port: u16,
+    /// Abort a motion that breaks the robot's motion limits with a
+    /// reflex, as the robot does (franka-sim only logs them by default).
+    #[arg(long)]
+    pub enforce_limits: bool,
 }
 
 /// A food item as a MuJoCo body.
@@ -102,7 +108,7 @@ impl FoodModel {
         let plate_stiffness_n_m = 2.0 * GRASP_FORCE_N / squeeze.depth_for_force_m(GRASP_FORCE_N);
         let length_m = food.size_mm * 1e-3;
         let real_kg = food.density_kg_m3 * length_m * thickness_m * thickness_m;
-        let stable_kg = |stiffness: f64| STABLE_MASS_FACTOR * stiffness * PHYSICS_STEP_S.powi(2);
+        let stable_kg = |stiffness: f64| stiffness * PHYSICS_STEP_S.powi(2);
         Ok(Self {
             food: food.name.clone(),
             thickness_m,
@@ -111,7 +117,7 @@ impl FoodModel {
             plate_stiffness_n_m,
             damping_n_s_m: 2.0 + 0.4 * food.water_pct,
             mass_kg: real_kg.max(stable_kg(press_stiffness_n_m)),
-            plate_mass_kg: stable_kg(plate_stiffness_n_m),
+            plate_mass_kg: PLATE_MASS_FACTOR * stable_kg(plate_stiffness_n_m),
         })
     }
 
@@ -241,6 +247,7 @@ pub async fn run(args: FrankaSimArgs) -> Result<()> {
     let mut simulator = tokio::process::Command::new(&install.python)
         .arg(&launcher)
         .args(["--gripper-physics", "--port", &args.port.to_string()])
+        .args(args.enforce_limits.then_some("--enforce-motion-limits"))
         .env("FR3_MJCF", &scene)
         .env("FRANKA_HAND_MJCF", &install.hand)
         .stdin(Stdio::null())

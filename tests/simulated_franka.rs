@@ -32,8 +32,14 @@ struct Simulator {
 
 impl Simulator {
     fn start(food: &str, slice: u8) -> Self {
+        Self::start_with(food, slice, &[])
+    }
+
+    /// [`Simulator::start`] with more of `pwf franka-sim`'s options.
+    fn start_with(food: &str, slice: u8, extra: &[&str]) -> Self {
         let mut command = pwf()
             .args(["franka-sim", "--food", food, "--slice", &slice.to_string()])
+            .args(extra)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .spawn()
@@ -64,7 +70,8 @@ impl Drop for Simulator {
     }
 }
 
-/// `pwf agent franka` on the simulator, with `extra` options.
+/// `pwf agent franka` on the simulator, with `extra` options (which may
+/// put the food elsewhere with `--food-at`).
 fn start_agent(endpoint: &str, model: &FoodModel, extra: &[&str]) -> KillOnDrop {
     let board_z = BOARD_Z_M.to_string();
     let food_at = format!("{},{}", FOOD_XY_M[0], FOOD_XY_M[1]);
@@ -76,13 +83,14 @@ fn start_agent(endpoint: &str, model: &FoodModel, extra: &[&str]) -> KillOnDrop 
         "127.0.0.1:1337",
         "--board-z",
         &board_z,
-        "--food-at",
-        &food_at,
         "--home-height",
         HOME_HEIGHT,
         "--approach-height",
         &approach,
     ];
+    if !extra.contains(&"--food-at") {
+        args.extend(["--food-at", &food_at]);
+    }
     args.extend_from_slice(extra);
     KillOnDrop(spawn_pwf(&args, endpoint, Stdio::null()))
 }
@@ -239,7 +247,18 @@ fn the_state_streams_at_the_robots_rate_and_a_push_sinks_deeper_into_soft_food_t
             10.0 / model.press_stiffness_n_m * 1e3,
             window.len()
         );
-        assert!(peak < 14.0, "the push went past its force: {peak} N");
+        // It stops on its force: once the reaction first reaches 10 N the
+        // hand goes no deeper than the ramp's stop (a stiff item's contact
+        // may still ring in the simulator: the peak is printed, not judged).
+        let lowest = window
+            .iter()
+            .map(|s| s.body.ee_position_m[2])
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            z_f - lowest < 0.0005,
+            "the hand went {} m past 10 N",
+            z_f - lowest
+        );
         // The item's give under 10 N, within what the arm's own compliance
         // adds in the simulator.
         let expected = 10.0 / model.press_stiffness_n_m;
@@ -570,4 +589,69 @@ fn a_simulator_killed_mid_push_fails_the_run_with_one_line_and_loses_nothing_rec
         "{} recorded, {tapped} seen live",
         seqs.len()
     );
+}
+
+#[test]
+fn a_reflex_fails_the_goal_and_the_arm_takes_goals_again_only_after_resume() {
+    let _one = one_heavy_rig_at_a_time();
+    let zenohd = Zenohd::start();
+    let session = zenoh_client(&zenohd.endpoint);
+    let model = FoodModel::of("banana", false, 5).unwrap();
+    let _simulator = Simulator::start_with("banana", 5, &["--enforce-limits"]);
+    let trial = catalog::trial(&catalog::food("banana", false).unwrap(), 5, 0);
+    // "Food" beyond the FR3's reach, inside a box wide enough to go there:
+    // the robot's joints hit their limits on the way.
+    let mut agent = start_agent(
+        &zenohd.endpoint,
+        &model,
+        &["--food-at", "1.1,0", "--reach", "0.7", "--max-speed", "0.2"],
+    );
+    wait_until("the Franka agent", || status(&session, "arm").is_some());
+    let reflex = run_goal(&session, "too-far", Action::Reset, &trial);
+    assert_eq!(reflex.state, GoalState::Failed, "{reflex:?}");
+    let why = reflex.detail.clone().unwrap_or_default();
+    assert!(
+        why.contains("the robot stopped") && why.contains("reflex"),
+        "{why}"
+    );
+    let refused = try_command(
+        &session,
+        "arm",
+        &Command::Skill {
+            action: Action::Reset,
+            trial: trial.clone(),
+            start_ns: pwf_protocol::time::now_ns(),
+            goal: "before-resume".into(),
+        },
+    )
+    .unwrap();
+    assert!(!refused.ok, "{refused:?}");
+    assert!(
+        refused
+            .detail
+            .as_deref()
+            .unwrap_or("")
+            .contains("send Resume"),
+        "{refused:?}"
+    );
+    let resumed = try_command(&session, "arm", &Command::Resume).unwrap();
+    assert!(resumed.ok, "{resumed:?}");
+    let again = goal_of(
+        &session,
+        &Command::Skill {
+            action: Action::Reset,
+            trial,
+            start_ns: pwf_protocol::time::now_ns(),
+            goal: "after-resume".into(),
+        },
+    );
+    assert_eq!(again.state, GoalState::Running, "{again:?}");
+    let cancelled = goal_of(
+        &session,
+        &Command::Cancel {
+            goal: "after-resume".into(),
+        },
+    );
+    assert!(cancelled.state.is_over(), "{cancelled:?}");
+    assert_eq!(terminate(&mut agent.0).code(), Some(0));
 }
