@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use pwf::franka_sim::{FoodModel, BOARD_Z_M, FOOD_XY_M};
 use pwf_agents::world::catalog;
 use pwf_protocol::codec;
-use pwf_protocol::messages::{Action, ArmState, Command, GoalState, GoalStatus};
+use pwf_protocol::messages::{Action, ArmState, Command, GoalState, GoalStatus, Trial};
 use pwf_protocol::Sample;
 
 use crate::common::*;
@@ -112,6 +112,16 @@ fn collect_states(session: &zenoh::Session) -> (States, zenoh::pubsub::Subscribe
     (states, subscriber)
 }
 
+/// Goal `goal`: `action` on `trial`'s slice, starting now.
+fn skill(action: Action, trial: &Trial, goal: &str) -> Command {
+    Command::Skill {
+        action,
+        trial: trial.clone(),
+        start_ns: pwf_protocol::time::now_ns(),
+        goal: goal.into(),
+    }
+}
+
 fn goal_of(session: &zenoh::Session, command: &Command) -> GoalStatus {
     let reply = try_command(session, "arm", command).expect("the arm answers");
     match reply.goal {
@@ -121,21 +131,8 @@ fn goal_of(session: &zenoh::Session, command: &Command) -> GoalStatus {
 }
 
 /// Gives `action` as goal `goal` and waits until it is over.
-fn run_goal(
-    session: &zenoh::Session,
-    goal: &str,
-    action: Action,
-    trial: &pwf_protocol::messages::Trial,
-) -> GoalStatus {
-    let taken = goal_of(
-        session,
-        &Command::Skill {
-            action,
-            trial: trial.clone(),
-            start_ns: pwf_protocol::time::now_ns(),
-            goal: goal.into(),
-        },
-    );
+fn run_goal(session: &zenoh::Session, goal: &str, action: Action, trial: &Trial) -> GoalStatus {
+    let taken = goal_of(session, &skill(action, trial, goal));
     assert_eq!(taken.state, GoalState::Running, "{taken:?}");
     run_until_over(session, goal)
 }
@@ -269,15 +266,7 @@ fn the_state_streams_at_the_robots_rate_and_a_push_sinks_deeper_into_soft_food_t
         depths.push(delta_z);
 
         // Asked again: the first answer, and the arm stays where it is.
-        let again = goal_of(
-            &session,
-            &Command::Skill {
-                action: Action::Push,
-                trial: trial.clone(),
-                start_ns: pwf_protocol::time::now_ns(),
-                goal: "push-1".into(),
-            },
-        );
+        let again = goal_of(&session, &skill(Action::Push, &trial, "push-1"));
         assert_eq!(
             (again.state, again.end_ns),
             (GoalState::Succeeded, Some(end_ns))
@@ -454,12 +443,7 @@ fn a_cancel_or_a_stop_brings_the_arm_to_rest_and_each_limit_ends_a_push_safely()
     let model = FoodModel::of("banana", false, 5).unwrap();
     let _simulator = Simulator::start("banana", 5);
     let trial = catalog::trial(&catalog::food("banana", false).unwrap(), 5, 0);
-    let push = |goal: &str| Command::Skill {
-        action: Action::Push,
-        trial: trial.clone(),
-        start_ns: pwf_protocol::time::now_ns(),
-        goal: goal.into(),
-    };
+    let push = |goal: &str| skill(Action::Push, &trial, goal);
     let (states, _subscriber) = collect_states(&session);
     let at_rest_since = |from_ns: i64| {
         let after = between(&states, from_ns, i64::MAX);
@@ -617,12 +601,7 @@ fn a_reflex_fails_the_goal_and_the_arm_takes_goals_again_only_after_resume() {
     let refused = try_command(
         &session,
         "arm",
-        &Command::Skill {
-            action: Action::Reset,
-            trial: trial.clone(),
-            start_ns: pwf_protocol::time::now_ns(),
-            goal: "before-resume".into(),
-        },
+        &skill(Action::Reset, &trial, "before-resume"),
     )
     .unwrap();
     assert!(!refused.ok, "{refused:?}");
@@ -636,15 +615,7 @@ fn a_reflex_fails_the_goal_and_the_arm_takes_goals_again_only_after_resume() {
     );
     let resumed = try_command(&session, "arm", &Command::Resume).unwrap();
     assert!(resumed.ok, "{resumed:?}");
-    let again = goal_of(
-        &session,
-        &Command::Skill {
-            action: Action::Reset,
-            trial,
-            start_ns: pwf_protocol::time::now_ns(),
-            goal: "after-resume".into(),
-        },
-    );
+    let again = goal_of(&session, &skill(Action::Reset, &trial, "after-resume"));
     assert_eq!(again.state, GoalState::Running, "{again:?}");
     let cancelled = goal_of(
         &session,

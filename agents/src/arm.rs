@@ -259,22 +259,27 @@ impl OnCommand for SimArm {
     }
 }
 
+/// The `state` stream every arm agent publishes, lossless, at `rate_hz`.
+pub async fn state_stream(agent: &Agent, rate_hz: u32) -> pwf_agent::Result<Stream<ArmState>> {
+    agent
+        .stream::<ArmState>(
+            "state",
+            StreamSpec {
+                rate_hz: f64::from(rate_hz),
+                units: "rad, rad/s, N·m, m, N",
+                lossless: true,
+            },
+        )
+        .await
+}
+
 /// Runs the simulated arm until SIGINT/SIGTERM.
 pub async fn run(args: ArmArgs) -> Result<()> {
     let agent = Agent::start(&args.connect, &args.name, "arm", "sim").await?;
     agent.calibrate("tool", format!("{:?}", args.tool).to_lowercase());
     agent.calibrate("joints", 7);
     agent.calibrate("frame", "base: x forward, y left, z up, z = 0 on the board");
-    let state = agent
-        .stream::<ArmState>(
-            "state",
-            StreamSpec {
-                rate_hz: f64::from(STATE_RATE_HZ),
-                units: "rad, rad/s, N·m, m, N",
-                lossless: true,
-            },
-        )
-        .await?;
+    let state = state_stream(&agent, STATE_RATE_HZ).await?;
     let arm = SimArm {
         seed: args.sim.seed,
         tool: args.tool,

@@ -29,9 +29,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
 use franka::{FciVersion, RealtimeConfig, Robot, RobotOptions, VersionPolicy};
-use pwf_agent::{
-    serve_free_running, Agent, BoxError, ConnectArgs, Goals, OnCommand, Stream, StreamSpec,
-};
+use pwf_agent::{serve_free_running, Agent, BoxError, ConnectArgs, Goals, OnCommand, Stream};
 use pwf_protocol::messages::{ArmState, Command, CommandReply, GoalState, GoalStatus};
 use tokio::sync::{mpsc, Notify};
 
@@ -239,16 +237,7 @@ pub async fn run(args: FrankaArgs) -> Result<()> {
         ),
     );
     agent.calibrate("t_ns", "the robot's time (ms), fitted to the wall clock");
-    let state = agent
-        .stream::<ArmState>(
-            "state",
-            StreamSpec {
-                rate_hz: f64::from(ROBOT_RATE_HZ),
-                units: "rad, rad/s, N·m, m, N",
-                lossless: true,
-            },
-        )
-        .await?;
+    let state = crate::arm::state_stream(&agent, ROBOT_RATE_HZ).await?;
     let (readings, arriving) = mpsc::unbounded_channel();
     let frame = Frame {
         board_z_m: args.board_z,

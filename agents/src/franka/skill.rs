@@ -15,12 +15,9 @@ use std::fmt;
 
 use pwf_protocol::messages::Action;
 
-/// Push: press until the reaction reaches this force, N.
-pub const PUSH_FORCE_N: f64 = 10.0;
-/// Grasp: the gripper closes with this force, N.
-pub const GRASP_FORCE_N: f64 = 60.0;
-/// Release: lift to this height above the board before opening, m.
-pub const RELEASE_HEIGHT_M: f64 = 0.15;
+// The protocol's thresholds, as the simulated world's arm uses them.
+pub use crate::world::plan::{GRASP_FORCE_N, PUSH_FORCE_N, RELEASE_HEIGHT_M};
+
 /// The reaction that counts as touching the food, N: the push slows down
 /// to its pressing speed there.
 pub const CONTACT_FORCE_N: f64 = 0.5;
