@@ -168,28 +168,28 @@ impl Lab {
         command
     }
 
-    /// Waits until `server`, started on the router host, accepts TCP
-    /// connections on `port` from the lab's other hosts; its exit, or 20 s
-    /// without an answer, is an error.
+    /// Waits until `server`, started on the router host, listens on `port`
+    /// there, over TCP or UDP (QUIC); its exit, or 20 s without it, is an
+    /// error.
     pub fn wait_for_router_port(&self, server: &mut Child, port: u16) -> Result<()> {
         let deadline = Instant::now() + Duration::from_secs(20);
-        let router = self.router_ip();
-        let probe = format!("exec 3<>/dev/tcp/{router}/{port}");
+        let filter = format!("sport = :{port}");
         loop {
             if server.try_wait()?.is_some() {
                 bail!("the server on the lab's router exited at start");
             }
-            let up = self
-                .command(&self.hosts[1].name, "bash")
-                .args(["-c", &probe])
-                .stderr(Stdio::null())
-                .status()?
-                .success();
-            if up {
+            let listening = self
+                .command(self.router_name(), "ss")
+                .args(["-Hlntu", &filter])
+                .output()?;
+            if listening.status.success() && !listening.stdout.is_empty() {
                 return Ok(());
             }
             if Instant::now() > deadline {
-                bail!("nothing listened on {router}:{port} within 20 s");
+                bail!(
+                    "nothing listened on {}:{port} within 20 s",
+                    self.router_ip()
+                );
             }
             std::thread::sleep(Duration::from_millis(100));
         }

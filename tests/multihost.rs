@@ -720,7 +720,7 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
     let tls = dir.join("tls");
-    let endpoint = format!("tls/{}:7447", lab.router_ip());
+    let endpoint = format!("quic/{}:7447", lab.router_ip());
     // Every agent with its own config from `pwf certs`.
     let configs = format!("{}/{{agent}}.json5", tls.display());
     let rig = sim_rig(

@@ -55,40 +55,42 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
     let outcome = (|| -> Result<(Measured, Measured)> {
         Ok((
             across_hosts(&dir.join("tcp"), trials, false)?,
-            across_hosts(&dir.join("tls"), trials, true)?,
+            across_hosts(&dir.join("secured"), trials, true)?,
         ))
     })();
     let _ = std::fs::remove_dir_all(&dir);
-    let (tcp, tls) = outcome?;
+    let (tcp, secured) = outcome?;
     let share = |cpu: f64, m: &Measured| 100.0 * cpu / m.protocol_s;
     println!();
-    println!("| across hosts, real time | plain TCP | TLS + ACL | TLS / TCP | target |");
+    println!(
+        "| across hosts, real time | plain TCP | QUIC (mTLS) + ACL | secured / TCP | target |"
+    );
     println!("|---|---|---|---|---|");
     println!(
         "| protocol wall time | {:.1} s | {:.1} s | {:.2}× | |",
         tcp.protocol_s,
-        tls.protocol_s,
-        tls.protocol_s / tcp.protocol_s
+        secured.protocol_s,
+        secured.protocol_s / tcp.protocol_s
     );
     println!(
         "| messages recorded | {} | {} | | |",
-        tcp.messages, tls.messages
+        tcp.messages, secured.messages
     );
     println!(
         "| missed + malformed samples | {} | {} | | 0 |",
-        tcp.missed, tls.missed
+        tcp.missed, secured.missed
     );
     println!(
         "| zenohd CPU | {:.0}% of a core | {:.0}% of a core | {:.2}× | |",
         share(tcp.zenohd_cpu_s, &tcp),
-        share(tls.zenohd_cpu_s, &tls),
-        tls.zenohd_cpu_s / tcp.zenohd_cpu_s
+        share(secured.zenohd_cpu_s, &secured),
+        secured.zenohd_cpu_s / tcp.zenohd_cpu_s
     );
     println!(
         "| recorder CPU | {:.0}% of a core | {:.0}% of a core | {:.2}× | < 50% |",
         share(tcp.recorder_cpu_s, &tcp),
-        share(tls.recorder_cpu_s, &tls),
-        tls.recorder_cpu_s / tcp.recorder_cpu_s
+        share(secured.recorder_cpu_s, &secured),
+        secured.recorder_cpu_s / tcp.recorder_cpu_s
     );
     Ok(())
 }
@@ -117,17 +119,17 @@ impl Drop for Hosts {
 fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
     std::fs::create_dir_all(dir)?;
     let lab = Lab::new(
-        if secured { "tls" } else { "tcp" },
+        if secured { "quic" } else { "tcp" },
         &["router", "arm-mics", "cameras", "control"],
     )?;
     let router = lab.router_ip().to_owned();
     let recording = dir.join("lab1.mcap");
-    let tls = dir.join("certs");
+    let certs = dir.join("certs");
     let rig_file = dir.join("rig.toml");
     let (scheme, config) = if secured {
         (
-            "tls",
-            format!("config = \"{}/{{agent}}.json5\"\n", tls.display()),
+            "quic",
+            format!("config = \"{}/{{agent}}.json5\"\n", certs.display()),
         )
     } else {
         ("tcp", String::new())
@@ -148,10 +150,10 @@ fn across_hosts(dir: &Path, trials: u32, secured: bool) -> Result<Measured> {
             port: 7447,
             viewers: vec!["viewer".into()],
             viewer_interfaces: Vec::new(),
-            out: tls.clone(),
+            out: certs.clone(),
             install_dir: None,
         })?;
-        tls.join("zenohd.json5")
+        certs.join("zenohd.json5")
     } else {
         // Built in, so an installed pwf needs no source tree.
         let path = dir.join("zenohd-lan.json5");

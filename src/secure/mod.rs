@@ -1,10 +1,17 @@
 //! `pwf certs`: everything a secured rig needs, from its rig file.
 //!
-//! The secured rig uses Zenoh's own mechanisms: TLS with client
-//! certificates both ways (mutual TLS), a user name and password per
+//! The secured rig uses Zenoh's own mechanisms: QUIC, whose TLS 1.3 carries
+//! client certificates both ways (mutual TLS), a user name and password per
 //! identity checked by the router (`usrpwd`), and the router's
-//! `access_control` keyed on both ([`acl`]). `pwf certs` writes, into one
-//! folder:
+//! `access_control` keyed on both ([`acl`]).
+//!
+//! QUIC, not Zenoh's `tls/` link: that link reads and writes one rustls
+//! stream from two tasks at once (zenoh issue #2557, open in 1.10.2), which
+//! corrupts it; here it killed a recorder with SIGILL about one secured run
+//! in twelve. QUIC's streams keep sending and receiving apart, and take the
+//! same certificates and `transport.link.tls` settings.
+//!
+//! `pwf certs` writes, into one folder:
 //!
 //! - `ca.pem`, `ca.key`: the rig's certificate authority;
 //! - `router.pem`, `router.key`: the router's certificate, naming every
@@ -39,7 +46,7 @@ pub struct CertsArgs {
     /// the router's certificate names each, and it listens on each IP.
     #[arg(long = "router-address", value_name = "ADDRESS", required = true)]
     pub router_addresses: Vec<String>,
-    /// The router's TLS port.
+    /// The router's QUIC (UDP) port.
     #[arg(long, default_value_t = 7447)]
     pub port: u16,
     /// A read-only identity, for a laptop or a dashboard (repeatable).
@@ -109,11 +116,11 @@ fn write(path: &Path, text: &str, secret: bool) -> Result<()> {
 /// the same name would overwrite them.
 const RESERVED: [&str; 4] = ["ca", "router", "users", "zenohd"];
 
-/// `tls/<address>:<port>`, with an IPv6 address in brackets.
-fn tls_endpoint(address: &str, port: u16) -> String {
+/// `quic/<address>:<port>`, with an IPv6 address in brackets.
+fn quic_endpoint(address: &str, port: u16) -> String {
     match address.parse::<std::net::IpAddr>() {
-        Ok(std::net::IpAddr::V6(v6)) => format!("tls/[{v6}]:{port}"),
-        _ => format!("tls/{address}:{port}"),
+        Ok(std::net::IpAddr::V6(v6)) => format!("quic/[{v6}]:{port}"),
+        _ => format!("quic/{address}:{port}"),
     }
 }
 
@@ -167,7 +174,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
     write(&args.out.join("router.pem"), &router.cert_pem, false)?;
     write(&args.out.join("router.key"), &router.key_pem, true)?;
 
-    let endpoint = tls_endpoint(&args.router_addresses[0], args.port);
+    let endpoint = quic_endpoint(&args.router_addresses[0], args.port);
     let mut users = String::new();
     for identity in &identities {
         let name = &identity.name;
@@ -186,7 +193,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
             "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
             "transport": {
                 "link": {
-                    "protocols": ["tls"],
+                    "protocols": ["quic"],
                     "tls": {
                         "root_ca_certificate": at("ca.pem"),
                         "enable_mtls": true,
@@ -210,7 +217,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
         .router_addresses
         .iter()
         .filter(|a| a.parse::<std::net::IpAddr>().is_ok())
-        .map(|a| tls_endpoint(a, args.port))
+        .map(|a| quic_endpoint(a, args.port))
         .collect();
     if listen.is_empty() {
         bail!("give the router's IP address as one --router-address: it listens on it");
@@ -223,7 +230,7 @@ pub fn run(args: &CertsArgs) -> Result<()> {
         "adminspace": { "enabled": true, "permissions": { "read": true, "write": false } },
         "transport": {
             "link": {
-                "protocols": ["tls"],
+                "protocols": ["quic"],
                 "tls": {
                     "root_ca_certificate": at("ca.pem"),
                     "listen_certificate": at("router.pem"),

@@ -152,10 +152,10 @@ impl Zenohd {
     }
 
     /// Starts zenohd on the router host of `lab` with a secured config
-    /// (from `pwf certs`), which listens on `tls/<router>:7447`. Its log
+    /// (from `pwf certs`), which listens on `quic/<router>:7447`. Its log
     /// (links opened and closed) goes beside the config, as `zenohd.log`.
     pub fn start_secured_in(lab: &netns::Lab, config: &Path) -> Self {
-        let endpoint = format!("tls/{}:7447", lab.router_ip());
+        let endpoint = format!("quic/{}:7447", lab.router_ip());
         let log = config.with_file_name("zenohd.log");
         Self::spawn_in(lab, config, &[] as &[&str], endpoint, Some(&log))
     }
