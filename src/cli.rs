@@ -92,6 +92,8 @@ enum AgentCommand {
     Camera(pwf_agents::camera::CameraArgs),
     /// A contact microphone: simulated, a WAV file, or a real device.
     Mic(pwf_agents::microphone::MicArgs),
+    /// A ROS 2 robot's topics as pwf streams (rmw_zenoh or ros2dds).
+    Ros2(pwf_agents::ros2::Ros2Args),
     /// The conductor: runs the playing protocol once.
     Conductor(pwf_agents::conductor::ConductorArgs),
     /// The live analyzer: each trial's features as it ends.
@@ -121,6 +123,7 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
             AgentCommand::Franka(args) => pwf_agents::franka::run(args).await,
             AgentCommand::Camera(args) => pwf_agents::camera::run(args).await,
             AgentCommand::Mic(args) => pwf_agents::microphone::run(args).await,
+            AgentCommand::Ros2(args) => pwf_agents::ros2::run(args).await,
             AgentCommand::Conductor(args) => pwf_agents::conductor::run(args).await,
             AgentCommand::Analyzer(args) => pwf_analyzer::agent::run(args).await,
         },

@@ -15,6 +15,8 @@
 //!   goals, with ids: a goal asked again is answered from its first
 //!   execution, never carried out twice; `Cancel` stops one, and `Stop`
 //!   halts every motion ([`goals`]);
+//! - for a bridge, the **inputs** it receives from outside the fabric, with
+//!   their own loss counts ([`Input`]);
 //! - **`@time`**, its capture clock, for offset measurements ([`clock`]);
 //! - **streams** ([`Stream`]) of [`Sample`]s in pwf's envelope (`seq` from
 //!   0 without gaps, capture time `t_ns`, typed body) encoded as CBOR with
@@ -38,6 +40,7 @@ pub mod clock;
 pub mod connect;
 pub mod error;
 pub mod goals;
+pub mod input;
 pub mod lockstep;
 pub mod runtime;
 pub mod serve;
@@ -48,11 +51,13 @@ pub use ask::{
 pub use connect::{ConnectArgs, Mode};
 pub use error::{BoxError, Error, Result};
 pub use goals::Goals;
+pub use input::Input;
 pub use lockstep::{serve_lock_step, Grid, OnTick, RigClock, Window};
 pub use runtime::{encoding_of, shutdown_signal, Agent, RawStream, Stream, StreamSpec};
 pub use serve::{answer_command, serve_free_running, OnCommand, StatusOnly};
 
 pub use pwf_protocol::messages::{
-    AgentInfo, Command, CommandReply, GoalState, GoalStatus, Message, SimTick, StreamInfo,
+    AgentInfo, Command, CommandReply, GoalState, GoalStatus, InputInfo, Message, SimTick,
+    StreamInfo,
 };
 pub use pwf_protocol::{codec, keys, messages, time, Sample};

@@ -33,6 +33,7 @@ use zenoh_ext::{AdvancedPublisher, AdvancedPublisherBuilderExt, CacheConfig, Mis
 use crate::clock;
 use crate::connect::ConnectArgs;
 use crate::error::{Error, Result};
+use crate::input::Input;
 
 /// How much of its past a stream keeps for subscribers that missed some:
 /// longer than a router restart or a short network partition.
@@ -89,6 +90,7 @@ pub struct Agent {
 struct Manifest {
     info: Mutex<AgentInfo>,
     counters: Mutex<Vec<Arc<AtomicU64>>>,
+    inputs: Mutex<Vec<Input>>,
 }
 
 impl Manifest {
@@ -98,6 +100,13 @@ impl Manifest {
         for (stream, counter) in info.streams.iter_mut().zip(counters.iter()) {
             stream.published = counter.load(Ordering::Relaxed);
         }
+        info.inputs = self
+            .inputs
+            .lock()
+            .expect("manifest lock")
+            .iter()
+            .map(Input::info)
+            .collect();
         info
     }
 }
@@ -136,9 +145,11 @@ impl Agent {
                 pid: std::process::id(),
                 session: session.zid().to_string(),
                 streams: Vec::new(),
+                inputs: Vec::new(),
                 calibration: Default::default(),
             }),
             counters: Mutex::new(Vec::new()),
+            inputs: Mutex::new(Vec::new()),
         });
         let info_manifest = manifest.clone();
         let info_key = ControlKey::Info.key(&rig, &name);
@@ -286,6 +297,18 @@ impl Agent {
             key,
             published,
         })
+    }
+
+    /// Counters for what the agent receives from `source` (of type `kind`)
+    /// outside the fabric, listed in the manifest.
+    pub fn input(&self, source: &str, kind: &str) -> Input {
+        let input = Input::new(source, kind);
+        self.manifest
+            .inputs
+            .lock()
+            .expect("manifest lock")
+            .push(input.clone());
+        input
     }
 
     /// Declares one of the agent's control queryables (`@cmd`, `@tick`).

@@ -19,5 +19,6 @@ pub mod dmp;
 pub mod frame_clock;
 pub mod franka;
 pub mod microphone;
+pub mod ros2;
 pub mod sim;
 pub mod world;

@@ -412,6 +412,7 @@ mod tests {
                         published: 10,
                         json_schema: Some("{\"title\": \"Wrench\"}".into()),
                     }],
+                    inputs: Vec::new(),
                     calibration: Default::default(),
                 });
                 std::thread::sleep(Duration::from_millis(500));

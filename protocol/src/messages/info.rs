@@ -22,6 +22,25 @@ pub struct StreamInfo {
     pub json_schema: Option<String>,
 }
 
+/// What an agent receives from outside the fabric (a ROS 2 topic, say),
+/// with the counts by which a loss upstream of pwf shows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct InputInfo {
+    /// Where it comes from: a ROS topic name, a device.
+    pub source: String,
+    /// Its type there, e.g. `sensor_msgs/msg/JointState`.
+    pub kind: String,
+    /// Messages received.
+    pub received: u64,
+    /// Messages the source's sequence numbers say never arrived.
+    pub missed: u64,
+    /// Messages received that could not be used (bad bytes, wrong type).
+    pub malformed: u64,
+    /// Why the last malformed one was, or what the counts cannot tell.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+}
+
 /// An agent's manifest, answered on `pwf/<rig>/<agent>/@info`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct AgentInfo {
@@ -44,6 +63,9 @@ pub struct AgentInfo {
     pub session: String,
     /// Streams it publishes.
     pub streams: Vec<StreamInfo>,
+    /// What it receives from outside the fabric, for a bridge.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inputs: Vec<InputInfo>,
     /// Calibration and configuration, key → value (intrinsics, mounting, …).
     pub calibration: std::collections::BTreeMap<String, String>,
 }

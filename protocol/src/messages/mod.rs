@@ -26,7 +26,7 @@ pub use embedding::{Embedding, Prediction, TrialPredictions};
 pub use event::{Action, Event, EventKind, Hardness, Juiciness, Trial, TrialKind};
 pub use features::{ActionWindow, MissingFeature, TrialFeatures};
 pub use image::{Image, ImageEncoding};
-pub use info::{AgentInfo, StreamInfo};
+pub use info::{AgentInfo, InputInfo, StreamInfo};
 pub use tick::{ActionPhase, Scene, SimTick};
 
 use schemars::JsonSchema;

@@ -166,6 +166,7 @@ pub fn agent_info() -> Sample<AgentInfo> {
                 published: 12,
                 json_schema: None,
             }],
+            inputs: Vec::new(),
             calibration: [("gain_db".to_string(), "0".to_string())].into(),
         },
     }

@@ -1,0 +1,348 @@
+//! `pwf agent ros2`: a ROS 2 robot's topics as pwf streams.
+//!
+//! A lab whose arm, cameras and microphones run under ROS 2 joins a pwf rig
+//! without changing them: ROS 2 on Zenoh (rmw_zenoh, or DDS through
+//! zenoh-bridge-ros2dds) already puts every topic on a Zenoh router, as CDR
+//! on a key named after the topic. This agent subscribes to the topics a
+//! mapping file names ([`mapping`]), decodes them ([`pwf_ros2`]), and
+//! publishes pwf streams like any agent's: an `ArmState` assembled from the
+//! arm's JointState, WrenchStamped and PoseStamped topics at the rate of
+//! the first, images, and audio chunks ([`convert`]).
+//!
+//! Capture time is each message's `header.stamp` (AudioData, which has no
+//! header, takes rmw_zenoh's source timestamp). Each topic's counts are in
+//! the manifest's inputs: received, malformed (with the reason), and, from
+//! rmw_zenoh's per-publisher sequence numbers, missed ([`sequence`]).
+//!
+//! On rmw_zenoh the agent also declares itself in the ROS graph: a node
+//! `pwf_<agent>` with a subscription per topic, so `ros2 node list` and
+//! `ros2 topic info` show the bridge. rmw_zenoh's router forwards only
+//! between clients: connect with `--mode client` to the robot's router.
+
+pub mod convert;
+pub mod mapping;
+pub mod sequence;
+pub mod topic;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use pwf_agent::{serve_free_running, Agent, ConnectArgs, StatusOnly, Stream, StreamSpec};
+use pwf_protocol::messages::{ArmState, AudioChunk, Image as PwfImage};
+use pwf_ros2::graph::{gid_of, EntityKind, Node, Qos};
+use pwf_ros2::msg::{
+    AudioData, AudioDataStamped, AudioInfo, CompressedImage, Image, JointState, PoseStamped,
+    WrenchStamped,
+};
+use pwf_ros2::{KeyFormat, RosMessage};
+use tokio::sync::mpsc;
+use tokio::task::JoinSet;
+
+use convert::{ArmAssembly, ArmMessage, AudioFormat};
+use mapping::{ArmPart, Mapping, StreamMapping};
+use topic::Topic;
+
+/// Which key format the robot's ROS 2 side puts its topics on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// rmw_zenoh, ROS 2's Zenoh middleware (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`).
+    RmwZenoh,
+    /// zenoh-bridge-ros2dds in front of a DDS middleware.
+    Ros2dds,
+}
+
+/// Options of `pwf agent ros2`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Ros2Args {
+    /// Agent name.
+    #[arg(long, default_value = "arm")]
+    pub name: String,
+    /// The mapping file: which topics make which streams
+    /// (deploy/ros2/franka.toml is franka_ros2's).
+    #[arg(long, value_name = "FILE")]
+    pub mapping: PathBuf,
+    /// The key format of the robot's side.
+    #[arg(long, value_enum, default_value_t = Format::RmwZenoh)]
+    pub key_format: Format,
+    /// The ROS domain (`ROS_DOMAIN_ID`) of rmw_zenoh's keys.
+    #[arg(long, default_value_t = 0)]
+    pub domain: u32,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// Runs the bridge until SIGINT or SIGTERM.
+pub async fn run(args: Ros2Args) -> Result<()> {
+    let mapping = Mapping::load(&args.mapping)?;
+    let format = match args.key_format {
+        Format::RmwZenoh => KeyFormat::RmwZenoh {
+            domain: args.domain,
+        },
+        Format::Ros2dds => KeyFormat::Ros2Dds,
+    };
+    let backend = match args.key_format {
+        Format::RmwZenoh => "rmw_zenoh",
+        Format::Ros2dds => "ros2dds",
+    };
+    let agent = Agent::start(&args.connect, &args.name, "ros2", backend).await?;
+    agent.calibrate("ros2.mapping", args.mapping.display());
+    if let KeyFormat::RmwZenoh { domain } = format {
+        agent.calibrate("ros2.domain", domain);
+    }
+    let mut bridges = JoinSet::new();
+    for stream in &mapping.streams {
+        match stream {
+            StreamMapping::Arm {
+                stream,
+                rate_hz,
+                parts,
+            } => {
+                let out = agent
+                    .stream::<ArmState>(stream, spec(*rate_hz, "SI (m, rad, N, N·m)", true))
+                    .await?;
+                let (tx, rx) = mpsc::channel(1024);
+                for (index, (topic, _)) in parts.iter().enumerate() {
+                    let tx = tx.clone();
+                    match topic.ros_type {
+                        t if t == JointState::TYPE => {
+                            let t =
+                                Topic::<JointState>::subscribe(&agent, format, &topic.name).await?;
+                            bridges.spawn(feed_arm(t, index, tx, |m| {
+                                (Some(m.header.stamp), ArmMessage::Joints(m))
+                            }));
+                        }
+                        t if t == WrenchStamped::TYPE => {
+                            let t = Topic::<WrenchStamped>::subscribe(&agent, format, &topic.name)
+                                .await?;
+                            bridges.spawn(feed_arm(t, index, tx, |m| {
+                                (Some(m.header.stamp), ArmMessage::Wrench(m))
+                            }));
+                        }
+                        _ => {
+                            let t = Topic::<PoseStamped>::subscribe(&agent, format, &topic.name)
+                                .await?;
+                            bridges.spawn(feed_arm(t, index, tx, |m| {
+                                (Some(m.header.stamp), ArmMessage::Pose(m))
+                            }));
+                        }
+                    }
+                }
+                let parts = parts.iter().map(|(_, p)| p.clone()).collect();
+                bridges.spawn(assemble_arm(out, parts, rx));
+            }
+            StreamMapping::Image {
+                stream,
+                rate_hz,
+                topic,
+            } => {
+                let out = agent
+                    .stream::<PwfImage>(
+                        stream,
+                        spec(*rate_hz, "sRGB, or mm for 16-bit depth", false),
+                    )
+                    .await?;
+                if topic.ros_type == CompressedImage::TYPE {
+                    let t =
+                        Topic::<CompressedImage>::subscribe(&agent, format, &topic.name).await?;
+                    bridges.spawn(bridge_images(t, out, |m| {
+                        (m.header.stamp, convert::compressed_image(m))
+                    }));
+                } else {
+                    let t = Topic::<Image>::subscribe(&agent, format, &topic.name).await?;
+                    bridges.spawn(bridge_images(t, out, |m| {
+                        (m.header.stamp, convert::raw_image(m))
+                    }));
+                }
+            }
+            StreamMapping::Audio {
+                stream,
+                rate_hz,
+                topic,
+                info,
+            } => {
+                let out = agent
+                    .stream::<AudioChunk>(stream, spec(*rate_hz, "PCM", true))
+                    .await?;
+                let info = Topic::<AudioInfo>::subscribe(&agent, format, &info.name).await?;
+                if topic.ros_type == AudioDataStamped::TYPE {
+                    let t =
+                        Topic::<AudioDataStamped>::subscribe(&agent, format, &topic.name).await?;
+                    bridges.spawn(bridge_audio(t, info, out, |m| {
+                        (Some(m.header.stamp), m.audio.data)
+                    }));
+                } else {
+                    let t = Topic::<AudioData>::subscribe(&agent, format, &topic.name).await?;
+                    bridges.spawn(bridge_audio(t, info, out, |m| (None, m.data)));
+                }
+            }
+        }
+    }
+    // Declared while the streams are: kept until the agent closes.
+    let _graph = match format {
+        KeyFormat::RmwZenoh { domain } => Some(declare_in_graph(&agent, domain, &mapping).await?),
+        KeyFormat::Ros2Dds => None,
+    };
+    let bridging = async move {
+        while let Some(done) = bridges.join_next().await {
+            done.context("a bridge task failed")??;
+        }
+        anyhow::Ok(())
+    };
+    serve_free_running(&agent, bridging, &mut StatusOnly).await?;
+    agent.close().await?;
+    Ok(())
+}
+
+fn spec(rate_hz: f64, units: &'static str, lossless: bool) -> StreamSpec {
+    StreamSpec {
+        rate_hz,
+        units,
+        lossless,
+    }
+}
+
+/// One decoded message for an arm stream: its topic's index, capture time.
+type ArmInput = (usize, i64, ArmMessage);
+
+/// Passes topic `index`'s messages to its arm stream's assembly.
+async fn feed_arm<T: RosMessage>(
+    mut topic: Topic<T>,
+    index: usize,
+    tx: mpsc::Sender<ArmInput>,
+    split: impl Fn(T) -> (Option<pwf_ros2::msg::Time>, ArmMessage),
+) -> Result<()> {
+    while let Some(received) = topic.next().await {
+        let source_ns = received.source_ns;
+        let (stamp, message) = split(received.message);
+        let t_ns = topic::capture_ns(stamp, source_ns);
+        if tx.send((index, t_ns, message)).await.is_err() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// Publishes one state per message of the stream's first topic, once every
+/// topic has given its fields.
+async fn assemble_arm(
+    out: Stream<ArmState>,
+    parts: Vec<ArmPart>,
+    mut rx: mpsc::Receiver<ArmInput>,
+) -> Result<()> {
+    let mut arm = ArmAssembly::new(parts.len());
+    let mut held_back = 0u64;
+    while let Some((index, t_ns, message)) = rx.recv().await {
+        if let Err(why) = arm.apply(index, &parts[index], &message) {
+            tracing::warn!("arm topic {index}: {why}");
+            continue;
+        }
+        if index != 0 {
+            continue;
+        }
+        if arm.complete() {
+            out.publish(t_ns, arm.state()).await?;
+        } else {
+            held_back += 1;
+            if held_back == 1 {
+                tracing::info!(
+                    "holding the arm state back until every one of its topics has spoken"
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Publishes each image of `topic`.
+async fn bridge_images<T: RosMessage>(
+    mut topic: Topic<T>,
+    out: Stream<PwfImage>,
+    convert: impl Fn(T) -> (pwf_ros2::msg::Time, Result<PwfImage, String>),
+) -> Result<()> {
+    while let Some(received) = topic.next().await {
+        let source_ns = received.source_ns;
+        let (stamp, image) = convert(received.message);
+        match image {
+            Ok(image) => {
+                let t_ns = topic::capture_ns(Some(stamp), source_ns);
+                out.publish(t_ns, &image).await?;
+            }
+            Err(why) => topic.unusable(why),
+        }
+    }
+    Ok(())
+}
+
+/// Publishes each audio chunk of `topic` in the format `info` last gave.
+async fn bridge_audio<T: RosMessage>(
+    mut topic: Topic<T>,
+    mut info: Topic<AudioInfo>,
+    out: Stream<AudioChunk>,
+    split: impl Fn(T) -> (Option<pwf_ros2::msg::Time>, Vec<u8>),
+) -> Result<()> {
+    let mut format: Option<AudioFormat> = None;
+    let mut next_frame = 0u64;
+    loop {
+        tokio::select! {
+            received = info.next() => {
+                let Some(received) = received else { return Ok(()) };
+                match convert::audio_format(&received.message) {
+                    Ok(f) => format = Some(f),
+                    Err(why) => info.unusable(why),
+                }
+            }
+            received = topic.next() => {
+                let Some(received) = received else { return Ok(()) };
+                let source_ns = received.source_ns;
+                let (stamp, data) = split(received.message);
+                let Some(f) = format else {
+                    topic.unusable(format!("no AudioInfo on {} yet: its format is unknown", info.name()));
+                    continue;
+                };
+                match convert::audio_chunk(f, next_frame, data) {
+                    Ok(chunk) => {
+                        next_frame += chunk.frames() as u64;
+                        let t_ns = topic::capture_ns(stamp, source_ns);
+                        out.publish(t_ns, &chunk).await?;
+                    }
+                    Err(why) => topic.unusable(why),
+                }
+            }
+        }
+    }
+}
+
+/// The bridge in the ROS graph: node `pwf_<agent>`, a subscription per topic.
+async fn declare_in_graph(
+    agent: &Agent,
+    domain: u32,
+    mapping: &Mapping,
+) -> Result<Vec<zenoh::liveliness::LivelinessToken>> {
+    let name = format!("pwf_{}", agent.name().as_str().replace('-', "_"));
+    let zid = agent.session().zid().to_string();
+    let node = Node::new(domain, &zid, 0, "/", &name)?;
+    let mut tokens = vec![node.token()];
+    for (id, topic) in mapping.topics().enumerate() {
+        tokens.push(node.entity_token(
+            EntityKind::Subscription,
+            id as u64 + 1,
+            &topic.name,
+            topic.ros_type,
+            topic.hash,
+            &Qos::default(),
+        ));
+    }
+    let mut declared = Vec::new();
+    for token in tokens {
+        tracing::debug!("graph token {token} (gid {:02x?})", gid_of(&token));
+        declared.push(
+            agent
+                .session()
+                .liveliness()
+                .declare_token(&token)
+                .await
+                .map_err(|e| anyhow::anyhow!("declaring {token}: {e}"))?,
+        );
+    }
+    Ok(declared)
+}
