@@ -24,4 +24,5 @@ mod interop;
 mod microphone;
 mod multihost;
 mod recorder;
+mod ros2;
 mod simulated_franka;

@@ -19,7 +19,8 @@ struct Counts {
     received: AtomicU64,
     missed: AtomicU64,
     malformed: AtomicU64,
-    detail: Mutex<Option<String>>,
+    last_error: Mutex<Option<String>>,
+    note: Mutex<Option<String>>,
 }
 
 /// One source's counters; clones count into the same totals.
@@ -34,7 +35,8 @@ impl Input {
             received: AtomicU64::new(0),
             missed: AtomicU64::new(0),
             malformed: AtomicU64::new(0),
-            detail: Mutex::new(None),
+            last_error: Mutex::new(None),
+            note: Mutex::new(None),
         }))
     }
 
@@ -51,12 +53,13 @@ impl Input {
     /// A message arrived that could not be used, for `why`.
     pub fn malformed(&self, why: impl ToString) {
         self.0.malformed.fetch_add(1, Ordering::Relaxed);
-        *self.0.detail.lock().expect("input lock") = Some(why.to_string());
+        *self.0.last_error.lock().expect("input lock") = Some(why.to_string());
     }
 
-    /// Says what the counts cannot tell (a source without sequence numbers).
-    pub fn note(&self, detail: impl ToString) {
-        *self.0.detail.lock().expect("input lock") = Some(detail.to_string());
+    /// Says what the counts cannot tell (a source without sequence
+    /// numbers, states held back); the latest note stands.
+    pub fn note(&self, note: impl ToString) {
+        *self.0.note.lock().expect("input lock") = Some(note.to_string());
     }
 
     /// The counts as the manifest lists them.
@@ -67,7 +70,8 @@ impl Input {
             received: self.0.received.load(Ordering::Relaxed),
             missed: self.0.missed.load(Ordering::Relaxed),
             malformed: self.0.malformed.load(Ordering::Relaxed),
-            detail: self.0.detail.lock().expect("input lock").clone(),
+            last_error: self.0.last_error.lock().expect("input lock").clone(),
+            note: self.0.note.lock().expect("input lock").clone(),
         }
     }
 }

@@ -96,3 +96,95 @@ pub fn decode<T: DeserializeOwned>(payload: &[u8], type_name: &'static str) -> R
     }
     Ok(message)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{CompressedImage, Header, JointState, RosMessage, StringMessage, Time};
+
+    fn joint_state() -> JointState {
+        JointState {
+            header: Header {
+                stamp: Time { sec: 1, nanosec: 2 },
+                frame_id: "base".into(),
+            },
+            name: vec!["j1".into(), "j2".into()],
+            position: vec![1.0, 2.0],
+            velocity: vec![],
+            effort: vec![0.5],
+        }
+    }
+
+    fn unhex(text: &str) -> Vec<u8> {
+        (0..text.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&text[i..i + 2], 16).unwrap())
+            .collect()
+    }
+
+    /// rosbags 0.11.9's bytes for `joint_state()`: header, strings padded
+    /// to 4, the f64s after 4 bytes of padding at body offset 44.
+    const LE: &str = "00010000010000000200000005000000626173650000000002000000030000006a310000030000006a3200000200000000000000000000000000f03f00000000000000400000000001000000000000000000e03f";
+    const BE: &str = "00000000000000010000000200000005626173650000000000000002000000036a310000000000036a32000000000002000000003ff0000000000000400000000000000000000000000000013fe0000000000000";
+
+    #[test]
+    fn both_byte_orders_match_rosbags() {
+        assert_eq!(encode(&joint_state(), Endianness::Little), unhex(LE));
+        assert_eq!(encode(&joint_state(), Endianness::Big), unhex(BE));
+        for bytes in [LE, BE] {
+            let back: JointState = decode(&unhex(bytes), JointState::TYPE).unwrap();
+            assert_eq!(back, joint_state());
+        }
+    }
+
+    #[test]
+    fn bad_payloads_are_errors() {
+        let good = unhex(LE);
+        assert_eq!(
+            decode::<JointState>(&good[..3], "x"),
+            Err(CdrError::NoHeader(3))
+        );
+        let mut pl_cdr = good.clone();
+        pl_cdr[1] = 3;
+        assert_eq!(
+            decode::<JointState>(&pl_cdr, "x"),
+            Err(CdrError::Representation(0, 3))
+        );
+        // Truncated anywhere.
+        for end in 4..good.len() {
+            assert!(
+                matches!(
+                    decode::<JointState>(&good[..end], "x"),
+                    Err(CdrError::Body { .. })
+                ),
+                "{end}"
+            );
+        }
+        // Absurd lengths: the frame id's, the names', the positions'.
+        for at in [12, 24, 44] {
+            let mut absurd = good.clone();
+            absurd[at..at + 4].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+            assert!(matches!(
+                decode::<JointState>(&absurd, "x"),
+                Err(CdrError::Body { .. })
+            ));
+        }
+        // Padding is accepted; more is another type.
+        let mut padded = good.clone();
+        padded.extend_from_slice(&[0; MAX_PADDING]);
+        assert!(decode::<JointState>(&padded, "x").is_ok());
+        let string = encode(
+            &StringMessage {
+                data: "a".repeat(40),
+            },
+            Endianness::Little,
+        );
+        assert!(matches!(
+            decode::<crate::msg::Time>(&string, Time::TYPE),
+            // 4 + 41 bytes of string, 8 of them read as a Time.
+            Err(CdrError::Trailing { extra: 37, .. })
+        ));
+        // A JointState read as a CompressedImage.
+        assert!(decode::<CompressedImage>(&good, CompressedImage::TYPE).is_err());
+    }
+}

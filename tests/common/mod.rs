@@ -88,12 +88,16 @@ impl Zenohd {
     /// exits, and a connect would reach the other process. A zenohd that is
     /// not still running once its port answers is retried on a new port.
     pub fn start() -> Self {
-        let config = source_tree().join("deploy/zenohd-loopback.json5");
+        Self::start_with(&source_tree().join("deploy/zenohd-loopback.json5"))
+    }
+
+    /// [`Zenohd::start`] with another config (its listen endpoint replaced).
+    pub fn start_with(config: &Path) -> Self {
         for _attempt in 0..5 {
             let port = free_port();
             let mut child = Command::new("zenohd")
                 .arg("-c")
-                .arg(&config)
+                .arg(config)
                 .arg(format!("--cfg=listen/endpoints:[\"tcp/127.0.0.1:{port}\"]"))
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
@@ -282,6 +286,32 @@ pub fn example_binary(name: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// The Python of the ROS 2 side's venv (eclipse-zenoh 1.6, rosbags);
+/// fails loudly without it.
+pub fn ros2_python() -> PathBuf {
+    let venv = std::env::var_os("PWF_ROS2_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var("HOME").unwrap()).join(".cache/pwf-ros2-venv")
+        });
+    let python = venv.join("bin/python");
+    let check = Command::new(&python)
+        .args(["-c", "import zenoh, rosbags, mcap_ros2, xxhash, PIL"])
+        .output();
+    match check {
+        Ok(out) if out.status.success() => python,
+        Ok(out) => panic!(
+            "{}: {}. Run scripts/setup, which makes the ROS 2 side's venv from deploy/ros2/requirements.txt",
+            python.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ),
+        Err(e) => panic!(
+            "{}: {e}. Run scripts/setup, which makes the ROS 2 side's venv from deploy/ros2/requirements.txt",
+            python.display()
+        ),
+    }
 }
 
 /// A Python test script of `python/tests/`.

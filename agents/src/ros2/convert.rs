@@ -188,15 +188,15 @@ pub fn raw_image(message: Image) -> Result<PwfImage, String> {
     let (width, height) = (message.width as usize, message.height as usize);
     let row = width * bytes_per_pixel;
     let step = message.step as usize;
-    if step < row
-        || message.data.len() < step * height.saturating_sub(1) + row * usize::from(height > 0)
-    {
+    // The last row need not carry its padding.
+    let needed = match height {
+        0 => 0,
+        h => step.saturating_mul(h - 1).saturating_add(row),
+    };
+    if step < row || message.data.len() < needed {
         return Err(format!(
-            "{}x{} {} needs {} bytes in rows of {step}, and has {}",
-            width,
-            height,
+            "{width}x{height} {} needs {needed} bytes in rows of {step}, and has {}",
             message.encoding,
-            step * height,
             message.data.len()
         ));
     }
@@ -264,7 +264,7 @@ pub fn audio_chunk(
     data: Vec<u8>,
 ) -> Result<AudioChunk, String> {
     let frame = format.format.bytes_per_sample() * usize::from(format.channels);
-    if data.len() % frame != 0 {
+    if !data.len().is_multiple_of(frame) {
         return Err(format!(
             "{} bytes are not whole frames of {frame} bytes",
             data.len()

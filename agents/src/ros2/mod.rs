@@ -22,12 +22,13 @@
 pub mod convert;
 pub mod mapping;
 pub mod sequence;
+pub mod sync;
 pub mod topic;
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use pwf_agent::{serve_free_running, Agent, ConnectArgs, StatusOnly, Stream, StreamSpec};
+use pwf_agent::{serve_free_running, Agent, ConnectArgs, Input, StatusOnly, Stream, StreamSpec};
 use pwf_protocol::messages::{ArmState, AudioChunk, Image as PwfImage};
 use pwf_ros2::graph::{gid_of, EntityKind, Node, Qos};
 use pwf_ros2::msg::{
@@ -38,8 +39,9 @@ use pwf_ros2::{KeyFormat, RosMessage};
 use tokio::sync::mpsc;
 use tokio::task::JoinSet;
 
-use convert::{ArmAssembly, ArmMessage, AudioFormat};
-use mapping::{ArmPart, Mapping, StreamMapping};
+use convert::{ArmMessage, AudioFormat};
+use mapping::{Mapping, StreamMapping};
+use sync::{ArmSync, Outcome};
 use topic::Topic;
 
 /// Which key format the robot's ROS 2 side puts its topics on.
@@ -101,34 +103,39 @@ pub async fn run(args: Ros2Args) -> Result<()> {
                     .stream::<ArmState>(stream, spec(*rate_hz, "SI (m, rad, N, N·m)", true))
                     .await?;
                 let (tx, rx) = mpsc::channel(1024);
+                let mut inputs = Vec::new();
                 for (index, (topic, _)) in parts.iter().enumerate() {
-                    let tx = tx.clone();
-                    match topic.ros_type {
+                    let feed = Feed {
+                        agent: &agent,
+                        format,
+                        topic: &topic.name,
+                        index,
+                        tx: tx.clone(),
+                    };
+                    let input = match topic.ros_type {
                         t if t == JointState::TYPE => {
-                            let t =
-                                Topic::<JointState>::subscribe(&agent, format, &topic.name).await?;
-                            bridges.spawn(feed_arm(t, index, tx, |m| {
-                                (Some(m.header.stamp), ArmMessage::Joints(m))
-                            }));
+                            feed.spawn(&mut bridges, |m: JointState| {
+                                (m.header.stamp, ArmMessage::Joints(m))
+                            })
+                            .await?
                         }
                         t if t == WrenchStamped::TYPE => {
-                            let t = Topic::<WrenchStamped>::subscribe(&agent, format, &topic.name)
-                                .await?;
-                            bridges.spawn(feed_arm(t, index, tx, |m| {
-                                (Some(m.header.stamp), ArmMessage::Wrench(m))
-                            }));
+                            feed.spawn(&mut bridges, |m: WrenchStamped| {
+                                (m.header.stamp, ArmMessage::Wrench(m))
+                            })
+                            .await?
                         }
                         _ => {
-                            let t = Topic::<PoseStamped>::subscribe(&agent, format, &topic.name)
-                                .await?;
-                            bridges.spawn(feed_arm(t, index, tx, |m| {
-                                (Some(m.header.stamp), ArmMessage::Pose(m))
-                            }));
+                            feed.spawn(&mut bridges, |m: PoseStamped| {
+                                (m.header.stamp, ArmMessage::Pose(m))
+                            })
+                            .await?
                         }
-                    }
+                    };
+                    inputs.push(input);
                 }
-                let parts = parts.iter().map(|(_, p)| p.clone()).collect();
-                bridges.spawn(assemble_arm(out, parts, rx));
+                let sync = ArmSync::new(parts.iter().map(|(_, p)| p.clone()).collect());
+                bridges.spawn(assemble_arm(out, sync, inputs, rx));
             }
             StreamMapping::Image {
                 stream,
@@ -204,49 +211,83 @@ fn spec(rate_hz: f64, units: &'static str, lossless: bool) -> StreamSpec {
 /// One decoded message for an arm stream: its topic's index, capture time.
 type ArmInput = (usize, i64, ArmMessage);
 
-/// Passes topic `index`'s messages to its arm stream's assembly.
-async fn feed_arm<T: RosMessage>(
-    mut topic: Topic<T>,
+/// One topic of an arm stream, to be subscribed and fed to its assembly.
+struct Feed<'a> {
+    agent: &'a Agent,
+    format: KeyFormat,
+    topic: &'a str,
     index: usize,
     tx: mpsc::Sender<ArmInput>,
-    split: impl Fn(T) -> (Option<pwf_ros2::msg::Time>, ArmMessage),
-) -> Result<()> {
-    while let Some(received) = topic.next().await {
-        let source_ns = received.source_ns;
-        let (stamp, message) = split(received.message);
-        let t_ns = topic::capture_ns(stamp, source_ns);
-        if tx.send((index, t_ns, message)).await.is_err() {
-            break;
-        }
-    }
-    Ok(())
 }
 
-/// Publishes one state per message of the stream's first topic, once every
-/// topic has given its fields.
+impl Feed<'_> {
+    /// Subscribes, and spawns the task that passes each message, with its
+    /// capture time, to the assembly; the topic's counters.
+    async fn spawn<T: RosMessage + Send + 'static>(
+        self,
+        bridges: &mut JoinSet<Result<()>>,
+        split: fn(T) -> (pwf_ros2::msg::Time, ArmMessage),
+    ) -> Result<Input> {
+        let mut topic = Topic::<T>::subscribe(self.agent, self.format, self.topic).await?;
+        let input = topic.input();
+        let (index, tx) = (self.index, self.tx);
+        bridges.spawn(async move {
+            while let Some(received) = topic.next().await {
+                let (stamp, message) = split(received.message);
+                let t_ns = topic::capture_ns(Some(stamp), received.source_ns);
+                if tx.send((index, t_ns, message)).await.is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        });
+        Ok(input)
+    }
+}
+
+/// Publishes one state per message of the stream's first topic, with the
+/// other topics as they were at its capture time ([`sync`]).
 async fn assemble_arm(
     out: Stream<ArmState>,
-    parts: Vec<ArmPart>,
+    mut sync: ArmSync,
+    inputs: Vec<Input>,
     mut rx: mpsc::Receiver<ArmInput>,
 ) -> Result<()> {
-    let mut arm = ArmAssembly::new(parts.len());
     let mut held_back = 0u64;
-    while let Some((index, t_ns, message)) = rx.recv().await {
-        if let Err(why) = arm.apply(index, &parts[index], &message) {
-            tracing::warn!("arm topic {index}: {why}");
-            continue;
-        }
-        if index != 0 {
-            continue;
-        }
-        if arm.complete() {
-            out.publish(t_ns, arm.state()).await?;
-        } else {
-            held_back += 1;
-            if held_back == 1 {
-                tracing::info!(
-                    "holding the arm state back until every one of its topics has spoken"
-                );
+    loop {
+        let ready = match tokio::time::timeout(QUIET, rx.recv()).await {
+            Ok(Some((index, t_ns, message))) => sync.push(index, t_ns, message),
+            // The topics went quiet: what waits for them goes out as it stands.
+            Err(_) => sync.finish(),
+            Ok(None) => {
+                emit(&out, &inputs, &mut held_back, sync.finish()).await?;
+                return Ok(());
+            }
+        };
+        emit(&out, &inputs, &mut held_back, ready).await?;
+    }
+}
+
+/// How long an arm stream's topics may all be silent before the states
+/// waiting for one of them go out: the robot stopped publishing.
+const QUIET: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Publishes the states that are ready, and counts the rest.
+async fn emit(
+    out: &Stream<ArmState>,
+    inputs: &[Input],
+    held_back: &mut u64,
+    outcomes: Vec<Outcome>,
+) -> Result<()> {
+    for outcome in outcomes {
+        match outcome {
+            Outcome::State(t_ns, state) => out.publish(t_ns, &state).await?,
+            Outcome::Unusable { part, why } => inputs[part].malformed(why),
+            Outcome::HeldBack => {
+                *held_back += 1;
+                inputs[0].note(format!(
+                    "{held_back} states held back before every topic of the stream had spoken"
+                ));
             }
         }
     }

@@ -85,6 +85,11 @@ impl<T: RosMessage> Topic<T> {
         &self.name
     }
 
+    /// The topic's counters.
+    pub fn input(&self) -> Input {
+        self.input.clone()
+    }
+
     /// Counts a message that decoded but could not be used.
     pub fn unusable(&self, why: impl ToString) {
         self.input.malformed(why);

@@ -36,9 +36,12 @@ pub struct InputInfo {
     pub missed: u64,
     /// Messages received that could not be used (bad bytes, wrong type).
     pub malformed: u64,
-    /// Why the last malformed one was, or what the counts cannot tell.
+    /// Why the last malformed one could not be used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub detail: Option<String>,
+    pub last_error: Option<String>,
+    /// What the counts cannot tell (a source without sequence numbers).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// An agent's manifest, answered on `pwf/<rig>/<agent>/@info`.

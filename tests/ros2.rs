@@ -1,0 +1,216 @@
+//! ROS 2 interop without ROS: a stand-in for franka_ros2 (eclipse-zenoh
+//! 1.6 and rosbags, in Python) publishes as rmw_zenoh or the ros2dds bridge
+//! would, through a zenohd set up like rmw_zenohd; `pwf agent ros2` bridges
+//! it onto the rig, and the recorder writes it. And CDR byte for byte
+//! against rosbags.
+
+use std::process::{Command, Stdio};
+
+use crate::common::*;
+use pwf_protocol::codec::{self, AnySample};
+use pwf_protocol::messages::{AgentInfo, ImageEncoding, InputInfo};
+use pwf_protocol::Sample;
+
+/// `T0` of tests/ros2/franka_ros2.py: the first state's stamp.
+const T0: i64 = 1_800_000_000_000_000_000;
+/// Joint states the stand-in publishes (one of them lost on purpose).
+const STATES: usize = 3000;
+
+fn agent_info(session: &zenoh::Session, agent: &str) -> Option<AgentInfo> {
+    let replies = zenoh::Wait::wait(
+        session
+            .get(format!("pwf/lab1/{agent}/@info"))
+            .timeout(std::time::Duration::from_secs(2)),
+    )
+    .ok()?;
+    let reply = replies.recv().ok()?;
+    let sample: Sample<AgentInfo> =
+        codec::decode(&reply.result().ok()?.payload().to_bytes()).ok()?;
+    Some(sample.body)
+}
+
+fn input<'a>(info: &'a AgentInfo, source: &str) -> &'a InputInfo {
+    info.inputs
+        .iter()
+        .find(|i| i.source == source)
+        .unwrap_or_else(|| panic!("no input {source} in {:?}", info.inputs))
+}
+
+/// Runs the stand-in robot in `key_format` against the bridge and the
+/// recorder; checks the recording value for value, and the counts.
+fn franka_ros2_is_recorded_complete(key_format: &str) {
+    let dir = scratch(&format!("ros2-{key_format}"));
+    let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
+    let recording = dir.join("lab1.mcap");
+    let mut recorder = KillOnDrop(start_recorder(&recording, &zenohd.endpoint, "recorder"));
+    let mapping = source_tree().join("deploy/ros2/franka.toml");
+    let mut bridge = KillOnDrop(spawn_pwf(
+        &[
+            "agent",
+            "ros2",
+            "--mapping",
+            mapping.to_str().unwrap(),
+            "--key-format",
+            &key_format.replace('_', "-"),
+        ],
+        &zenohd.endpoint,
+        Stdio::null(),
+    ));
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the bridge and the recorder", || {
+        status(&session, "arm").is_some() && status(&session, "recorder").is_some()
+    });
+
+    let robot = Command::new(ros2_python())
+        .arg(source_tree().join("tests/ros2/franka_ros2.py"))
+        .args([&zenohd.endpoint, key_format, &STATES.to_string()])
+        .output()
+        .expect("running the stand-in robot");
+    assert!(
+        robot.status.success(),
+        "the stand-in robot failed:\n{}",
+        String::from_utf8_lossy(&robot.stderr)
+    );
+    let sent: serde_json::Value = serde_json::from_slice(&robot.stdout).unwrap();
+    let states = sent["states"].as_u64().unwrap();
+    assert_eq!(states, STATES as u64 - 1);
+
+    // What the bridge counted of each topic.
+    let info = agent_info(&session, "arm").expect("the bridge's manifest");
+    let joints = input(
+        &info,
+        "/franka_robot_state_broadcaster/measured_joint_states",
+    );
+    assert_eq!(joints.received, states + 1, "{joints:?}");
+    assert_eq!(joints.malformed, 1, "{joints:?}");
+    assert!(
+        joints
+            .last_error
+            .as_deref()
+            .unwrap()
+            .contains("not a sensor_msgs/msg/JointState"),
+        "{joints:?}"
+    );
+    if key_format == "rmw_zenoh" {
+        assert_eq!(joints.missed, 1, "the skipped sequence number: {joints:?}");
+    } else {
+        assert_eq!(joints.missed, 0, "{joints:?}");
+        assert!(
+            joints
+                .note
+                .as_deref()
+                .unwrap()
+                .contains("no sequence numbers"),
+            "{joints:?}"
+        );
+    }
+    for topic in [
+        "/franka_robot_state_broadcaster/external_wrench_in_stiffness_frame",
+        "/franka_robot_state_broadcaster/current_pose",
+    ] {
+        let i = input(&info, topic);
+        assert_eq!(
+            (i.received, i.missed, i.malformed),
+            (STATES as u64, 0, 0),
+            "{i:?}"
+        );
+    }
+    let camera = input(&info, "/camera/color/image_raw/compressed");
+    assert_eq!(
+        (camera.received, camera.malformed),
+        (sent["images"].as_u64().unwrap(), 0)
+    );
+
+    assert_eq!(
+        terminate(&mut bridge.0).code(),
+        Some(0),
+        "the bridge's exit"
+    );
+    assert_eq!(
+        terminate(&mut recorder.0).code(),
+        Some(0),
+        "the recorder's exit"
+    );
+    drop(session);
+    let recording = read(&recording);
+    let streams = decoded(&recording);
+    assert_complete(&recording, &streams);
+
+    let arm: Vec<_> = streams["pwf/lab1/arm/state"]
+        .iter()
+        .map(|s| match s {
+            AnySample::ArmState(s) => s,
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(arm.len() as u64, states, "one arm state per joint state");
+    let skipped = STATES / 2;
+    for sample in &arm {
+        let i = ((sample.t_ns - T0) / 1_000_000) as usize;
+        assert_eq!(
+            sample.t_ns,
+            T0 + i as i64 * 1_000_000,
+            "capture time from header.stamp"
+        );
+        assert_ne!(i, skipped, "the lost joint state has no arm state");
+        let s = &sample.body;
+        let k = i as f64;
+        for j in 0..7 {
+            let jf = j as f64;
+            assert_eq!(
+                s.joint_position_rad[j],
+                0.1 * (jf + 1.0) + 1e-5 * k,
+                "state {i}"
+            );
+            assert_eq!(s.joint_velocity_rad_s[j], 0.01 * jf - 1e-6 * k, "state {i}");
+            assert_eq!(s.joint_torque_nm[j], jf + 0.001 * k, "state {i}");
+        }
+        assert_eq!(
+            s.wrench,
+            [0.1, -0.2, 5.0 + 0.001 * k, 0.01, 0.02, 0.03],
+            "state {i}"
+        );
+        assert_eq!(s.ee_position_m, [0.5, 0.0, 0.6 + 1e-5 * k], "state {i}");
+        assert_eq!(s.ee_orientation_xyzw, [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!((s.gripper_width_m, s.gripper_force_n), (0.04, 60.0));
+    }
+
+    let images = &streams["pwf/lab1/arm/color"];
+    assert_eq!(images.len() as u64, sent["images"].as_u64().unwrap());
+    for image in images {
+        let AnySample::Image(image) = image else {
+            panic!("{image:?}")
+        };
+        let i = &image.body;
+        assert_eq!(
+            (i.width, i.height, i.encoding),
+            (320, 240, ImageEncoding::Jpeg)
+        );
+        assert_eq!(i.frame_id, "camera_color_optical_frame");
+    }
+    let audio = &streams["pwf/lab1/arm/audio"];
+    assert_eq!(audio.len() as u64, sent["audio"].as_u64().unwrap());
+    let ramp: Vec<u8> = (0..480i16).flat_map(|n| (n * 7).to_le_bytes()).collect();
+    for (n, chunk) in audio.iter().enumerate() {
+        let AnySample::AudioChunk(chunk) = chunk else {
+            panic!("{chunk:?}")
+        };
+        assert_eq!(chunk.t_ns, T0 + n as i64 * 10_000_000);
+        let c = &chunk.body;
+        assert_eq!(
+            (c.sample_rate_hz, c.channels, c.first_frame),
+            (48_000, 1, 480 * n as u64)
+        );
+        assert_eq!(c.data, ramp);
+    }
+}
+
+#[test]
+fn a_franka_ros2_over_rmw_zenoh_is_bridged_and_recorded_complete() {
+    franka_ros2_is_recorded_complete("rmw_zenoh");
+}
+
+#[test]
+fn b_franka_ros2_over_the_ros2dds_bridge_is_recorded_complete() {
+    franka_ros2_is_recorded_complete("ros2dds");
+}
