@@ -160,6 +160,17 @@ pub async fn ls(args: LsArgs) -> Result<()> {
                         if s.lossless { "" } else { "  (may drop)" }
                     );
                 }
+                for input in i.inputs {
+                    println!(
+                        "    from {:<31} {:<18} {:>9} received  {} missed  {} malformed",
+                        input.source, input.kind, input.received, input.missed, input.malformed
+                    );
+                    for (what, text) in [("last error", &input.last_error), ("note", &input.note)] {
+                        if let Some(text) = text {
+                            println!("        {what}: {text}");
+                        }
+                    }
+                }
             }
             None => println!("{name} (no @info)"),
         }

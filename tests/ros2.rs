@@ -115,6 +115,21 @@ fn franka_ros2_is_recorded_complete(key_format: &str) {
             "{i:?}"
         );
     }
+    // pwf ls shows the inputs' counts beside the streams.
+    let ls = run_ok(pwf().arg("ls").args(on_router(&zenohd.endpoint)));
+    let ls = String::from_utf8_lossy(&ls.stdout);
+    let line = ls
+        .lines()
+        .find(|l| l.contains("from /franka_robot_state_broadcaster/measured_joint_states"))
+        .unwrap_or_else(|| panic!("{ls}"));
+    assert!(
+        line.contains(&format!(
+            "{} received  {} missed  1 malformed",
+            states + 1,
+            joints.missed
+        )),
+        "{line}"
+    );
     let camera = input(&info, "/camera/color/image_raw/compressed");
     assert_eq!(
         (camera.received, camera.malformed),
@@ -213,4 +228,190 @@ fn a_franka_ros2_over_rmw_zenoh_is_bridged_and_recorded_complete() {
 #[test]
 fn b_franka_ros2_over_the_ros2dds_bridge_is_recorded_complete() {
     franka_ros2_is_recorded_complete("ros2dds");
+}
+
+/// One shipped type's fixture: pwf's CDR of it, and the checks against
+/// what rosbags says of the same fixture.
+struct Case {
+    name: &'static str,
+    le: Vec<u8>,
+    be: Vec<u8>,
+    check: Box<dyn Fn(&serde_json::Value)>,
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(text: &str) -> Vec<u8> {
+    (0..text.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&text[i..i + 2], 16).unwrap())
+        .collect()
+}
+
+fn case<T>(fixture: T) -> Case
+where
+    T: pwf_ros2::RosMessage + PartialEq + std::fmt::Debug + 'static,
+{
+    use pwf_ros2::Endianness::{Big, Little};
+    let (le, be) = (
+        pwf_ros2::encode(&fixture, Little),
+        pwf_ros2::encode(&fixture, Big),
+    );
+    let (ours_le, ours_be) = (le.clone(), be.clone());
+    Case {
+        name: T::TYPE,
+        le,
+        be,
+        check: Box::new(move |rosbags| {
+            let name = T::TYPE;
+            assert_eq!(hex(&ours_le), rosbags["le"], "{name}: little-endian CDR");
+            assert_eq!(hex(&ours_be), rosbags["be"], "{name}: big-endian CDR");
+            for order in ["le", "be"] {
+                let bytes = unhex(rosbags[order].as_str().unwrap());
+                let back: T = pwf_ros2::decode(&bytes, name).unwrap();
+                assert_eq!(back, fixture, "{name}: pwf reads rosbags' {order}");
+                assert_eq!(
+                    rosbags[format!("reads_pwf_{order}")],
+                    true,
+                    "{name}: rosbags reads pwf's {order}"
+                );
+            }
+            assert_eq!(T::HASH, rosbags["hash"], "{name}: RIHS01");
+            assert_eq!(
+                T::DEFINITION,
+                rosbags["definition"],
+                "{name}: ros2msg definition"
+            );
+        }),
+    }
+}
+
+#[test]
+fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
+    use pwf_ros2::msg::*;
+    // The fixtures of tests/ros2/rosbags_cdr.py: odd string lengths, empty
+    // sequences, a u8 before a u32 (padding), negative seconds.
+    let header = |frame: &str| Header {
+        stamp: Time {
+            sec: -3,
+            nanosec: 999_999_999,
+        },
+        frame_id: frame.into(),
+    };
+    let cases = [
+        case(Time {
+            sec: 1_800_000_000,
+            nanosec: 5,
+        }),
+        case(header("a")),
+        case(StringMessage {
+            data: "squeeze_start {\"food\": \"kiwi\"}".into(),
+        }),
+        case(JointState {
+            header: header("base"),
+            name: vec!["fr3_joint1".into(), "j".into(), String::new()],
+            position: vec![0.1, -2.5, 3e-300],
+            velocity: vec![],
+            effort: vec![1.0, 2.0, 3.0],
+        }),
+        case(WrenchStamped {
+            header: header("fr3_hand_tcp"),
+            wrench: Wrench {
+                force: Vector3 {
+                    x: 1.0,
+                    y: -2.0,
+                    z: 10.5,
+                },
+                torque: Vector3 {
+                    x: 0.0,
+                    y: 0.25,
+                    z: -0.125,
+                },
+            },
+        }),
+        case(PoseStamped {
+            header: header("fr3_link0"),
+            pose: Pose {
+                position: Point {
+                    x: 0.5,
+                    y: 0.0,
+                    z: 0.6,
+                },
+                orientation: Quaternion {
+                    x: 1.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 0.0,
+                },
+            },
+        }),
+        case(Image {
+            header: header("cam"),
+            height: 2,
+            width: 3,
+            encoding: "rgb8".into(),
+            is_bigendian: 1,
+            step: 9,
+            data: (0..18).collect(),
+        }),
+        case(CompressedImage {
+            header: header("cam"),
+            format: "jpeg".into(),
+            data: vec![0xFF, 0xD8, 0xFF, 0xD9, 7],
+        }),
+        case(AudioData {
+            data: vec![1, 2, 3],
+        }),
+        case(AudioDataStamped {
+            header: header("mic"),
+            audio: AudioData { data: vec![9; 7] },
+        }),
+        case(AudioInfo {
+            channels: 2,
+            sample_rate: 48_000,
+            sample_format: "S16LE".into(),
+            bitrate: 1_536_000,
+            coding_format: "wave".into(),
+        }),
+    ];
+    let ours: serde_json::Map<String, serde_json::Value> = cases
+        .iter()
+        .map(|c| {
+            (
+                c.name.to_owned(),
+                serde_json::json!({ "le": hex(&c.le), "be": hex(&c.be) }),
+            )
+        })
+        .collect();
+    let mut python = Command::new(ros2_python())
+        .arg(source_tree().join("tests/ros2/rosbags_cdr.py"))
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write as _;
+    python
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(serde_json::Value::Object(ours).to_string().as_bytes())
+        .unwrap();
+    let out = python.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rosbags: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        rosbags.as_object().unwrap().len(),
+        cases.len(),
+        "a case per shipped type"
+    );
+    for case in &cases {
+        (case.check)(&rosbags[case.name]);
+    }
 }
