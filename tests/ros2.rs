@@ -415,3 +415,172 @@ fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
         (case.check)(&rosbags[case.name]);
     }
 }
+
+#[test]
+fn d_pwf_streams_reach_ros_2_as_standard_messages_with_graph_tokens() {
+    let dir = scratch("ros2-publish");
+    let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
+    let mapping = source_tree().join("deploy/ros2/franka.toml");
+    // pwf's arm comes from the stand-in robot through the first bridge; the
+    // second puts the rig back on ROS, under /pwf.
+    let mut from_ros = KillOnDrop(spawn_pwf(
+        &["agent", "ros2", "--mapping", mapping.to_str().unwrap()],
+        &zenohd.endpoint,
+        Stdio::null(),
+    ));
+    let mut to_ros = KillOnDrop(spawn_pwf(
+        &["agent", "ros2", "--name", "ros2-out", "--publish"],
+        &zenohd.endpoint,
+        Stdio::null(),
+    ));
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("both bridges", || {
+        status(&session, "arm").is_some() && status(&session, "ros2-out").is_some()
+    });
+    let topics = [
+        "/pwf/lab1/arm/state/joint_states=sensor_msgs/msg/JointState",
+        "/pwf/lab1/arm/state/gripper/joint_states=sensor_msgs/msg/JointState",
+        "/pwf/lab1/arm/state/wrench=geometry_msgs/msg/WrenchStamped",
+        "/pwf/lab1/arm/state/pose=geometry_msgs/msg/PoseStamped",
+        "/pwf/lab1/arm/color/compressed=sensor_msgs/msg/CompressedImage",
+        "/pwf/lab1/arm/audio=audio_common_msgs/msg/AudioDataStamped",
+        "/pwf/lab1/arm/audio_info=audio_common_msgs/msg/AudioInfo",
+        "/pwf/lab1/events=std_msgs/msg/String",
+    ];
+    // It listens for 12 s, then reports (and exits, also if this test fails).
+    let mut echo = Command::new(ros2_python())
+        .arg(source_tree().join("tests/ros2/ros_echo.py"))
+        .args([&zenohd.endpoint, "rmw_zenoh", "12"])
+        .args(topics)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    {
+        use std::io::BufRead as _;
+        let mut line = String::new();
+        std::io::BufReader::new(echo.stderr.as_mut().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        assert_eq!(line.trim(), "listening", "the echo did not start");
+    }
+    let states = 1000;
+    let robot = Command::new(ros2_python())
+        .arg(source_tree().join("tests/ros2/franka_ros2.py"))
+        .args([&zenohd.endpoint, "rmw_zenoh", &states.to_string()])
+        .output()
+        .unwrap();
+    assert!(
+        robot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&robot.stderr)
+    );
+    let event = Sample {
+        seq: 0,
+        t_ns: T0,
+        body: pwf_protocol::messages::Event::run_start(),
+    };
+    zenoh::Wait::wait(
+        session
+            .put("pwf/lab1/events", codec::encode(&event))
+            .encoding(pwf_agent::encoding_of::<pwf_protocol::messages::Event>()),
+    )
+    .unwrap();
+
+    let out = echo.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seen: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let topic = |name: &str| &seen["topics"][name];
+
+    let joints = topic("/pwf/lab1/arm/state/joint_states");
+    let messages = joints["messages"].as_array().unwrap();
+    assert_eq!(messages.len(), states - 1, "one JointState per arm state");
+    for m in messages {
+        let stamp = &m["header"]["stamp"];
+        let t = stamp["sec"].as_i64().unwrap() * 1_000_000_000 + stamp["nanosec"].as_i64().unwrap();
+        let i = ((t - T0) / 1_000_000) as f64;
+        let position: Vec<f64> = serde_json::from_value(m["position"].clone()).unwrap();
+        // serde_json reads decimals to within an ulp, not exactly (test a
+        // checks the bridge's bits exactly).
+        for (j, p) in position.iter().enumerate() {
+            let expected = 0.1 * (j as f64 + 1.0) + 1e-5 * i;
+            assert!(
+                (p - expected).abs() <= 2.0 * f64::EPSILON * expected,
+                "state {i}: {position:?}"
+            );
+        }
+        assert_eq!(m["name"][0], "joint1");
+        assert_eq!(m["header"]["frame_id"], "board");
+    }
+    let sequences: Vec<i64> = serde_json::from_value(joints["sequences"].clone()).unwrap();
+    assert_eq!(
+        sequences,
+        (1..states as i64).collect::<Vec<_>>(),
+        "rmw_zenoh's numbering"
+    );
+    assert_eq!(joints["gids"].as_array().unwrap().len(), 1);
+    assert!(
+        joints["key"].as_str().unwrap().starts_with(
+            "0/pwf/lab1/arm/state/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a330e346c9"
+        ),
+        "{}",
+        joints["key"]
+    );
+    let wrench = &topic("/pwf/lab1/arm/state/wrench")["messages"][0]["wrench"]["force"];
+    assert_eq!(wrench["y"], -0.2);
+    let fingers = &topic("/pwf/lab1/arm/state/gripper/joint_states")["messages"][0];
+    assert_eq!(fingers["position"], serde_json::json!([0.02, 0.02]));
+    let images = topic("/pwf/lab1/arm/color/compressed")["messages"]
+        .as_array()
+        .unwrap();
+    assert!(!images.is_empty());
+    assert_eq!(images[0]["format"], "jpeg");
+    assert_eq!(
+        topic("/pwf/lab1/arm/audio_info")["messages"][0]["sample_rate"],
+        48_000
+    );
+    assert!(!topic("/pwf/lab1/arm/audio")["messages"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    let events = topic("/pwf/lab1/events")["messages"].as_array().unwrap();
+    assert_eq!(events.len(), 1);
+    let event: serde_json::Value =
+        serde_json::from_str(events[0]["data"].as_str().unwrap()).unwrap();
+    assert_eq!(event["body"]["kind"], "run_start", "{event}");
+
+    // The graph: the bridge's node, and a publisher token per topic.
+    let tokens: Vec<&str> = seen["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    assert!(
+        tokens.iter().any(|t| t.ends_with("/NN/%/%/pwf_ros2_out")),
+        "{tokens:?}"
+    );
+    let publisher = tokens
+        .iter()
+        .find(|t| t.contains("/MP/%/%/pwf_ros2_out/%pwf%lab1%arm%state%joint_states/"))
+        .unwrap_or_else(|| panic!("{tokens:?}"));
+    assert!(
+        publisher.contains(
+            "/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e/"
+        ),
+        "{publisher}"
+    );
+    // The subscribing bridge is in the graph too.
+    assert!(
+        tokens.iter().any(|t| t
+            .contains("/MS/%/%/pwf_arm/%franka_robot_state_broadcaster%measured_joint_states/")),
+        "{tokens:?}"
+    );
+    assert_eq!(terminate(&mut to_ros.0).code(), Some(0));
+    assert_eq!(terminate(&mut from_ros.0).code(), Some(0));
+    drop(dir);
+}

@@ -21,6 +21,7 @@
 
 pub mod convert;
 pub mod mapping;
+pub mod publish;
 pub mod sequence;
 pub mod sync;
 pub mod topic;
@@ -61,8 +62,21 @@ pub struct Ros2Args {
     pub name: String,
     /// The mapping file: which topics make which streams
     /// (deploy/ros2/franka.toml is franka_ros2's).
-    #[arg(long, value_name = "FILE")]
-    pub mapping: PathBuf,
+    #[arg(
+        long,
+        value_name = "FILE",
+        required_unless_present = "publish",
+        conflicts_with = "publish"
+    )]
+    pub mapping: Option<PathBuf>,
+    /// The other way: publish the rig's streams as ROS 2 topics under
+    /// `--namespace` (arm state as JointState, WrenchStamped and
+    /// PoseStamped; images; audio; events as std_msgs/String JSON).
+    #[arg(long)]
+    pub publish: bool,
+    /// Where `--publish` puts the rig's topics.
+    #[arg(long, default_value = "/pwf", requires = "publish")]
+    pub namespace: String,
     /// The key format of the robot's side.
     #[arg(long, value_enum, default_value_t = Format::RmwZenoh)]
     pub key_format: Format,
@@ -75,7 +89,6 @@ pub struct Ros2Args {
 
 /// Runs the bridge until SIGINT or SIGTERM.
 pub async fn run(args: Ros2Args) -> Result<()> {
-    let mapping = Mapping::load(&args.mapping)?;
     let format = match args.key_format {
         Format::RmwZenoh => KeyFormat::RmwZenoh {
             domain: args.domain,
@@ -86,8 +99,17 @@ pub async fn run(args: Ros2Args) -> Result<()> {
         Format::RmwZenoh => "rmw_zenoh",
         Format::Ros2dds => "ros2dds",
     };
+    let Some(mapping_file) = &args.mapping else {
+        let agent = Agent::start(&args.connect, &args.name, "ros2-publish", backend).await?;
+        agent.calibrate("ros2.namespace", &args.namespace);
+        let bridging = publish::run(&agent, format, &args.namespace, args.domain);
+        serve_free_running(&agent, bridging, &mut StatusOnly).await?;
+        agent.close().await?;
+        return Ok(());
+    };
+    let mapping = Mapping::load(mapping_file)?;
     let agent = Agent::start(&args.connect, &args.name, "ros2", backend).await?;
-    agent.calibrate("ros2.mapping", args.mapping.display());
+    agent.calibrate("ros2.mapping", mapping_file.display());
     if let KeyFormat::RmwZenoh { domain } = format {
         agent.calibrate("ros2.domain", domain);
     }
