@@ -3,7 +3,8 @@
 //! agents are checked against it as `pwf` would parse them.
 
 use crate::{
-    bench, dataset, eval, features, foxglove_bridge, franka_sim, info, live, mfcc, rig, secure,
+    bench, dataset, eval, features, foxglove_bridge, franka_sim, info, live, mfcc, rig, ros2_bag,
+    secure,
 };
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -72,6 +73,8 @@ enum Commands {
     Bench(bench::BenchArgs),
     /// A secured rig's CA, certificates, Zenoh configs and access control.
     Certs(secure::CertsArgs),
+    /// Recordings as a ROS 2 bag (MCAP of CDR) for ros2 bag play and rosbags.
+    Ros2Bag(ros2_bag::Ros2BagArgs),
 }
 
 #[derive(Subcommand)]
@@ -157,6 +160,17 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),
         Commands::Eval(args) => eval::run(&args),
+        Commands::Ros2Bag(args) => {
+            let written = ros2_bag::run(&args)?;
+            println!(
+                "wrote {} ROS 2 messages on {} topics into {} ({} samples of types ROS has no message for left out)",
+                written.messages,
+                written.topics,
+                args.out.display(),
+                written.left_out
+            );
+            Ok(())
+        }
         Commands::Export(args) => {
             let trials = dataset::export::run(&args)?;
             println!("exported {trials} trials into {}", args.out.display());

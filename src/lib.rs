@@ -21,4 +21,5 @@ pub mod mfcc;
 pub mod netns;
 pub mod npy;
 pub mod rig;
+pub mod ros2_bag;
 pub mod secure;

@@ -584,3 +584,100 @@ fn d_pwf_streams_reach_ros_2_as_standard_messages_with_graph_tokens() {
     assert_eq!(terminate(&mut from_ros.0).code(), Some(0));
     drop(dir);
 }
+
+#[test]
+fn e_a_recording_becomes_a_ros_2_bag_that_rosbags_and_mcap_ros2_read() {
+    let (dir, recording) = {
+        let _one = one_heavy_rig_at_a_time();
+        let protocol = protocol("apple", "1", 1, "max");
+        let protocol: Vec<&str> = protocol.iter().map(String::as_str).collect();
+        recorded_sim_run("ros2-bag", &protocol)
+    };
+    let bag = dir.join("lab1-ros2.mcap");
+    let written = run_ok(
+        pwf()
+            .arg("ros2-bag")
+            .arg(dir.join("lab1.mcap"))
+            .arg("--out")
+            .arg(&bag),
+    );
+    assert!(String::from_utf8_lossy(&written.stdout).contains("ROS 2 messages"));
+    // Never over a file that exists.
+    let again = pwf()
+        .arg("ros2-bag")
+        .arg(dir.join("lab1.mcap"))
+        .arg("--out")
+        .arg(&bag)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+
+    let out = Command::new(ros2_python())
+        .arg(source_tree().join("tests/ros2/read_bag.py"))
+        .arg(&bag)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let streams = decoded(&recording);
+    let count = |key: &str| streams.get(key).map_or(0, Vec::len) as u64;
+    let topic = |name: &str| &read["rosbags"][name];
+    let arm = count("pwf/lab1/arm/state");
+    assert!(arm > 1000, "{arm} arm states");
+    for (name, ros_type) in [
+        (
+            "/pwf/lab1/arm/state/joint_states",
+            "sensor_msgs/msg/JointState",
+        ),
+        (
+            "/pwf/lab1/arm/state/gripper/joint_states",
+            "sensor_msgs/msg/JointState",
+        ),
+        (
+            "/pwf/lab1/arm/state/wrench",
+            "geometry_msgs/msg/WrenchStamped",
+        ),
+        ("/pwf/lab1/arm/state/pose", "geometry_msgs/msg/PoseStamped"),
+    ] {
+        assert_eq!(topic(name)["type"], ros_type, "{name}");
+        assert_eq!(topic(name)["count"], arm, "{name}");
+        assert_eq!(read["mcap_ros2"][name], arm, "{name}");
+    }
+    assert_eq!(
+        topic("/pwf/lab1/cam_overhead/color/compressed")["count"],
+        count("pwf/lab1/cam-overhead/color")
+    );
+    // Both libraries read every topic alike.
+    for (name, seen) in read["rosbags"].as_object().unwrap() {
+        assert_eq!(read["mcap_ros2"][name], seen["count"], "{name}");
+    }
+    assert_eq!(topic("/pwf/lab1/events")["count"], count("pwf/lab1/events"));
+    assert_eq!(
+        topic("/pwf/lab1/mic_board/audio")["count"],
+        count("pwf/lab1/mic-board/audio")
+    );
+    assert_eq!(topic("/pwf/lab1/mic_board/audio_info")["count"], 1);
+    // The first state, as pwf recorded it.
+    let AnySample::ArmState(first) = &streams["pwf/lab1/arm/state"][0] else {
+        panic!()
+    };
+    let position: Vec<f64> = serde_json::from_value(read["joint_position"].clone()).unwrap();
+    for (p, q) in position.iter().zip(first.body.joint_position_rad) {
+        assert!(
+            (p - q).abs() <= 2.0 * f64::EPSILON * q.abs(),
+            "{position:?}"
+        );
+    }
+    let stamp = &read["joint_stamp"];
+    assert_eq!(
+        stamp[0].as_i64().unwrap() * 1_000_000_000 + stamp[1].as_i64().unwrap(),
+        first.t_ns
+    );
+    let event: serde_json::Value = serde_json::from_str(read["event"].as_str().unwrap()).unwrap();
+    assert_eq!(event["body"]["kind"], "run_start", "{event}");
+}

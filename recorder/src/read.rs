@@ -80,6 +80,13 @@ pub fn for_each_message_with_schema(
     stream(path, each, |_| {})
 }
 
+/// Every pwf message of a recording, one at a time in file order: for
+/// conversions of recordings larger than memory. The Foxglove views are
+/// left out: they are derived, not pwf samples.
+pub fn for_each(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
+    stream(path, |message, _| each(message), |_| {})
+}
+
 /// Every pwf message with its schema's JSON text, in file order; the
 /// Foxglove views (derived, not pwf samples) are only counted, by topic.
 fn stream(

@@ -13,15 +13,17 @@
 //! - [`attachment`]: rmw_zenoh's per-sample sequence number, source time
 //!   and publisher GID;
 //! - [`graph`]: rmw_zenoh's liveliness tokens, by which `ros2 topic list`
-//!   sees an entity.
+//!   sees an entity;
+//! - [`from_pwf`]: pwf's samples as ROS messages, and their topics.
 //!
-//! It opens no session: the agent (`pwf agent ros2`) and the recorder's ROS 2
-//! export use it.
+//! It opens no session: the agent (`pwf agent ros2`) and the ROS 2 bags of
+//! recordings (`pwf ros2-bag`) use it.
 
 #![warn(missing_docs)]
 
 pub mod attachment;
 pub mod cdr;
+pub mod from_pwf;
 pub mod graph;
 pub mod keys;
 pub mod msg;
