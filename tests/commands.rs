@@ -161,6 +161,8 @@ fn a_skill_asked_twice_moves_the_arm_once_and_a_cancel_stops_it_mid_push() {
 #[test]
 fn an_emergency_stop_halts_the_running_rig_and_every_agent_answers_in_time() {
     let dir = scratch("estop");
+    // Every agent answers within 250 ms: not while a heavy rig takes the cores.
+    let _one = one_heavy_rig_at_a_time();
     let zenohd = Zenohd::start();
     let out = dir.join("run");
     let rig = pwf()

@@ -40,6 +40,8 @@ fn input<'a>(info: &'a AgentInfo, source: &str) -> &'a InputInfo {
 /// recorder; checks the recording value for value, and the counts.
 fn franka_ros2_is_recorded_complete(key_format: &str) {
     let dir = scratch(&format!("ros2-{key_format}"));
+    // A 1 kHz robot in Python and its bridge take most of a core.
+    let _one = one_heavy_rig_at_a_time();
     let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
     let recording = dir.join("lab1.mcap");
     let mut recorder = KillOnDrop(start_recorder(&recording, &zenohd.endpoint, "recorder"));
@@ -419,6 +421,7 @@ fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
 #[test]
 fn d_pwf_streams_reach_ros_2_as_standard_messages_with_graph_tokens() {
     let dir = scratch("ros2-publish");
+    let _one = one_heavy_rig_at_a_time();
     let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
     let mapping = source_tree().join("deploy/ros2/franka.toml");
     // pwf's arm comes from the stand-in robot through the first bridge; the

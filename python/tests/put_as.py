@@ -18,6 +18,11 @@ with zenoh.open(config) as session:
         encoding=zenoh.Encoding("application/cbor;pwf.ClockOffset/1"),
         congestion_control=zenoh.CongestionControl.BLOCK,
     )
+    # The router's subscriptions reach a new session a moment after it
+    # opens (over QUIC, a handshake later): a put before that goes nowhere.
+    deadline = time.monotonic() + 5.0
+    while not publisher.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.02)
     for i in range(count):
         body = {"agent": "intruder", "offset_ns": 0, "rtt_ns": 0, "exchanges": 1}
         publisher.put(pwf.encode_sample(first_seq + i, time.time_ns(), body))

@@ -422,9 +422,10 @@ pub fn on_router(endpoint: &str) -> [&str; 6] {
 }
 
 /// One heavy rig at a time: a multi-host lab runs a whole rig on this
-/// machine's 2 cores, the Franka simulator takes 1–1.4 of them, and the
-/// timings their tests assert (reconnection, silence, a lease running
-/// out) must not compete with another such rig.
+/// machine's 2 cores, the Franka simulator takes 1–1.4 of them, a 1 kHz
+/// ROS 2 stand-in and its bridge most of one, and the timings their tests
+/// assert (reconnection, silence, a lease running out, a stop answered in
+/// 250 ms) must not compete with another such rig.
 pub fn one_heavy_rig_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static HEAVY: std::sync::Mutex<()> = std::sync::Mutex::new(());
     HEAVY
