@@ -161,6 +161,12 @@ impl Node {
     }
 }
 
+/// The ROS node a pwf agent is in the graph: `pwf_<agent>`, `-` made `_`
+/// (ROS names hold `[A-Za-z0-9_]` only).
+pub fn node_name_of(agent: &str) -> String {
+    format!("pwf_{}", agent.replace('-', "_"))
+}
+
 /// The GID rmw_zenoh gives the entity of `token`.
 pub fn gid_of(token: &str) -> Gid {
     xxhash_rust::xxh3::xxh3_128(token.as_bytes()).to_le_bytes()

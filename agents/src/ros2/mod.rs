@@ -381,7 +381,7 @@ async fn declare_in_graph(
     domain: u32,
     mapping: &Mapping,
 ) -> Result<Vec<zenoh::liveliness::LivelinessToken>> {
-    let name = format!("pwf_{}", agent.name().as_str().replace('-', "_"));
+    let name = pwf_ros2::graph::node_name_of(agent.name().as_str());
     let zid = agent.session().zid().to_string();
     let node = Node::new(domain, &zid, 0, "/", &name)?;
     let mut tokens = vec![node.token()];

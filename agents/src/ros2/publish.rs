@@ -119,7 +119,7 @@ pub async fn run(agent: &Agent, format: KeyFormat, namespace: &str, domain: u32)
     let namespace = pwf_ros2::fully_qualified(namespace)?;
     let node = match format {
         KeyFormat::RmwZenoh { .. } => {
-            let name = format!("pwf_{}", agent.name().as_str().replace('-', "_"));
+            let name = pwf_ros2::graph::node_name_of(agent.name().as_str());
             Some(Node::new(
                 domain,
                 &agent.session().zid().to_string(),
