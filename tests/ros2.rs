@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 
 use crate::common::*;
 use pwf_protocol::codec::{self, AnySample};
-use pwf_protocol::messages::{AgentInfo, ImageEncoding, InputInfo};
+use pwf_protocol::messages::{AgentInfo, ArmState, ImageEncoding, InputInfo};
 use pwf_protocol::Sample;
 
 /// `T0` of tests/ros2/franka_ros2.py: the first state's stamp.
@@ -293,6 +293,7 @@ where
 #[test]
 fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
     use pwf_ros2::msg::*;
+    use pwf_ros2::pwf_msgs::*;
     // The fixtures of tests/ros2/rosbags_cdr.py: odd string lengths, empty
     // sequences, a u8 before a u32 (padding), negative seconds.
     let header = |frame: &str| Header {
@@ -377,6 +378,32 @@ fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
             bitrate: 1_536_000,
             coding_format: "wave".into(),
         }),
+        case(SkillRequest {
+            goal_id: "conductor-1a2b-7".into(),
+            skill: "push".into(),
+            trial: "banana/s05/t1".into(),
+        }),
+        case(SkillResponse {
+            accepted: false,
+            detail: "goal g6 is still running".into(),
+        }),
+        case(ControlRequest {
+            command: ControlRequest::STOP,
+            goal_id: String::new(),
+        }),
+        case(ControlResponse {
+            ok: true,
+            detail: "x".into(),
+        }),
+        case(SkillStatus {
+            stamp: Time {
+                sec: 1_800_000_000,
+                nanosec: 7,
+            },
+            goal_id: "g".into(),
+            state: SkillStatus::FAILED,
+            detail: "reflex".into(),
+        }),
     ];
     let ours: serde_json::Map<String, serde_json::Value> = cases
         .iter()
@@ -408,14 +435,24 @@ fn c_cdr_agrees_with_rosbags_byte_for_byte_both_ways_in_both_byte_orders() {
         String::from_utf8_lossy(&out.stderr)
     );
     let rosbags: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let messages = &rosbags["messages"];
     assert_eq!(
-        rosbags.as_object().unwrap().len(),
+        messages.as_object().unwrap().len(),
         cases.len(),
         "a case per shipped type"
     );
     for case in &cases {
-        (case.check)(&rosbags[case.name]);
+        (case.check)(&messages[case.name]);
     }
+    // Service hashes, computed as rosidl does: rmw_zenoh's documented
+    // example first, which shows the way is right.
+    let services = &rosbags["services"];
+    assert_eq!(
+        services["example_interfaces/srv/AddTwoInts"],
+        "RIHS01_e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a"
+    );
+    assert_eq!(services[Skill::TYPE], Skill::HASH, "{}", Skill::TYPE);
+    assert_eq!(services[Control::TYPE], Control::HASH, "{}", Control::TYPE);
 }
 
 #[test]
@@ -683,4 +720,240 @@ fn e_a_recording_becomes_a_ros_2_bag_that_rosbags_and_mcap_ros2_read() {
     );
     let event: serde_json::Value = serde_json::from_str(read["event"].as_str().unwrap()).unwrap();
     assert_eq!(event["body"]["kind"], "run_start", "{event}");
+}
+
+/// The arm states the reference robot side published during its goal of
+/// `skill`, from its `--report`, as pwf's `ArmState` samples (z, push
+/// force, gripper width and force: what P reads).
+fn reported_states(report: &std::path::Path, skill: &str) -> Vec<Sample<ArmState>> {
+    let text = std::fs::read_to_string(report).expect("the robot side's report");
+    let goal: serde_json::Value = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|g| g["skill"] == skill)
+        .unwrap_or_else(|| panic!("no {skill} goal in the report:\n{text}"));
+    assert_eq!(
+        goal["state"], 1,
+        "the {skill} goal succeeded: {}",
+        goal["goal"]
+    );
+    goal["states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(seq, s)| {
+            let v = |i: usize| s[i].as_f64().unwrap();
+            let body = ArmState {
+                joint_position_rad: [0.0; 7],
+                joint_velocity_rad_s: [0.0; 7],
+                joint_torque_nm: [0.0; 7],
+                ee_position_m: [0.5, 0.0, v(1)],
+                ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+                wrench: [0.0, 0.0, v(2), 0.0, 0.0, 0.0],
+                gripper_width_m: v(3),
+                gripper_force_n: v(4),
+            };
+            Sample {
+                t_ns: s[0].as_i64().unwrap(),
+                seq: seq as u64,
+                body,
+            }
+        })
+        .collect()
+}
+
+/// deploy/ros2/robot_side.py on `endpoint` in `key_format`, ready, its
+/// goals reported to `report`; stopped when dropped.
+fn start_robot_side(endpoint: &str, key_format: &str, report: &std::path::Path) -> KillOnDrop {
+    let mut robot = Command::new(ros2_python())
+        .arg(source_tree().join("deploy/ros2/robot_side.py"))
+        .args([
+            "--connect",
+            endpoint,
+            "--key-format",
+            key_format,
+            "--report",
+        ])
+        .arg(report)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("starting the robot side");
+    let mut ready = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(robot.stdout.take().unwrap()),
+        &mut ready,
+    )
+    .unwrap();
+    let robot = KillOnDrop(robot);
+    assert!(ready.starts_with("robot side ready"), "{ready:?}");
+    robot
+}
+
+#[test]
+fn f_the_conductor_plays_a_trial_on_the_reference_ros_2_arm_recorded_whole_with_its_p() {
+    let _one = one_heavy_rig_at_a_time();
+    let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
+    let dir = scratch("ros2-robot-side");
+    let report = dir.join("robot.jsonl");
+    let _robot = start_robot_side(&zenohd.endpoint, "rmw_zenoh", &report);
+
+    let recording = dir.join("play.mcap");
+    let mut rig = sim_rig(
+        &zenohd.endpoint,
+        None,
+        &recording,
+        protocol("banana", "5", 1, "1"),
+        &[(
+            "lab",
+            &["recorder", "arm", "cam-overhead", "mic-board", "conductor"],
+        )],
+    );
+    for gone in ["cam-side", "mic-hand", "analyzer"] {
+        rig.agents.remove(gone);
+    }
+    let mapping = source_tree().join("deploy/ros2/franka.toml");
+    rig.agents.insert(
+        "arm".into(),
+        pwf::rig::AgentDef::new(
+            pwf::rig::Kind::Ros2,
+            &["--mapping", mapping.to_str().unwrap()],
+        ),
+    );
+    let rig_file = dir.join("rig.toml");
+    write_rig_file(&rig_file, &rig);
+    let up = run_ok(
+        pwf()
+            .args(["rig", "up", "--rig-file"])
+            .arg(&rig_file)
+            .args(["--host", "lab", "--out"])
+            .arg(&*dir),
+    );
+    let summary = String::from_utf8_lossy(&up.stdout);
+    assert!(
+        summary.contains("complete: every published sample is in the recording"),
+        "{summary}"
+    );
+    println!("{summary}");
+
+    let features = dir.join("features");
+    pwf_features(&recording, &features);
+    let trials = trials_csv(&features);
+    let row = trials.values().next().expect("one trial");
+    let recorded = |column: &str| -> f64 {
+        row[column]
+            .parse()
+            .unwrap_or_else(|_| panic!("{column} of {row:?}"))
+    };
+    // The same P from the robot's own states and from the recording.
+    let (z_f, delta_z) =
+        pwf_analyzer::proprio::push_depth(&reported_states(&report, "push")).unwrap();
+    let w_g = pwf_analyzer::proprio::grasp_width(&reported_states(&report, "grasp")).unwrap();
+    assert_eq!(recorded("z_f_m"), z_f);
+    assert_eq!(recorded("delta_z_m"), delta_z);
+    assert_eq!(recorded("w_g_m"), w_g);
+    // The item gives as its springs say: 2000 N/m under the push (from
+    // contact at 0.5 N to 9.9 N, a target reached), 20 000 N/m across the
+    // grasp of its 40 mm (to 59.4 N), within a step of the motion.
+    use pwf_analyzer::proprio::{CONTACT_FORCE_N, GRASP_TARGET_N, PUSH_TARGET_N, TARGET_TOLERANCE};
+    let reached = |target: f64| target * (1.0 - TARGET_TOLERANCE);
+    let expected_dz = (reached(PUSH_TARGET_N) - CONTACT_FORCE_N) / 2000.0;
+    assert!((delta_z - expected_dz).abs() < 2e-5, "Δz {delta_z} m");
+    let expected_w = 0.04 - reached(GRASP_TARGET_N) / 20_000.0;
+    assert!((w_g - expected_w).abs() < 5e-5, "w_g {w_g} m");
+}
+
+#[test]
+fn g_a_goal_asked_twice_a_cancel_and_a_stop_reach_the_ros_2_arm_safely() {
+    use pwf_protocol::messages::{Action, Command, GoalState};
+    let _one = one_heavy_rig_at_a_time();
+    let zenohd = Zenohd::start_with(&source_tree().join("tests/ros2/rmw_zenohd.json5"));
+    let dir = scratch("ros2-robot-control");
+    let report = dir.join("robot.jsonl");
+    // The ros2dds bridge's key format here; rmw_zenoh's in test f.
+    let _robot = start_robot_side(&zenohd.endpoint, "ros2dds", &report);
+    let mapping = source_tree().join("deploy/ros2/franka.toml");
+    let _bridge = KillOnDrop(spawn_pwf(
+        &[
+            "agent",
+            "ros2",
+            "--mapping",
+            mapping.to_str().unwrap(),
+            "--key-format",
+            "ros2dds",
+        ],
+        &zenohd.endpoint,
+        Stdio::null(),
+    ));
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the bridge", || status(&session, "arm").is_some());
+    let trial = pwf_agents::world::catalog::trial(
+        &pwf_agents::world::catalog::food("banana", false).unwrap(),
+        5,
+        0,
+    );
+    let ask =
+        |command: &Command| try_command(&session, "arm", command).expect("the bridge answers");
+    let skill = |action, goal: &str| Command::Skill {
+        action,
+        trial: trial.clone(),
+        start_ns: pwf_protocol::time::now_ns(),
+        goal: goal.into(),
+    };
+    let state = |reply: pwf_protocol::messages::CommandReply| {
+        reply.goal.unwrap_or_else(|| panic!("no goal")).state
+    };
+    assert_eq!(state(ask(&skill(Action::Push, "g1"))), GoalState::Running);
+    // Asked again: answered from the book, not carried out again.
+    assert_eq!(state(ask(&skill(Action::Push, "g1"))), GoalState::Running);
+    // The robot refuses a second goal while the first runs.
+    let busy = ask(&skill(Action::Reset, "g2"));
+    assert!(!busy.ok, "{busy:?}");
+    assert!(
+        busy.detail
+            .as_deref()
+            .unwrap()
+            .contains("g1 is still running"),
+        "{busy:?}"
+    );
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let cancelled = ask(&Command::Cancel { goal: "g1".into() });
+    let cancelled = cancelled.goal.unwrap();
+    assert_eq!(cancelled.state, GoalState::Cancelled, "{cancelled:?}");
+    assert!(cancelled.end_ns.is_some(), "{cancelled:?}");
+
+    // After a stop no goal is taken until Resume.
+    assert_eq!(state(ask(&skill(Action::Push, "g3"))), GoalState::Running);
+    let stopped = ask(&Command::Stop);
+    assert!(stopped.ok, "{stopped:?}");
+    let refused = ask(&skill(Action::Reset, "g4"));
+    assert!(!refused.ok, "{refused:?}");
+    assert!(ask(&Command::Resume).ok);
+    assert_eq!(state(ask(&skill(Action::Reset, "g5"))), GoalState::Running);
+    wait_until("the reset", || {
+        state(ask(&Command::Result { goal: "g5".into() })) == GoalState::Succeeded
+    });
+    assert_eq!(
+        ask(&Command::Result { goal: "g3".into() })
+            .goal
+            .unwrap()
+            .state,
+        GoalState::Stopped
+    );
+
+    // The robot carried out g1 once (cancelled), g3 (stopped) and g5.
+    let text = std::fs::read_to_string(&report).unwrap();
+    let ended: Vec<(String, u64)> = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .map(|g| {
+            (
+                g["goal"].as_str().unwrap().to_owned(),
+                g["state"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let expected = [("g1", 2), ("g3", 3), ("g5", 1)].map(|(g, s)| (g.to_owned(), s));
+    assert_eq!(ended, expected);
 }

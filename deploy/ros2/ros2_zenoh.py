@@ -20,12 +20,15 @@ reference robot side (``robot_side.py``) is built on.
 
 from __future__ import annotations
 
+import threading
 import time
+from pathlib import Path
 
 import xxhash
 import zenoh
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from zenoh.ext import Int64, z_serialize
+from rosbags.typesys.base import Nodetype
+from zenoh.ext import Int64, z_deserialize, z_serialize
 
 #: The message types of ``audio_common_msgs`` (ros-drivers/audio_common),
 #: which are not in rosbags' stores.
@@ -39,13 +42,69 @@ AUDIO_COMMON = {
 }
 
 
+#: pwf's own interface package: the services and topic by which pwf's
+#: playing protocol drives a ROS 2 arm.
+PWF_MSGS = Path(__file__).resolve().parent / "pwf_msgs"
+
+
+def _fields(text: str):
+    """The fields and constants of a ``.msg`` text, as rosbags holds them."""
+    ((_, fielddef),) = get_types_from_msg(text, "pwf_msgs/msg/Parsed").items()
+    return fielddef
+
+
+def _register_service(store, name: str, text: str):
+    """Registers service ``pkg/srv/Name`` from its ``.srv`` text: its
+    request, response and event messages, and the service itself, whose
+    RIHS01 hash is that of a struct of the three (REP 2011)."""
+    request, response = text.split("\n---\n")
+    name_type = lambda suffix: (Nodetype.NAME, f"{name}{suffix}")  # noqa: E731
+    at_most_one = lambda suffix: (Nodetype.SEQUENCE, (name_type(suffix), 1))  # noqa: E731
+    store.register(
+        {
+            f"{name}_Request": _fields(request),
+            f"{name}_Response": _fields(response),
+            f"{name}_Event": (
+                [],
+                [
+                    ("info", (Nodetype.NAME, "service_msgs/msg/ServiceEventInfo")),
+                    ("request", at_most_one("_Request")),
+                    ("response", at_most_one("_Response")),
+                ],
+            ),
+            name: (
+                [],
+                [
+                    ("request_message", name_type("_Request")),
+                    ("response_message", name_type("_Response")),
+                    ("event_message", name_type("_Event")),
+                ],
+            ),
+        }
+    )
+
+
 def typestore():
-    """ROS 2 Jazzy's standard types, and audio_common's."""
+    """ROS 2 Jazzy's standard types, audio_common's, and pwf_msgs."""
     store = get_typestore(Stores.ROS2_JAZZY)
+    # rosidl turns a .msg's `char` into uint8, and the type hashes of every
+    # service (through its event message) are computed on that form.
+    constants, fields = store.fielddefs["service_msgs/msg/ServiceEventInfo"]
+    store.fielddefs["service_msgs/msg/ServiceEventInfo"] = (
+        constants,
+        [
+            (n, (Nodetype.ARRAY, ((Nodetype.BASE, ("uint8", 0)), 16))) if n == "client_gid" else (n, d)
+            for n, d in fields
+        ],
+    )
     types = {}
     for name, text in AUDIO_COMMON.items():
         types.update(get_types_from_msg(text, name))
+    for path in sorted((PWF_MSGS / "msg").glob("*.msg")):
+        types.update(get_types_from_msg(path.read_text(), f"pwf_msgs/msg/{path.stem}"))
     store.register(types)
+    for path in sorted((PWF_MSGS / "srv").glob("*.srv")):
+        _register_service(store, f"pwf_msgs/srv/{path.stem}", path.read_text())
     return store
 
 
@@ -127,6 +186,11 @@ class Node:
         """A publisher of ``ros_type`` on ``topic``."""
         return Publisher(self, topic, ros_type, qos_chunk(**qos))
 
+    def service(self, name: str, srv_type: str, handler) -> "Service":
+        """A server of service ``name`` of type ``srv_type``: ``handler``
+        takes each request (a rosbags message) and returns the response."""
+        return Service(self, name, srv_type, handler, qos_chunk())
+
     def close(self):
         for token in self._tokens:
             token.undeclare()
@@ -162,3 +226,37 @@ class Publisher:
         """Serializes ``message`` (a rosbags message) and publishes it."""
         payload = self.node.store.serialize_cdr(message, self.ros_type, little_endian=little_endian)
         self.put_bytes(bytes(payload))
+
+
+class Service:
+    """Answers the calls of a service as rmw_zenoh's server does: a complete
+    queryable on the service's key, the request and response as CDR, and on
+    each reply the call's sequence number and the client's GID, from the
+    call's attachment. Calls are answered in order, on a thread of its own,
+    so that a handler may wait (a cancel answers once the arm is at rest)."""
+
+    def __init__(self, node: Node, name: str, srv_type: str, handler, qos: str):
+        self.node = node
+        self.srv_type = srv_type
+        self.key = node.key(name, srv_type)
+        node.entity_token("SS", name, srv_type, qos)
+        self._handler = handler
+        self._queryable = node.session.declare_queryable(self.key, complete=True)
+        self._thread = threading.Thread(target=self._serve, name=f"service {name}", daemon=True)
+        self._thread.start()
+
+    def _serve(self):
+        store = self.node.store
+        for query in self._queryable:
+            try:
+                request = store.deserialize_cdr(bytes(query.payload), f"{self.srv_type}_Request")
+            except Exception as e:  # noqa: BLE001 - the caller is told
+                query.reply_err(f"not a {self.srv_type} request: {e}")
+                continue
+            response = self._handler(request)
+            payload = bytes(store.serialize_cdr(response, f"{self.srv_type}_Response"))
+            attachment = None
+            if query.attachment is not None:
+                sequence, _, gid = z_deserialize(tuple[Int64, Int64, bytes], query.attachment)
+                attachment = z_serialize((Int64(sequence), Int64(time.time_ns()), gid))
+            query.reply(self.key, payload, attachment=attachment)

@@ -14,7 +14,8 @@
 //!   and publisher GID;
 //! - [`graph`]: rmw_zenoh's liveliness tokens, by which `ros2 topic list`
 //!   sees an entity;
-//! - [`from_pwf`]: pwf's samples as ROS messages, and their topics.
+//! - [`from_pwf`]: pwf's samples as ROS messages, and their topics;
+//! - [`pwf_msgs`]: the services and topic by which pwf drives a ROS 2 arm.
 //!
 //! It opens no session: the agent (`pwf agent ros2`) and the ROS 2 bags of
 //! recordings (`pwf ros2-bag`) use it.
@@ -27,6 +28,7 @@ pub mod from_pwf;
 pub mod graph;
 pub mod keys;
 pub mod msg;
+pub mod pwf_msgs;
 
 pub use attachment::{Attachment, AttachmentError, Gid};
 pub use cdr::{decode, encode, CdrError, Endianness};

@@ -39,6 +39,7 @@ macro_rules! uses {
         )
     };
 }
+pub(crate) use uses;
 
 /// `builtin_interfaces/msg/Time`: seconds and nanoseconds since the epoch.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]

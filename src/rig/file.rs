@@ -70,6 +70,9 @@ pub enum Kind {
     Arm,
     /// `pwf agent franka`: a real arm, on the wall clock.
     Franka,
+    /// `pwf agent ros2`: a ROS 2 robot's topics, on the wall clock; the
+    /// rig's arm when its mapping names a `[skills]` interface.
+    Ros2,
     /// `pwf agent camera`.
     Camera,
     /// `pwf agent mic`.
@@ -90,6 +93,7 @@ impl Kind {
         match self {
             Kind::Arm => "arm",
             Kind::Franka => "franka",
+            Kind::Ros2 => "ros2",
             Kind::Camera => "camera",
             Kind::Mic => "mic",
             Kind::Recorder => "recorder",
@@ -108,7 +112,13 @@ impl Kind {
     pub fn publishes_data(self) -> bool {
         matches!(
             self,
-            Kind::Arm | Kind::Franka | Kind::Camera | Kind::Mic | Kind::Analyzer | Kind::Exec
+            Kind::Arm
+                | Kind::Franka
+                | Kind::Ros2
+                | Kind::Camera
+                | Kind::Mic
+                | Kind::Analyzer
+                | Kind::Exec
         )
     }
 }
@@ -161,6 +171,20 @@ impl AgentDef {
             _ => &[],
         };
         self.kind.simulated() && !sources.iter().any(|o| self.option(o).is_some())
+    }
+
+    /// Whether the playing protocol's skills can be asked of it: a ROS 2
+    /// bridge only if its mapping file, read here, names `[skills]` (on
+    /// another host, name it with the conductor's `arm` option).
+    fn takes_skills(&self) -> bool {
+        match self.kind {
+            Kind::Arm | Kind::Franka => true,
+            Kind::Ros2 => self.option("mapping").is_some_and(|path| {
+                pwf_agents::ros2::mapping::Mapping::load(std::path::Path::new(path))
+                    .is_ok_and(|m| m.skills.is_some())
+            }),
+            _ => false,
+        }
     }
 }
 
@@ -390,7 +414,7 @@ impl Rig {
         if self.runs_in_real_time() && self.of_kind(Kind::Conductor).next().is_some() {
             let speed = self.protocol()?.speed;
             if speed != pwf_agents::conductor::Speed::Factor(1.0) {
-                bail!("a rig with a Franka runs its protocol in real time: [protocol] speed must be 1, not {speed}");
+                bail!("a rig with a real arm (franka or ros2) runs its protocol in real time: [protocol] speed must be 1, not {speed}");
             }
         }
         let conductors: Vec<&str> = self.of_kind(Kind::Conductor).collect();
@@ -419,11 +443,14 @@ impl Rig {
             .map(|(n, _)| n.as_str())
     }
 
-    /// Whether an agent of the rig moves in real time (a Franka): then the
-    /// rig clock is the wall clock, so that the conductor's events bracket
-    /// what the arm did.
+    /// Whether an agent of the rig lives in real time (a Franka, a ROS 2
+    /// robot stamping with its clock): then the rig clock is the wall
+    /// clock, so that the conductor's events bracket what the arm did.
     fn runs_in_real_time(&self) -> bool {
-        self.of_kind(Kind::Franka).next().is_some()
+        self.of_kind(Kind::Franka)
+            .chain(self.of_kind(Kind::Ros2))
+            .next()
+            .is_some()
     }
 
     /// What `host` starts, each command line checked as `pwf` parses it.
@@ -548,6 +575,7 @@ impl Rig {
                 "--name".into(),
                 name.into(),
             ],
+            Kind::Ros2 => vec!["agent".into(), "ros2".into(), "--name".into(), name.into()],
             Kind::Camera => vec![
                 "agent".into(),
                 "camera".into(),
@@ -616,10 +644,10 @@ impl Rig {
             .filter(|n| *n != name)
             .collect();
         let arm_with = |tool: &str| {
-            self.of_kind(Kind::Arm)
-                .chain(self.of_kind(Kind::Franka))
-                .find(|n| self.agents[*n].option("tool").unwrap_or("gripper") == tool)
-                .map(str::to_owned)
+            self.agents
+                .iter()
+                .find(|(_, a)| a.takes_skills() && a.option("tool").unwrap_or("gripper") == tool)
+                .map(|(n, _)| n.clone())
         };
         let mut roles = Vec::new();
         let derived = [

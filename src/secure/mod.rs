@@ -87,8 +87,12 @@ fn viewers_never_block(interfaces: &[String]) -> serde_json::Value {
 /// The role an agent of a rig file gets.
 fn role_of(kind: Kind) -> Role {
     match kind {
-        // A program of the user's publishes its own streams, as a sensor does.
-        Kind::Arm | Kind::Franka | Kind::Camera | Kind::Mic | Kind::Exec => Role::Sensor,
+        // A program of the user's publishes its own streams, as a sensor
+        // does; so does a ROS 2 bridge on the pwf side (its ROS side's keys
+        // are outside pwf's ACL: docs/ros2.md).
+        Kind::Arm | Kind::Franka | Kind::Ros2 | Kind::Camera | Kind::Mic | Kind::Exec => {
+            Role::Sensor
+        }
         Kind::Recorder => Role::Recorder,
         Kind::Analyzer => Role::Analyzer,
         Kind::Conductor => Role::Conductor,

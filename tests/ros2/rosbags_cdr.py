@@ -3,7 +3,8 @@
 Reads, on stdin, pwf's CDR of the fixtures below as JSON
 ``{type: {"le": hex, "be": hex}}``, and prints, per type, rosbags' own
 CDR of the same fixture in both byte orders, its RIHS01 hash and ros2msg
-definition, and whether rosbags reads pwf's bytes back as the fixture.
+definition, and whether rosbags reads pwf's bytes back as the fixture; and
+the RIHS01 hashes of the services.
 The fixtures are the same values as tests/ros2.rs builds.
 """
 
@@ -14,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "deploy/ros2"))
-from ros2_zenoh import typestore  # noqa: E402
+from ros2_zenoh import _register_service, typestore  # noqa: E402
 
 store = typestore()
 T = store.types
@@ -63,6 +64,23 @@ FIXTURES = {
     "audio_common_msgs/msg/AudioInfo": T["audio_common_msgs/msg/AudioInfo"](
         channels=2, sample_rate=48_000, sample_format="S16LE", bitrate=1_536_000, coding_format="wave"
     ),
+    "pwf_msgs/srv/Skill_Request": T["pwf_msgs/srv/Skill_Request"](
+        goal_id="conductor-1a2b-7", skill="push", trial="banana/s05/t1"
+    ),
+    "pwf_msgs/srv/Skill_Response": T["pwf_msgs/srv/Skill_Response"](accepted=False, detail="goal g6 is still running"),
+    "pwf_msgs/srv/Control_Request": T["pwf_msgs/srv/Control_Request"](command=2, goal_id=""),
+    "pwf_msgs/srv/Control_Response": T["pwf_msgs/srv/Control_Response"](ok=True, detail="x"),
+    "pwf_msgs/msg/SkillStatus": T["pwf_msgs/msg/SkillStatus"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=1_800_000_000, nanosec=7), goal_id="g", state=4, detail="reflex"
+    ),
+}
+
+#: Service types whose RIHS01 hash is checked: pwf's, and rmw_zenoh's
+#: documented example, which checks the way service hashes are computed.
+SERVICES = {
+    "pwf_msgs/srv/Skill": None,
+    "pwf_msgs/srv/Control": None,
+    "example_interfaces/srv/AddTwoInts": "int64 a\nint64 b\n---\nint64 sum\n",
 }
 
 
@@ -91,7 +109,12 @@ def main():
             "reads_pwf_le": reads_back(from_pwf[name]["le"]),
             "reads_pwf_be": reads_back(from_pwf[name]["be"]),
         }
-    print(json.dumps(out))
+    services = {}
+    for name, text in SERVICES.items():
+        if text is not None:
+            _register_service(store, name, text)
+        services[name] = store.hash_rihs01(name)
+    print(json.dumps({"messages": out, "services": services}))
 
 
 if __name__ == "__main__":

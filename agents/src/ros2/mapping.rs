@@ -31,6 +31,15 @@
 //! - PoseStamped: `ee_position_m` from `pose.position`, with `board_z_m`
 //!   (the end effector's z with the fingertips on the board) taken off, and
 //!   `ee_orientation_xyzw` from `pose.orientation`.
+//!
+//! An arm that takes pwf's playing skills says where its `pwf_msgs`
+//! interface is ([`Skills`]): services `<namespace>/skill` and
+//! `<namespace>/control`, topic `<namespace>/skill_status`.
+//!
+//! ```toml
+//! [skills]
+//! namespace = "/pwf_robot"
+//! ```
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -48,6 +57,37 @@ use serde::Deserialize;
 #[serde(deny_unknown_fields)]
 struct File {
     topic: Vec<Entry>,
+    #[serde(default)]
+    skills: Option<SkillsEntry>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SkillsEntry {
+    namespace: String,
+}
+
+/// Where an arm's `pwf_msgs` interface is, by which the playing protocol
+/// drives it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Skills {
+    /// `pwf_msgs/srv/Skill`: `<namespace>/skill`.
+    pub skill: String,
+    /// `pwf_msgs/srv/Control`: `<namespace>/control`.
+    pub control: String,
+    /// `pwf_msgs/msg/SkillStatus`: `<namespace>/skill_status`.
+    pub status: String,
+}
+
+impl Skills {
+    fn under(namespace: &str) -> Result<Self> {
+        let namespace = fully_qualified(namespace).context("[skills] namespace")?;
+        Ok(Self {
+            skill: format!("{namespace}/skill"),
+            control: format!("{namespace}/control"),
+            status: format!("{namespace}/skill_status"),
+        })
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -229,6 +269,8 @@ pub enum StreamMapping {
 pub struct Mapping {
     /// The streams, in the file's order of first mention.
     pub streams: Vec<StreamMapping>,
+    /// The arm's skill interface, if it takes the playing protocol's skills.
+    pub skills: Option<Skills>,
 }
 
 /// The types a topic may have, by the stream kind they make.
@@ -289,8 +331,19 @@ impl Mapping {
             .map(|(stream, entries)| {
                 stream_mapping(&stream, entries).with_context(|| format!("stream {stream:?}"))
             })
-            .collect::<Result<_>>()?;
-        Ok(Self { streams })
+            .collect::<Result<Vec<_>>>()?;
+        let skills = file
+            .skills
+            .map(|s| Skills::under(&s.namespace))
+            .transpose()?;
+        if skills.is_some()
+            && !streams
+                .iter()
+                .any(|s| matches!(s, StreamMapping::Arm { .. }))
+        {
+            bail!("[skills] needs an arm: no topic makes an ArmState stream");
+        }
+        Ok(Self { streams, skills })
     }
 }
 
@@ -544,6 +597,15 @@ mod tests {
             .streams
             .iter()
             .any(|s| matches!(s, StreamMapping::Audio { .. })));
+        let skills = mapping
+            .skills
+            .expect("franka.toml names its skill interface");
+        assert_eq!(skills.status, "/pwf_robot/skill_status");
+        assert!(format!(
+            "{:#}",
+            Mapping::parse(&FRANKA.replace("\"/pwf_robot\"", "\"/a//b\"")).unwrap_err()
+        )
+        .contains("[skills] namespace"));
     }
 
     fn error(text: &str) -> String {
@@ -598,6 +660,12 @@ fields = { joint_position_rad = "position", joint_velocity_rad_s = "velocity", j
             error(audio)
         );
         assert!(error("topic = []").contains("maps no topic"));
+        let skills_alone = format!("{audio}info = \"/i\"\n[skills]\nnamespace = \"/r\"\n");
+        assert!(
+            error(&skills_alone).contains("[skills] needs an arm"),
+            "{}",
+            error(&skills_alone)
+        );
         assert!(error("[[topic]]\nname = \"/x\"\n").contains("missing field"));
     }
 }

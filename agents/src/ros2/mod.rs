@@ -14,15 +14,22 @@
 //! the manifest's inputs: received, malformed (with the reason), and, from
 //! rmw_zenoh's per-publisher sequence numbers, missed ([`sequence`]).
 //!
+//! An arm whose mapping names its `[skills]` interface also takes pwf's
+//! playing skills on `@cmd`, and carries them out through the robot's
+//! `pwf_msgs` services ([`skills`]): the conductor drives it as any arm.
+//!
 //! On rmw_zenoh the agent also declares itself in the ROS graph: a node
-//! `pwf_<agent>` with a subscription per topic, so `ros2 node list` and
-//! `ros2 topic info` show the bridge. rmw_zenoh's router forwards only
-//! between clients: connect with `--mode client` to the robot's router.
+//! `pwf_<agent>` with a subscription per topic and a client per service, so
+//! `ros2 node list` and `ros2 topic info` show the bridge. rmw_zenoh's
+//! router forwards only between clients: connect with `--mode client` to
+//! the robot's router.
 
 pub mod convert;
 pub mod mapping;
 pub mod publish;
 pub mod sequence;
+pub mod service;
+pub mod skills;
 pub mod sync;
 pub mod topic;
 
@@ -36,12 +43,15 @@ use pwf_ros2::msg::{
     AudioData, AudioDataStamped, AudioInfo, CompressedImage, Image, JointState, PoseStamped,
     WrenchStamped,
 };
-use pwf_ros2::{KeyFormat, RosMessage};
+use pwf_ros2::pwf_msgs::{Control, RosService, Skill, SkillStatus};
+use pwf_ros2::{Gid, KeyFormat, RosMessage};
 use tokio::sync::mpsc;
 use tokio::task::JoinSet;
 
 use convert::{ArmMessage, AudioFormat};
 use mapping::{Mapping, StreamMapping};
+use service::ServiceClient;
+use skills::RosArm;
 use sync::{ArmSync, Outcome};
 use topic::Topic;
 
@@ -206,10 +216,54 @@ pub async fn run(args: Ros2Args) -> Result<()> {
             }
         }
     }
+    let mut entities: Vec<Entity> = mapping
+        .topics()
+        .map(|t| Entity {
+            kind: EntityKind::Subscription,
+            name: t.name.clone(),
+            ros_type: t.ros_type,
+            hash: t.hash,
+        })
+        .collect();
+    if let Some(skills) = &mapping.skills {
+        entities.extend([
+            Entity::client::<Skill>(&skills.skill),
+            Entity::client::<Control>(&skills.control),
+            Entity {
+                kind: EntityKind::Subscription,
+                name: skills.status.clone(),
+                ros_type: SkillStatus::TYPE,
+                hash: SkillStatus::HASH,
+            },
+        ]);
+    }
     // Declared while the streams are: kept until the agent closes.
-    let _graph = match format {
-        KeyFormat::RmwZenoh { domain } => Some(declare_in_graph(&agent, domain, &mapping).await?),
-        KeyFormat::Ros2Dds => None,
+    let (_graph, gids) = match format {
+        KeyFormat::RmwZenoh { domain } => declare_in_graph(&agent, domain, &entities).await?,
+        KeyFormat::Ros2Dds => (Vec::new(), Vec::new()),
+    };
+    let gid_of_entity = |name: &str| {
+        entities
+            .iter()
+            .position(|e| e.name == name && e.kind == EntityKind::Client)
+            .and_then(|i| gids.get(i).copied())
+    };
+    let arm = match &mapping.skills {
+        Some(skills) => {
+            let session = agent.session();
+            agent.calibrate("ros2.skills", &skills.skill);
+            Some(RosArm::new(
+                ServiceClient::new(session, format, &skills.skill, gid_of_entity(&skills.skill)),
+                ServiceClient::new(
+                    session,
+                    format,
+                    &skills.control,
+                    gid_of_entity(&skills.control),
+                ),
+                Topic::subscribe(&agent, format, &skills.status).await?,
+            ))
+        }
+        None => None,
     };
     let bridging = async move {
         while let Some(done) = bridges.join_next().await {
@@ -217,9 +271,32 @@ pub async fn run(args: Ros2Args) -> Result<()> {
         }
         anyhow::Ok(())
     };
-    serve_free_running(&agent, bridging, &mut StatusOnly).await?;
+    match arm {
+        Some(mut arm) => serve_free_running(&agent, bridging, &mut arm).await?,
+        None => serve_free_running(&agent, bridging, &mut StatusOnly).await?,
+    }
     agent.close().await?;
     Ok(())
+}
+
+/// One entity of the bridge's node in the ROS graph.
+struct Entity {
+    kind: EntityKind,
+    name: String,
+    ros_type: &'static str,
+    hash: &'static str,
+}
+
+impl Entity {
+    /// A client of service `name` of type `S`.
+    fn client<S: RosService>(name: &str) -> Self {
+        Self {
+            kind: EntityKind::Client,
+            name: name.to_owned(),
+            ros_type: S::TYPE,
+            hash: S::HASH,
+        }
+    }
 }
 
 fn spec(rate_hz: f64, units: &'static str, lossless: bool) -> StreamSpec {
@@ -375,28 +452,33 @@ async fn bridge_audio<T: RosMessage>(
     }
 }
 
-/// The bridge in the ROS graph: node `pwf_<agent>`, a subscription per topic.
+/// The bridge in the ROS graph: node `pwf_<agent>` and its `entities`;
+/// the tokens, and each entity's GID.
 async fn declare_in_graph(
     agent: &Agent,
     domain: u32,
-    mapping: &Mapping,
-) -> Result<Vec<zenoh::liveliness::LivelinessToken>> {
+    entities: &[Entity],
+) -> Result<(Vec<zenoh::liveliness::LivelinessToken>, Vec<Gid>)> {
     let name = pwf_ros2::graph::node_name_of(agent.name().as_str());
     let zid = agent.session().zid().to_string();
     let node = Node::new(domain, &zid, 0, "/", &name)?;
-    let mut tokens = vec![node.token()];
-    for (id, topic) in mapping.topics().enumerate() {
-        tokens.push(node.entity_token(
-            EntityKind::Subscription,
-            id as u64 + 1,
-            &topic.name,
-            topic.ros_type,
-            topic.hash,
-            &Qos::default(),
-        ));
-    }
+    let entity_tokens: Vec<String> = entities
+        .iter()
+        .enumerate()
+        .map(|(id, e)| {
+            node.entity_token(
+                e.kind,
+                id as u64 + 1,
+                &e.name,
+                e.ros_type,
+                e.hash,
+                &Qos::default(),
+            )
+        })
+        .collect();
+    let gids = entity_tokens.iter().map(|t| gid_of(t)).collect();
     let mut declared = Vec::new();
-    for token in tokens {
+    for token in std::iter::once(node.token()).chain(entity_tokens) {
         tracing::debug!("graph token {token} (gid {:02x?})", gid_of(&token));
         declared.push(
             agent
@@ -407,5 +489,5 @@ async fn declare_in_graph(
                 .map_err(|e| anyhow::anyhow!("declaring {token}: {e}"))?,
         );
     }
-    Ok(declared)
+    Ok((declared, gids))
 }
