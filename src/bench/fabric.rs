@@ -29,9 +29,11 @@ use pwf_protocol::Sample;
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 
-struct Router {
+/// A loopback zenohd, stopped when dropped.
+pub(super) struct Router {
     child: Child,
-    endpoint: String,
+    /// Where it listens.
+    pub(super) endpoint: String,
 }
 
 impl Drop for Router {
@@ -41,7 +43,8 @@ impl Drop for Router {
     }
 }
 
-fn start_zenohd() -> Result<Router> {
+/// Starts zenohd on a free loopback port, scouting off.
+pub(super) fn start_zenohd() -> Result<Router> {
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
@@ -75,7 +78,8 @@ fn client(endpoint: &str) -> ConnectArgs {
     ConnectArgs::client_of("bench".parse().expect("valid rig"), endpoint)
 }
 
-async fn open(endpoint: &str) -> Result<zenoh::Session> {
+/// A client session of the router at `endpoint`.
+pub(super) async fn open(endpoint: &str) -> Result<zenoh::Session> {
     zenoh::open(client(endpoint).zenoh_config()?)
         .await
         .map_err(|e| anyhow!("{e}"))

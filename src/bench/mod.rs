@@ -9,7 +9,9 @@
 //!   features, on the simulated rig at real time and at full speed;
 //! - [`embed`]: the embedding network's cost per overhead image;
 //! - [`multihost`]: the real-time rig across network hosts, through zenohd
-//!   with TLS and access control, against plain TCP.
+//!   with TLS and access control, against plain TCP;
+//! - [`ros2`]: the ROS 2 bridge's throughput and added latency, against a
+//!   plain subscriber of the robot's keys.
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
@@ -19,6 +21,7 @@ mod fabric;
 mod mfcc;
 mod multihost;
 mod recorder;
+mod ros2;
 
 use std::path::Path;
 
@@ -29,8 +32,8 @@ use crate::rig::RigReport;
 /// Options of `pwf bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// What to measure: `fabric`, `recorder`, `mfcc`, `analyzer`, `embed` or
-    /// `multihost`.
+    /// What to measure: `fabric`, `recorder`, `mfcc`, `analyzer`, `embed`,
+    /// `multihost` or `ros2`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -39,7 +42,8 @@ pub struct BenchArgs {
     /// side camera 30 fps 1280×720, two 48 kHz microphones, the analyzer)
     /// for about this many seconds, and report losses, CPU and analyzer
     /// latency; 0 skips it. For `multihost`, how long each of its two
-    /// runs (plain TCP, TLS) lasts, at least 10 s.
+    /// runs (plain TCP, TLS) lasts, at least 10 s; for `ros2`, how long
+    /// each load runs at its real rate (5–120 s).
     #[arg(long, default_value_t = 60)]
     pub rig_seconds: u32,
     /// The Python with librosa (`pwf bench mfcc`) or the EfficientNet-Lite0
@@ -79,9 +83,10 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "analyzer" => analyzer::run(&args).await,
         "embed" => embed::run(&args),
         "multihost" => multihost::run(&args).await,
+        "ros2" => ros2::run(&args).await,
         other => {
             bail!(
-                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed or multihost"
+                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed, multihost or ros2"
             )
         }
     }

@@ -889,6 +889,51 @@ mod tests {
     }
 
     #[test]
+    fn a_ros_2_arm_with_skills_is_the_rigs_arm_on_the_wall_clock() {
+        let mapping = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/ros2/franka.toml");
+        let text = format!(
+            "rig = \"lab1\"\nconnect = [\"tcp/127.0.0.1:7447\"]\n\
+             [protocol]\nfoods = \"banana\"\nspeed = \"1\"\n\
+             [hosts]\nlab = [\"recorder\", \"robot\", \"cam-overhead\", \"conductor\"]\n\
+             [agents]\nrecorder = {{ kind = \"recorder\", out = \"r.mcap\" }}\n\
+             robot = {{ kind = \"ros2\", mapping = \"{}\" }}\n\
+             cam-overhead = {{ kind = \"camera\", role = \"overhead\" }}\n\
+             conductor = {{ kind = \"conductor\" }}\n",
+            mapping.display()
+        );
+        let plan = Rig::parse(&text, Path::new("/deploy"))
+            .unwrap()
+            .plan("lab")
+            .unwrap();
+        let conductor = plan.local(Kind::Conductor).unwrap().args.join(" ");
+        assert!(
+            conductor.contains("--wall-clock --arm robot "),
+            "{conductor}"
+        );
+        let bridge = plan.local(Kind::Ros2).unwrap().args.join(" ");
+        assert!(
+            bridge.starts_with("agent ros2 --name robot --mapping "),
+            "{bridge}"
+        );
+        // Without [skills] it only records: the conductor has no arm to drive.
+        let dir = tempfile::tempdir().unwrap();
+        let cameras = dir.path().join("cameras.toml");
+        let camera_only = std::fs::read_to_string(&mapping).unwrap();
+        let camera_only = &camera_only[camera_only.find("[[topic]]\n# image_transport").unwrap()..];
+        std::fs::write(&cameras, camera_only.split("[skills]").next().unwrap()).unwrap();
+        let text = text.replace(
+            &mapping.display().to_string(),
+            &cameras.display().to_string(),
+        );
+        let plan = Rig::parse(&text, Path::new("/deploy"))
+            .unwrap()
+            .plan("lab")
+            .unwrap();
+        let conductor = plan.local(Kind::Conductor).unwrap().args.join(" ");
+        assert!(!conductor.contains("--arm robot"), "{conductor}");
+    }
+
+    #[test]
     fn a_host_starts_its_agents_with_their_options_and_the_rig_s_connection() {
         let plan = rig().plan("arm-pc").unwrap();
         let names: Vec<&str> = plan.local.iter().map(|p| p.name.as_str()).collect();
