@@ -930,7 +930,12 @@ fn g_a_goal_asked_twice_a_cancel_and_a_stop_reach_the_ros_2_arm_safely() {
     let refused = ask(&skill(Action::Reset, "g4"));
     assert!(!refused.ok, "{refused:?}");
     assert!(ask(&Command::Resume).ok);
-    assert_eq!(state(ask(&skill(Action::Reset, "g5"))), GoalState::Running);
+    // A reset from home is over at once: its answer may already say so.
+    let taken = state(ask(&skill(Action::Reset, "g5")));
+    assert!(
+        matches!(taken, GoalState::Running | GoalState::Succeeded),
+        "{taken:?}"
+    );
     wait_until("the reset", || {
         state(ask(&Command::Result { goal: "g5".into() })) == GoalState::Succeeded
     });

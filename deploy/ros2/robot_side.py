@@ -126,6 +126,12 @@ class Arm:
         raise ValueError(kind)
 
 
+def _blank(ros_type, store):
+    """Default field values of a message of only strings, bools and ints."""
+    defaults = {"string": "", "bool": False}
+    return [defaults.get(desc[1][0], 0) for _, desc in store.fielddefs[ros_type][1]]
+
+
 def _towards(value, target, by):
     return target if abs(target - value) <= by else value + by * (1 if target > value else -1)
 
@@ -192,6 +198,11 @@ class RobotSide:
         )
         self.pose = broadcaster.publisher(f"{prefix}/current_pose", "geometry_msgs/msg/PoseStamped")
         self.fingers = gripper.publisher("/franka_gripper/joint_states", "sensor_msgs/msg/JointState")
+        # rosbags builds each type's codec on first use: build them now, so
+        # that the first call is answered as fast as the others.
+        for name in ("Skill_Request", "Skill_Response", "Control_Request", "Control_Response"):
+            ros_type = f"pwf_msgs/srv/{name}"
+            store.deserialize_cdr(store.serialize_cdr(self.t[ros_type](*_blank(ros_type, store)), ros_type), ros_type)
 
     # The services' handlers, on their own threads.
 
