@@ -112,7 +112,39 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
         .find(|l| l.starts_with("| Embedding, A_cut | "))
         .unwrap_or_else(|| panic!("no A_cut row: {table1_md}"));
     assert!(a_cut_row.contains('%'), "{a_cut_row}");
+    // The paper's value beside ours: A_cut's food type, 93.5 %.
+    assert!(a_cut_row.contains("(93.5%)"), "{a_cut_row}");
     assert!(table1_md.contains("Slice width RMSE (mm)"));
+    // The floors every row must beat.
+    let chance = score(table1, "Chance (a uniform guess)", "hardness");
+    assert!((chance - 1.0 / 3.0).abs() < 1e-12, "{chance}");
+    let majority = score(
+        table1,
+        "Always the majority class (width: the training mean)",
+        "width",
+    );
+    assert!(majority > 0.0, "{majority}");
+    // The paper's findings, each checked, printed and written.
+    let findings = results["findings"].as_array().unwrap();
+    assert_eq!(findings.len(), 12);
+    let held = findings.iter().filter(|f| f["held"] == true).count();
+    assert!(
+        findings.iter().all(|f| f["held"].is_boolean()),
+        "{findings:?}"
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!(
+            "the paper's findings: {held} of 12 hold (12 could be checked)"
+        )),
+        "{stdout}"
+    );
+    let findings_md = std::fs::read_to_string(out.join("findings.md")).unwrap();
+    assert!(
+        findings_md.contains(&format!("{held} of the 12 hold")),
+        "{findings_md}"
+    );
+    assert_eq!(results["paper"]["table1"]["P"]["hardness"], 47.1);
     let table2_md = std::fs::read_to_string(out.join("table2.md")).unwrap();
     assert!(table2_md.contains("| Cooked |"), "{table2_md}");
     // Table 2: the three foods raw and boiled, one fold per food.

@@ -10,14 +10,17 @@
 //!    trained on the training split of its table;
 //! 4. **classifiers**: 3-layer MLPs on the embeddings and on the baselines'
 //!    inputs, scored as [`protocol`] says;
-//! 5. **report**: the tables, `results.json` and the figures ([`report`],
-//!    [`figures`]);
+//! 5. **report**: the tables with the paper's values beside this run's
+//!    ([`paper`]), the paper's findings checked on them ([`findings`]),
+//!    `results.json` and the figures ([`report`], [`figures`]);
 //! 6. **live models**: what the live analyzer embeds and predicts with
 //!    ([`live`]), in `REPORT_DIR/models`.
 
 mod dataset;
 mod figures;
+mod findings;
 mod live;
+mod paper;
 mod protocol;
 mod report;
 mod spaces;
@@ -37,7 +40,7 @@ use pwf_embed::trunk::{Trunk, TrunkKind};
 use pwf_embed::{preprocess, weights};
 
 use dataset::Sample;
-use protocol::{Score, Split, Task};
+use protocol::{Predictor, Score, Split, Task};
 use spaces::Metric;
 
 /// Options of `pwf eval`.
@@ -355,7 +358,8 @@ fn score_rows(
             scores: tasks
                 .iter()
                 .map(|&task| {
-                    let score = protocol::score(task, rows, &table.samples, &table.split, fit);
+                    let fitted = Predictor::Fitted { inputs: rows, fit };
+                    let score = protocol::score(task, fitted, &table.samples, &table.split);
                     progress.inc(1);
                     (task, score)
                 })
@@ -364,6 +368,40 @@ fn score_rows(
         .collect();
     progress.finish();
     rows
+}
+
+/// The rows any classifier must beat: always the training set's commonest
+/// class (the width: its mean), and a uniform guess.
+fn floor_rows(tasks: &[Task], table: &Table) -> [Row; 2] {
+    let majority = Row {
+        name: "Always the majority class (width: the training mean)".into(),
+        scores: tasks
+            .iter()
+            .map(|&task| {
+                let score =
+                    protocol::score(task, Predictor::Majority, &table.samples, &table.split);
+                (task, score)
+            })
+            .collect(),
+    };
+    let chance = Row {
+        name: "Chance (a uniform guess)".into(),
+        scores: tasks
+            .iter()
+            .filter_map(|&task| {
+                let value = protocol::chance(task, &table.samples)?;
+                Some((
+                    task,
+                    Score {
+                        value,
+                        tested: 0,
+                        folds: 0,
+                    },
+                ))
+            })
+            .collect(),
+    };
+    [majority, chance]
 }
 
 /// The row of a metric's embedding in the tables.
@@ -418,9 +456,10 @@ fn evaluate(
             as_f32(&spaces::a_cut_space(&table.samples)?),
         ));
     }
-    let rows = stages.time(&format!("classifiers ({})", table.name), || {
+    let mut rows = stages.time(&format!("classifiers ({})", table.name), || {
         Ok(score_rows(&inputs, tasks, table, fit))
     })?;
+    rows.extend(floor_rows(tasks, table));
     Ok((rows, embedders))
 }
 
@@ -568,6 +607,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             )
         })?)
     };
+    let findings = findings::check(
+        &paper::Cells::of_rows(&rows1),
+        rows2.as_deref().map(paper::Cells::of_rows).as_ref(),
+    );
     report::write(
         &args.out,
         &report::Report {
@@ -582,8 +625,19 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             stages: &stages,
             training: &training.config,
             fit: &fit,
+            findings: &findings,
         },
     )?;
+    let (held, checked) = findings::tally(&findings);
+    println!("the paper's findings: {held} of 12 hold ({checked} could be checked)");
+    for f in &findings {
+        let mark = match f.held {
+            Some(true) => "holds",
+            Some(false) => "does not hold",
+            None => "not checked",
+        };
+        println!("  {:>2}. {mark}: {} [{}]", f.number, f.statement, f.numbers);
+    }
     if let Some(summary) = live_summary {
         println!(
             "live models → {} ({})",
@@ -591,6 +645,6 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             summary.join("; ")
         );
     }
-    println!("report → {}: table1.md, table2.md, results.json, fig_audio_pca.png, fig_embeddings_pca.png", args.out.display());
+    println!("report → {}: table1.md, table2.md, findings.md, results.json, fig_audio_pca.png, fig_embeddings_pca.png", args.out.display());
     Ok(())
 }

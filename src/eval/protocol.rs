@@ -75,7 +75,7 @@ pub fn food_folds(samples: &[&Sample]) -> Vec<(String, Split)> {
 }
 
 /// What is predicted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Task {
     /// Food item (21 raw kinds; raw and boiled apart in the cooked study).
@@ -196,23 +196,56 @@ fn pick(rows: &[Vec<f32>], indices: &[usize]) -> Vec<Vec<f32>> {
     indices.iter().map(|&i| rows[i].clone()).collect()
 }
 
-/// Scores `inputs` (one row per sample) on `task`.
-pub fn score(
-    task: Task,
-    inputs: &[Vec<f32>],
-    samples: &[&Sample],
-    split: &Split,
-    fit: &FitConfig,
-) -> Score {
+/// What predicts a task's labels from the training samples.
+#[derive(Clone, Copy)]
+pub enum Predictor<'a> {
+    /// A classifier (or, for the width, a regressor) on `inputs`, one row
+    /// per sample.
+    Fitted {
+        /// The inputs.
+        inputs: &'a [Vec<f32>],
+        /// How the classifier is fitted.
+        fit: &'a FitConfig,
+    },
+    /// The training set's most frequent class (for the width, its mean):
+    /// what a classifier that learnt nothing from its inputs scores.
+    Majority,
+}
+
+/// The most frequent of `labels` (the lowest on a tie).
+fn most_frequent(labels: impl Iterator<Item = usize>, count: usize) -> usize {
+    let mut counts = vec![0usize; count];
+    for label in labels {
+        counts[label] += 1;
+    }
+    (0..count)
+        .max_by_key(|&c| (counts[c], std::cmp::Reverse(c)))
+        .unwrap_or(0)
+}
+
+/// The accuracy of guessing uniformly among a task's classes: `None` for
+/// the width, which is a regression.
+pub fn chance(task: Task, samples: &[&Sample]) -> Option<f64> {
+    (task != Task::Width).then(|| 1.0 / classes(task, samples).1.len().max(1) as f64)
+}
+
+/// Scores `predictor` on `task`.
+pub fn score(task: Task, predictor: Predictor, samples: &[&Sample], split: &Split) -> Score {
     if task == Task::Width {
         let width_mm: Vec<f64> = samples.iter().map(|s| s.proprio()[2] * 1e3).collect();
         let train_y: Vec<f64> = split.train.iter().map(|&i| width_mm[i]).collect();
-        let predicted = regress(
-            &pick(inputs, &split.train),
-            &train_y,
-            &pick(inputs, &split.test),
-            fit,
-        );
+        let predicted = match predictor {
+            Predictor::Fitted { inputs, fit } => regress(
+                &pick(inputs, &split.train),
+                &train_y,
+                &pick(inputs, &split.test),
+                fit,
+            ),
+            Predictor::Majority => {
+                let mean = train_y.iter().sum::<f64>() / train_y.len().max(1) as f64;
+                vec![mean; split.test.len()]
+            }
+        };
         let squared: f64 = predicted
             .iter()
             .zip(&split.test)
@@ -228,13 +261,18 @@ pub fn score(
     let count = names.len();
     let accuracy = |train: &[usize], test: &[usize]| {
         let train_y: Vec<usize> = train.iter().map(|&i| labels[i]).collect();
-        let predicted = classify(
-            &pick(inputs, train),
-            &train_y,
-            count,
-            &pick(inputs, test),
-            fit,
-        );
+        let predicted = match predictor {
+            Predictor::Fitted { inputs, fit } => classify(
+                &pick(inputs, train),
+                &train_y,
+                count,
+                &pick(inputs, test),
+                fit,
+            ),
+            Predictor::Majority => {
+                vec![most_frequent(train_y.iter().copied(), count); test.len()]
+            }
+        };
         let correct = predicted
             .iter()
             .zip(test)
@@ -312,6 +350,31 @@ mod tests {
         // Seeded: the same seed draws the same split, another seed another.
         assert_eq!(super::split(&all, 7).test, split.test);
         assert_ne!(super::split(&all, 8).test, split.test);
+    }
+
+    #[test]
+    fn the_majority_baseline_predicts_the_training_sets_commonest_class() {
+        // Two hard foods and a soft one, 4 trials each, left out in turn.
+        // Carrot out: potato (hard) and banana (soft) tie, and the lower
+        // class, hard, is predicted: right. Potato out: the same, right.
+        // Banana out: 8 hard to 0: wrong. Two folds of three.
+        let owned = samples(
+            &[("carrot", false), ("potato", false), ("banana", false)],
+            2,
+            2,
+        );
+        let all: Vec<&Sample> = owned.iter().collect();
+        let hardness = |name: &str| catalog::food(name, false).unwrap().hardness;
+        assert_eq!(
+            [hardness("carrot"), hardness("potato"), hardness("banana")],
+            [Hardness::Hard, Hardness::Hard, Hardness::Soft]
+        );
+        let split = split(&all, 3);
+        let majority = score(Task::Hardness, Predictor::Majority, &all, &split);
+        assert_eq!((majority.folds, majority.value), (3, 2.0 / 3.0));
+        assert_eq!(chance(Task::Hardness, &all), Some(1.0 / 3.0));
+        assert_eq!(chance(Task::Width, &all), None);
+        assert_eq!(most_frequent([2, 1, 2, 1, 0].into_iter(), 3), 1);
     }
 
     #[test]

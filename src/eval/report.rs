@@ -1,10 +1,7 @@
-//! The report files: `table1.md` and `table2.md` in the paper's layout, and
-//! `results.json` with every number behind them.
-//!
-//! The paper's published values are not shipped: they could not be obtained
-//! on the machine pwf is built on (no network access to the paper), and a
-//! number from memory would be a guess. Each table says so, and
-//! `results.json` leaves `paper` null, for a user to fill in beside ours.
+//! The report files: `table1.md` and `table2.md` in the paper's layout, each
+//! cell with the paper's published value beside it ([`super::paper`]);
+//! `findings.md`, the paper's twelve findings checked on them
+//! ([`super::findings`]); and `results.json` with every number behind them.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -17,6 +14,8 @@ use pwf_embed::trunk::TrunkKind;
 use serde_json::json;
 
 use super::dataset::Sample;
+use super::findings::{self, Finding};
+use super::paper::{self, Cells, PaperRow};
 use super::protocol::{Split, Task};
 use super::{Row, Stages};
 
@@ -44,17 +43,26 @@ pub struct Report<'a> {
     pub training: &'a TrainConfig,
     /// How the classifiers were fitted.
     pub fit: &'a FitConfig,
+    /// The paper's findings, checked on the tables.
+    pub findings: &'a [Finding],
 }
 
-const PAPER_NOTE: &str = "The paper's published values (Sawhney et al., *Playing with Food*, ISER 2020) \
-    could not be obtained where this report was made; they are left out rather than quoted from memory.";
+const PAPER_NOTE: &str = "In parentheses: the paper's published value (Sawhney et al., *Playing with Food*, \
+    Tables 1 and 2, from src/eval/paper-results.csv), for the rows the paper has. findings.md checks the \
+    paper's twelve findings on these tables.";
 
-/// A cell: accuracy as a percentage, the width RMSE in mm.
-fn cell(task: Task, row: &Row) -> String {
-    match row.scores.iter().find(|(t, _)| *t == task) {
+/// A cell: accuracy as a percentage, the width RMSE in mm, then the
+/// paper's value of the same row and task, if it has one.
+fn cell(task: Task, row: &Row, paper: &Cells) -> String {
+    let ours = match row.scores.iter().find(|(t, _)| *t == task) {
         Some((Task::Width, score)) => format!("{:.2}", score.value),
         Some((_, score)) => format!("{:.1}%", 100.0 * score.value),
         None => "—".into(),
+    };
+    match PaperRow::of(&row.name).and_then(|r| paper.get(r, task)) {
+        Some(published) if task == Task::Width => format!("{ours} ({published:.1})"),
+        Some(published) => format!("{ours} ({published:.1}%)"),
+        None => ours,
     }
 }
 
@@ -62,6 +70,7 @@ fn table(
     title: &str,
     tasks: &[Task],
     rows: &[Row],
+    paper: &Cells,
     placeholder: Option<(&str, &str)>,
     notes: &[String],
 ) -> String {
@@ -78,7 +87,10 @@ fn table(
         let _ = writeln!(md, "| {name} | {} |", cells.join(" | "));
     };
     for row in rows {
-        write_row(&row.name, tasks.iter().map(|&t| cell(t, row)).collect());
+        write_row(
+            &row.name,
+            tasks.iter().map(|&t| cell(t, row, paper)).collect(),
+        );
         if let Some((after, text)) = placeholder {
             if row.name == after {
                 write_row("Embedding, A_cut", vec![text.to_owned(); tasks.len()]);
@@ -131,7 +143,10 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "\"ResNet baseline\" is the paper's supervised image baseline with this run's trunk: the same pretrained \
          trunk's features into a 3-layer MLP trained on each task's labels (frozen trunk)."
             .into(),
-        "\"Untrained embedding\" is the head before any triplet training: what the trained rows must beat.".into(),
+        "\"Untrained embedding\" is the head before any triplet training: what the trained rows must beat. \
+         \"Always the majority class\" predicts the training set's commonest class (the width: its mean); \
+         \"Chance\" guesses uniformly among the classes: any row at or below them has learnt nothing."
+            .into(),
         PAPER_NOTE.into(),
     ];
     let mut notes1 = vec![format!(
@@ -151,10 +166,12 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         );
     }
     notes1.extend(common.iter().cloned());
+    let (paper1, paper2) = paper::published();
     let table1 = table(
         "Table 1: embeddings by triplet metric, and baselines",
         &Task::TABLE1,
         report.table1,
+        &paper1,
         report.without_a_cut.map(|why| ("Embedding, A_play", why)),
         &notes1,
     );
@@ -167,11 +184,19 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
                     .to_owned(),
             ];
             notes.extend(common.iter().cloned());
-            table("Table 2: raw and boiled foods", &Task::TABLE2, rows, None, &notes)
+            table(
+                "Table 2: raw and boiled foods",
+                &Task::TABLE2,
+                rows,
+                &paper2,
+                None,
+                &notes,
+            )
         }
         None => "# Table 2: raw and boiled foods\n\nNo boiled foods in the data: record with `pwf rig up --sim --cooked`.\n".into(),
     };
     write_file(dir, "table2.md", &table2)?;
+    write_file(dir, "findings.md", &findings::markdown(report.findings))?;
     let results = json!({
         "trunk": report.trunk,
         "fine_tune": report.fine_tune,
@@ -185,13 +210,40 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "a_cut": report.without_a_cut.unwrap_or("in table1"),
         "table2": report.table2,
         "stages_s": report.stages,
-        "paper": null,
+        "paper": {
+            "source": "src/eval/paper-results.csv",
+            "table1": paper_json(&paper1),
+            "table2": paper_json(&paper2),
+        },
+        "findings": report.findings,
     });
     write_file(
         dir,
         "results.json",
         &serde_json::to_string_pretty(&results)?,
     )
+}
+
+/// The paper's cells by row and task key, in its units (percent; mm).
+fn paper_json(cells: &Cells) -> serde_json::Value {
+    let mut rows = serde_json::Map::new();
+    for row in PaperRow::ALL {
+        let tasks: serde_json::Map<String, serde_json::Value> = [
+            Task::Food,
+            Task::Hardness,
+            Task::Juiciness,
+            Task::SliceType,
+            Task::Width,
+            Task::Cooked,
+        ]
+        .into_iter()
+        .filter_map(|t| Some((t.key().to_owned(), json!(cells.get(row, t)?))))
+        .collect();
+        if !tasks.is_empty() {
+            rows.insert(row.name().to_owned(), tasks.into());
+        }
+    }
+    rows.into()
 }
 
 fn write_file(dir: &Path, name: &str, text: &str) -> Result<()> {
