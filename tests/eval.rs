@@ -157,6 +157,22 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
         .unwrap()[1]["folds"]
         .clone();
     assert_eq!(cooked_folds, 3);
+    // And the paper's way: one fold per item, the three foods raw and boiled.
+    let by_item = &results["table2_by_item"].as_array().unwrap()[0]["scores"];
+    let item_folds = by_item
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s[0] == "cooked")
+        .unwrap()[1]["folds"]
+        .clone();
+    assert_eq!(item_folds, 6);
+    assert!(
+        table2_md.contains("leave one item out (the paper's)")
+            && table2_md.contains("Table 2, leave one food out"),
+        "{table2_md}"
+    );
+    assert_eq!(results["split"]["by"], "slice");
     assert!(is_png(&out.join("fig_audio_pca.png")));
     assert!(is_png(&out.join("fig_embeddings_pca.png")));
 

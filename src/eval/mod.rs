@@ -40,7 +40,7 @@ use pwf_embed::trunk::{Trunk, TrunkKind};
 use pwf_embed::{preprocess, weights};
 
 use dataset::Sample;
-use protocol::{Predictor, Score, Split, Task};
+use protocol::{HeldOut, Predictor, Score, Split, Task};
 use spaces::Metric;
 
 /// Options of `pwf eval`.
@@ -81,6 +81,11 @@ pub struct EvalArgs {
     /// Seeds the split, the initial weights and the triplets.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// What the split of food type, slice type and width holds out: a whole
+    /// slice of every food (its trials are near-copies), or one trial of
+    /// every slice.
+    #[arg(long, value_enum, default_value_t = protocol::SplitBy::Slice)]
+    pub split: protocol::SplitBy,
     /// Full-batch Adam steps of each classifier.
     #[arg(long, default_value_t = 300)]
     pub classifier_steps: usize,
@@ -193,11 +198,12 @@ impl<'a> Table<'a> {
         all: &'a [Sample],
         features: &[Vec<f32>],
         keep: impl Fn(&Sample) -> bool,
+        by: protocol::SplitBy,
         seed: u64,
     ) -> Self {
         let chosen: Vec<usize> = (0..all.len()).filter(|&i| keep(&all[i])).collect();
         let samples: Vec<&Sample> = chosen.iter().map(|&i| &all[i]).collect();
-        let split = protocol::split(&samples, seed);
+        let split = protocol::split(&samples, by, seed);
         Self {
             name,
             features: chosen.iter().map(|&i| features[i].clone()).collect(),
@@ -340,12 +346,14 @@ fn as_f32(rows: &[Vec<f64>]) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// Scores every input on every task.
+/// Scores every input on every task, leave-one-out tasks with the folds
+/// `held_out` makes.
 fn score_rows(
     inputs: &[(String, Vec<Vec<f32>>)],
     tasks: &[Task],
     table: &Table,
     fit: &FitConfig,
+    held_out: HeldOut,
 ) -> Vec<Row> {
     let progress = bar(
         (inputs.len() * tasks.len()) as u64,
@@ -359,7 +367,8 @@ fn score_rows(
                 .iter()
                 .map(|&task| {
                     let fitted = Predictor::Fitted { inputs: rows, fit };
-                    let score = protocol::score(task, fitted, &table.samples, &table.split);
+                    let score =
+                        protocol::score(task, fitted, &table.samples, &table.split, held_out);
                     progress.inc(1);
                     (task, score)
                 })
@@ -372,14 +381,14 @@ fn score_rows(
 
 /// The rows any classifier must beat: always the training set's commonest
 /// class (the width: its mean), and a uniform guess.
-fn floor_rows(tasks: &[Task], table: &Table) -> [Row; 2] {
+fn floor_rows(tasks: &[Task], table: &Table, held_out: HeldOut) -> [Row; 2] {
     let majority = Row {
         name: "Always the majority class (width: the training mean)".into(),
         scores: tasks
             .iter()
             .map(|&task| {
-                let score =
-                    protocol::score(task, Predictor::Majority, &table.samples, &table.split);
+                let majority = Predictor::Majority;
+                let score = protocol::score(task, majority, &table.samples, &table.split, held_out);
                 (task, score)
             })
             .collect(),
@@ -409,7 +418,9 @@ fn embedding_row_name(metric: Metric) -> String {
     format!("Embedding, {}", metric.name())
 }
 
-/// Embeds and scores a table: an embedding per metric, then the baselines.
+/// Embeds and scores a table: an embedding per metric, then the baselines;
+/// a set of rows for each way of holding out in `held_outs`.
+#[allow(clippy::too_many_arguments)]
 fn evaluate(
     training: &Training,
     table: &Table,
@@ -417,8 +428,9 @@ fn evaluate(
     tasks: &[Task],
     control: bool,
     fit: &FitConfig,
+    held_outs: &[HeldOut],
     stages: &mut Stages,
-) -> Result<(Vec<Row>, Vec<Embedder>)> {
+) -> Result<(Vec<Vec<Row>>, Vec<Embedder>)> {
     let embedders = stages.time(&format!("embeddings ({})", table.name), || {
         metrics
             .iter()
@@ -456,10 +468,16 @@ fn evaluate(
             as_f32(&spaces::a_cut_space(&table.samples)?),
         ));
     }
-    let mut rows = stages.time(&format!("classifiers ({})", table.name), || {
-        Ok(score_rows(&inputs, tasks, table, fit))
+    let rows = stages.time(&format!("classifiers ({})", table.name), || {
+        Ok(held_outs
+            .iter()
+            .map(|&held_out| {
+                let mut rows = score_rows(&inputs, tasks, table, fit, held_out);
+                rows.extend(floor_rows(tasks, table, held_out));
+                rows
+            })
+            .collect())
     })?;
-    rows.extend(floor_rows(tasks, table));
     Ok((rows, embedders))
 }
 
@@ -507,6 +525,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         samples,
         &features,
         |s| !s.features.trial.cooked,
+        args.split,
         args.seed,
     );
     let cut = table1
@@ -533,8 +552,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         &Task::TABLE1,
         true,
         &fit,
+        &[HeldOut::Food],
         &mut stages,
     )?;
+    let rows1 = rows1.into_iter().next().expect("one held-out way");
 
     let boiled: std::collections::BTreeSet<&str> = samples
         .iter()
@@ -549,20 +570,22 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             samples,
             &features,
             |s| boiled.contains(s.features.trial.food.as_str()),
+            args.split,
             args.seed,
         );
-        Some(
-            evaluate(
-                &training,
-                &table2,
-                &Metric::TABLE2,
-                &Task::TABLE2,
-                false,
-                &fit,
-                &mut stages,
-            )?
-            .0,
-        )
+        let (mut ways, _) = evaluate(
+            &training,
+            &table2,
+            &Metric::TABLE2,
+            &Task::TABLE2,
+            false,
+            &fit,
+            &[HeldOut::Food, HeldOut::Item],
+            &mut stages,
+        )?;
+        let by_item = ways.pop().expect("two held-out ways");
+        let by_food = ways.pop().expect("two held-out ways");
+        Some((by_food, by_item))
     };
 
     stages.time("figures", || {
@@ -607,9 +630,13 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             )
         })?)
     };
+    // The paper's Table 2 is leave one class (food item) out.
     let findings = findings::check(
         &paper::Cells::of_rows(&rows1),
-        rows2.as_deref().map(paper::Cells::of_rows).as_ref(),
+        rows2
+            .as_ref()
+            .map(|(_, by_item)| paper::Cells::of_rows(by_item))
+            .as_ref(),
     );
     report::write(
         &args.out,
@@ -619,9 +646,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             samples,
             dropped: &data.dropped,
             split: &table1.split,
+            split_by: args.split,
             table1: &rows1,
             without_a_cut: without_a_cut.as_deref(),
-            table2: rows2.as_deref(),
+            table2: rows2
+                .as_ref()
+                .map(|(by_food, by_item)| (&by_food[..], &by_item[..])),
             stages: &stages,
             training: &training.config,
             fit: &fit,

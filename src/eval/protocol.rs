@@ -1,9 +1,13 @@
 //! How each task is scored: the seeded split, the leave-one-food-out folds,
 //! and the classifier or regressor fitted for each.
 //!
-//! - Food type, slice type and slice width: a seeded split that puts one
-//!   trial of every (food item, slice type) group in the test set (one in
-//!   five with the paper's 5 trials) and the rest in the training set.
+//! - Food type, slice type and slice width: a seeded split ([`SplitBy`]).
+//!   By default it holds out one whole slice of every food item, all its
+//!   trials: a slice's trials are near-copies of one another, so a test
+//!   trial whose sibling trials trained the model tests recall, not
+//!   generalisation. `--split trial` holds out one trial of every (food
+//!   item, slice type) instead (one in five with the paper's 5 trials), as
+//!   pwf did before.
 //! - Hardness, juiciness and cooked: leave one food out (its raw and boiled
 //!   items together): train on the other foods, test on it, average the
 //!   accuracy over the folds. A held-out food is one the classifier has
@@ -30,21 +34,55 @@ pub struct Split {
     pub test: Vec<usize>,
 }
 
-/// One test trial per (food item, slice type), drawn from `seed`; groups of
-/// a single trial stay in training.
-pub fn split(samples: &[&Sample], seed: u64) -> Split {
-    let mut groups: BTreeMap<(String, u8), Vec<usize>> = BTreeMap::new();
+/// What the seeded split holds out for testing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitBy {
+    /// One whole slice (every trial of it) of each food item that has two
+    /// slices or more: the test slices are ones no model has seen.
+    Slice,
+    /// One trial of each slice that has two trials or more: the other
+    /// trials of the same slice are in training.
+    Trial,
+}
+
+impl SplitBy {
+    /// How a report says what the split holds out.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SplitBy::Slice => "one whole slice of every food item (all its trials) in the test set, never seen in training",
+            SplitBy::Trial => "one trial of every (food, slice) in the test set, the slice's other trials in training",
+        }
+    }
+}
+
+/// The seeded split of `samples`, holding out what `by` says, drawn from
+/// `seed`.
+pub fn split(samples: &[&Sample], by: SplitBy, seed: u64) -> Split {
+    // Each slice's trials, by food item.
+    let mut slices: BTreeMap<String, BTreeMap<u8, Vec<usize>>> = BTreeMap::new();
     for (i, s) in samples.iter().enumerate() {
-        groups
-            .entry((s.food_item(), s.features.trial.slice_type))
+        slices
+            .entry(s.food_item())
+            .or_default()
+            .entry(s.features.trial.slice_type)
             .or_default()
             .push(i);
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut test = Vec::new();
-    for members in groups.values() {
-        if members.len() > 1 {
-            test.push(*members.choose(&mut rng).expect("a non-empty group"));
+    for food in slices.values() {
+        match by {
+            SplitBy::Slice if food.len() > 1 => {
+                let held: Vec<&Vec<usize>> = food.values().collect();
+                test.extend(*held.choose(&mut rng).expect("two slices or more"));
+            }
+            SplitBy::Slice => {}
+            SplitBy::Trial => {
+                for members in food.values().filter(|m| m.len() > 1) {
+                    test.push(*members.choose(&mut rng).expect("a non-empty slice"));
+                }
+            }
         }
     }
     test.sort_unstable();
@@ -54,22 +92,36 @@ pub fn split(samples: &[&Sample], seed: u64) -> Split {
     Split { train, test }
 }
 
-/// The leave-one-food-out folds: for each food, in name order, a split
-/// that tests on all of its trials (raw and boiled together) and trains on
-/// every other food's.
-pub fn food_folds(samples: &[&Sample]) -> Vec<(String, Split)> {
-    let foods: Vec<&str> = samples
+/// What each fold of a leave-one-out score holds out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeldOut {
+    /// A food, its raw and boiled items together: the classifier has never
+    /// seen the food, so it must generalise from what the features say.
+    Food,
+    /// One food item, raw or boiled: the paper's leave-one-class-out over
+    /// its 14 classes, where the food's other way is in training.
+    Item,
+}
+
+/// The leave-one-out folds: for each food (or food item), in name order, a
+/// split that tests on all of its trials and trains on every other's.
+pub fn folds(samples: &[&Sample], held_out: HeldOut) -> Vec<(String, Split)> {
+    let keys: Vec<String> = samples
         .iter()
-        .map(|s| s.features.trial.food.as_str())
+        .map(|s| match held_out {
+            HeldOut::Food => s.features.trial.food.clone(),
+            HeldOut::Item => s.food_item(),
+        })
         .collect();
-    let mut distinct = foods.clone();
+    let mut distinct = keys.clone();
     distinct.sort_unstable();
     distinct.dedup();
     distinct
         .into_iter()
-        .map(|held_out| {
-            let (test, train) = (0..samples.len()).partition(|&i| foods[i] == held_out);
-            (held_out.to_owned(), Split { train, test })
+        .map(|key| {
+            let (test, train) = (0..samples.len()).partition(|&i| keys[i] == key);
+            (key, Split { train, test })
         })
         .collect()
 }
@@ -229,8 +281,15 @@ pub fn chance(task: Task, samples: &[&Sample]) -> Option<f64> {
     (task != Task::Width).then(|| 1.0 / classes(task, samples).1.len().max(1) as f64)
 }
 
-/// Scores `predictor` on `task`.
-pub fn score(task: Task, predictor: Predictor, samples: &[&Sample], split: &Split) -> Score {
+/// Scores `predictor` on `task`: on `split`, or for a leave-one-out task
+/// over the folds `held_out` makes.
+pub fn score(
+    task: Task,
+    predictor: Predictor,
+    samples: &[&Sample],
+    split: &Split,
+    held_out: HeldOut,
+) -> Score {
     if task == Task::Width {
         let width_mm: Vec<f64> = samples.iter().map(|s| s.proprio()[2] * 1e3).collect();
         let train_y: Vec<f64> = split.train.iter().map(|&i| width_mm[i]).collect();
@@ -287,7 +346,7 @@ pub fn score(task: Task, predictor: Predictor, samples: &[&Sample], split: &Spli
             folds: 1,
         };
     }
-    let folds: Vec<f64> = food_folds(samples)
+    let folds: Vec<f64> = folds(samples, held_out)
         .iter()
         .map(|(_, fold)| accuracy(&fold.train, &fold.test))
         .collect();
@@ -331,7 +390,7 @@ mod tests {
             5,
         );
         let all: Vec<&Sample> = owned.iter().collect();
-        let split = split(&all, 7);
+        let split = split(&all, SplitBy::Trial, 7);
         let mut tested: BTreeMap<(String, u8), usize> = BTreeMap::new();
         for &i in &split.test {
             let key = (all[i].food_item(), all[i].features.trial.slice_type);
@@ -348,8 +407,41 @@ mod tests {
         every.sort_unstable();
         assert_eq!(every, (0..all.len()).collect::<Vec<_>>());
         // Seeded: the same seed draws the same split, another seed another.
-        assert_eq!(super::split(&all, 7).test, split.test);
-        assert_ne!(super::split(&all, 8).test, split.test);
+        assert_eq!(super::split(&all, SplitBy::Trial, 7).test, split.test);
+        assert_ne!(super::split(&all, SplitBy::Trial, 8).test, split.test);
+    }
+
+    #[test]
+    fn the_slice_split_holds_out_one_whole_slice_of_every_food_item() {
+        let owned = samples(
+            &[("apple", false), ("apple", true), ("carrot", false)],
+            3,
+            5,
+        );
+        let all: Vec<&Sample> = owned.iter().collect();
+        let split = split(&all, SplitBy::Slice, 7);
+        let group = |i: usize| (all[i].food_item(), all[i].features.trial.slice_type);
+        let tested: std::collections::BTreeSet<(String, u8)> =
+            split.test.iter().map(|&i| group(i)).collect();
+        // One slice of each of the three items, every trial of it.
+        assert_eq!(tested.len(), 3, "{tested:?}");
+        assert_eq!(split.test.len(), 3 * 5);
+        let items: std::collections::BTreeSet<String> =
+            tested.iter().map(|(item, _)| item.clone()).collect();
+        assert_eq!(items.len(), 3, "{tested:?}");
+        // No tested slice has a trial in training.
+        assert!(split.train.iter().all(|&i| !tested.contains(&group(i))));
+        assert_eq!(split.train.len() + split.test.len(), all.len());
+        // Seeded.
+        assert_eq!(super::split(&all, SplitBy::Slice, 7).test, split.test);
+        let others: Vec<Vec<usize>> = (8..16)
+            .map(|seed| super::split(&all, SplitBy::Slice, seed).test)
+            .collect();
+        assert!(others.iter().any(|t| *t != split.test));
+        // A food item with one slice stays in training.
+        let one = samples(&[("kiwi", false)], 1, 5);
+        let one: Vec<&Sample> = one.iter().collect();
+        assert!(super::split(&one, SplitBy::Slice, 1).test.is_empty());
     }
 
     #[test]
@@ -369,8 +461,14 @@ mod tests {
             [hardness("carrot"), hardness("potato"), hardness("banana")],
             [Hardness::Hard, Hardness::Hard, Hardness::Soft]
         );
-        let split = split(&all, 3);
-        let majority = score(Task::Hardness, Predictor::Majority, &all, &split);
+        let split = split(&all, SplitBy::Trial, 3);
+        let majority = score(
+            Task::Hardness,
+            Predictor::Majority,
+            &all,
+            &split,
+            HeldOut::Food,
+        );
         assert_eq!((majority.folds, majority.value), (3, 2.0 / 3.0));
         assert_eq!(chance(Task::Hardness, &all), Some(1.0 / 3.0));
         assert_eq!(chance(Task::Width, &all), None);
@@ -381,7 +479,7 @@ mod tests {
     fn a_trial_alone_in_its_group_stays_in_training() {
         let owned = samples(&[("apple", false)], 2, 1);
         let all: Vec<&Sample> = owned.iter().collect();
-        let split = split(&all, 1);
+        let split = split(&all, SplitBy::Trial, 1);
         assert!(split.test.is_empty());
         assert_eq!(split.train, [0, 1]);
     }
@@ -394,10 +492,10 @@ mod tests {
             2,
         );
         let all: Vec<&Sample> = owned.iter().collect();
-        let folds = food_folds(&all);
-        let held: Vec<&str> = folds.iter().map(|(food, _)| food.as_str()).collect();
+        let foods = folds(&all, HeldOut::Food);
+        let held: Vec<&str> = foods.iter().map(|(food, _)| food.as_str()).collect();
         assert_eq!(held, ["apple", "carrot"]);
-        let (_, apple) = &folds[0];
+        let (_, apple) = &foods[0];
         assert_eq!(apple.test.len(), 8, "raw and boiled apple");
         assert!(apple
             .test
@@ -408,5 +506,17 @@ mod tests {
             .iter()
             .all(|&i| all[i].features.trial.food == "carrot"));
         assert_eq!(apple.train.len() + apple.test.len(), all.len());
+        // The paper's leave-one-class-out: boiled apple alone, raw apple in
+        // training.
+        let items = folds(&all, HeldOut::Item);
+        let held: Vec<&str> = items.iter().map(|(item, _)| item.as_str()).collect();
+        assert_eq!(held, ["apple", "apple (boiled)", "carrot"]);
+        let (_, boiled) = &items[1];
+        assert_eq!(boiled.test.len(), 4);
+        assert!(boiled.test.iter().all(|&i| all[i].features.trial.cooked));
+        assert!(boiled
+            .train
+            .iter()
+            .any(|&i| all[i].features.trial.food == "apple"));
     }
 }

@@ -16,7 +16,7 @@ use serde_json::json;
 use super::dataset::Sample;
 use super::findings::{self, Finding};
 use super::paper::{self, Cells, PaperRow};
-use super::protocol::{Split, Task};
+use super::protocol::{Split, SplitBy, Task};
 use super::{Row, Stages};
 
 /// Everything a report states.
@@ -31,12 +31,16 @@ pub struct Report<'a> {
     pub dropped: &'a [(String, String)],
     /// Table 1's split.
     pub split: &'a Split,
+    /// What the split holds out.
+    pub split_by: SplitBy,
     /// Table 1's rows.
     pub table1: &'a [Row],
     /// Why Table 1 has no A_cut row, when it has none.
     pub without_a_cut: Option<&'a str>,
-    /// Table 2's rows, when the data has boiled foods.
-    pub table2: Option<&'a [Row]>,
+    /// Table 2's rows when the data has boiled foods: leave one food out
+    /// (raw and boiled together), and leave one food item out (the paper's
+    /// leave-one-class-out).
+    pub table2: Option<(&'a [Row], &'a [Row])>,
     /// Wall time of each stage.
     pub stages: &'a Stages,
     /// How the embeddings were trained.
@@ -150,14 +154,15 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         PAPER_NOTE.into(),
     ];
     let mut notes1 = vec![format!(
-        "{raw} trials of {} raw foods. Food type, slice type and width: seeded split, one trial of every (food, slice) \
-         in the test set ({} test, {} train); hardness and juiciness: leave one food out, averaged over the {} folds.",
+        "{raw} trials of {} raw foods. Food type, slice type and width: seeded split, {} ({} test, {} train); \
+         hardness and juiciness: leave one food out, averaged over the {} folds.",
         foods.len(),
+        report.split_by.describe(),
         report.split.test.len(),
         report.split.train.len(),
         foods.len()
     )];
-    if report.without_a_cut.is_none() {
+    if report.without_a_cut.is_none() && report.split_by == SplitBy::Trial {
         notes1.push(
             "A slice's trials share its cut, so they share one A_cut, and the split tests one trial of a slice whose \
              other trials are in training: the A_cut classifier's food, slice type and width scores are recall of a \
@@ -177,21 +182,35 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
     );
     write_file(dir, "table1.md", &table1)?;
     let table2 = match report.table2 {
-        Some(rows) => {
-            let mut notes = vec![
-                "Raw and boiled items of the foods that come both ways; every score leave one food out (its raw and \
-                 boiled items together), averaged over the folds."
+        Some((by_food, by_item)) => {
+            let mut item_notes = vec![
+                "Raw and boiled items of the foods that come both ways, each item a class (the paper's 14); every \
+                 score leaves one item out, as the paper does, averaged over the folds. The held-out item's other way \
+                 (raw for a boiled one) is in training: the second table below holds out both."
                     .to_owned(),
             ];
-            notes.extend(common.iter().cloned());
+            item_notes.extend(common.iter().cloned());
+            let food_notes = [
+                "The same rows, each score leaving one food out, its raw and boiled items together: the classifier \
+                 has never seen the food at all. The paper has no such table; its values are not set beside these."
+                    .to_owned(),
+            ];
             table(
-                "Table 2: raw and boiled foods",
+                "Table 2: raw and boiled foods, leave one item out (the paper's)",
                 &Task::TABLE2,
-                rows,
+                by_item,
                 &paper2,
                 None,
-                &notes,
-            )
+                &item_notes,
+            ) + "\n"
+                + &table(
+                    "Table 2, leave one food out",
+                    &Task::TABLE2,
+                    by_food,
+                    &Cells::default(),
+                    None,
+                    &food_notes,
+                )
         }
         None => "# Table 2: raw and boiled foods\n\nNo boiled foods in the data: record with `pwf rig up --sim --cooked`.\n".into(),
     };
@@ -205,10 +224,15 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "classifiers": report.fit,
         "samples": report.samples.len(),
         "dropped": report.dropped,
-        "split": { "train": report.split.train.len(), "test": report.split.test.len() },
+        "split": {
+            "by": report.split_by,
+            "train": report.split.train.len(),
+            "test": report.split.test.len(),
+        },
         "table1": report.table1,
         "a_cut": report.without_a_cut.unwrap_or("in table1"),
-        "table2": report.table2,
+        "table2": report.table2.map(|(by_food, _)| by_food),
+        "table2_by_item": report.table2.map(|(_, by_item)| by_item),
         "stages_s": report.stages,
         "paper": {
             "source": "src/eval/paper-results.csv",
