@@ -103,11 +103,36 @@ enum AgentCommand {
     Analyzer(pwf_analyzer::agent::AnalyzerArgs),
 }
 
-/// Logs to stderr, filtered by `PWF_LOG` (default: warnings, and pwf's
-/// own progress).
+/// What is logged when no variable says: warnings, and pwf's own progress.
+const DEFAULT_LOG: &str = "warn,pwf=info";
+
+/// The log filter from `RUST_LOG`, as every Rust program reads it, or its
+/// alias `PWF_LOG`, which wins when both are set; a filter that does not
+/// parse is an error naming its variable.
+fn log_filter(
+    pwf_log: Option<String>,
+    rust_log: Option<String>,
+) -> Result<tracing_subscriber::EnvFilter, String> {
+    let (variable, directives) = match (pwf_log, rust_log) {
+        (Some(pwf), _) => ("PWF_LOG", pwf),
+        (None, Some(rust)) => ("RUST_LOG", rust),
+        (None, None) => return Ok(tracing_subscriber::EnvFilter::new(DEFAULT_LOG)),
+    };
+    tracing_subscriber::EnvFilter::try_new(&directives).map_err(|e| {
+        format!("{variable}={directives:?} is not a log filter ({e}): logging {DEFAULT_LOG}")
+    })
+}
+
+/// Logs to stderr, filtered by `RUST_LOG` or `PWF_LOG` ([`log_filter`]).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("PWF_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,pwf=info"));
+    let filter = log_filter(
+        std::env::var("PWF_LOG").ok(),
+        std::env::var("RUST_LOG").ok(),
+    )
+    .unwrap_or_else(|why| {
+        eprintln!("warning: {why}");
+        tracing_subscriber::EnvFilter::new(DEFAULT_LOG)
+    });
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -244,3 +269,27 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
 /// so that a service manager can tell it from a crash and not restart
 /// into it (`RestartPreventExitStatus=3` in `deploy/systemd`).
 const EXIT_EXISTS: i32 = 3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rust_log_sets_the_filter_pwf_log_wins_and_a_bad_one_is_named() {
+        let shown = |pwf: Option<&str>, rust: Option<&str>| {
+            log_filter(pwf.map(Into::into), rust.map(Into::into)).map(|f| f.to_string())
+        };
+        let default = tracing_subscriber::EnvFilter::new(DEFAULT_LOG).to_string();
+        assert_eq!(shown(None, None).unwrap(), default);
+        assert_eq!(shown(None, Some("debug")).unwrap(), "debug");
+        assert_eq!(
+            shown(Some("pwf=trace"), Some("debug")).unwrap(),
+            "pwf=trace"
+        );
+        let bad = shown(None, Some("pwf=loud")).unwrap_err();
+        assert!(
+            bad.starts_with("RUST_LOG=\"pwf=loud\" is not a log filter"),
+            "{bad}"
+        );
+    }
+}
