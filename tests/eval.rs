@@ -147,26 +147,20 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
     assert_eq!(results["paper"]["table1"]["P"]["hardness"], 47.1);
     let table2_md = std::fs::read_to_string(out.join("table2.md")).unwrap();
     assert!(table2_md.contains("| Cooked |"), "{table2_md}");
-    // Table 2: the three foods raw and boiled, one fold per food.
-    let cooked = &results["table2"].as_array().unwrap()[0]["scores"];
-    let cooked_folds = cooked
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s[0] == "cooked")
-        .unwrap()[1]["folds"]
-        .clone();
-    assert_eq!(cooked_folds, 3);
-    // And the paper's way: one fold per item, the three foods raw and boiled.
-    let by_item = &results["table2_by_item"].as_array().unwrap()[0]["scores"];
-    let item_folds = by_item
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s[0] == "cooked")
-        .unwrap()[1]["folds"]
-        .clone();
-    assert_eq!(item_folds, 6);
+    // Folds of the first row's cooked score in Table 2's `table`.
+    let cooked_folds = |table: &str| {
+        results[table].as_array().unwrap()[0]["scores"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s[0] == "cooked")
+            .unwrap()[1]["folds"]
+            .clone()
+    };
+    // Table 2: the three foods raw and boiled, one fold per food; and the
+    // paper's way, one fold per item.
+    assert_eq!(cooked_folds("table2"), 3);
+    assert_eq!(cooked_folds("table2_by_item"), 6);
     assert!(
         table2_md.contains("leave one item out (the paper's)")
             && table2_md.contains("Table 2, leave one food out"),

@@ -31,12 +31,18 @@ impl Goals {
     }
 
     /// Records `status`: the answer to a goal's first asking, or a change.
+    /// A goal over already keeps its ending: an agent may book a quick
+    /// goal's end before the runtime books the answer that took it.
     pub fn record(&mut self, status: GoalStatus) {
-        if !self.book.contains_key(&status.goal) {
-            self.order.push_back(status.goal.clone());
-            if self.order.len() > REMEMBERED_GOALS {
-                if let Some(oldest) = self.order.pop_front() {
-                    self.book.remove(&oldest);
+        match self.book.get(&status.goal) {
+            Some(entry) if entry.state.is_over() => return,
+            Some(_) => {}
+            None => {
+                self.order.push_back(status.goal.clone());
+                if self.order.len() > REMEMBERED_GOALS {
+                    if let Some(oldest) = self.order.pop_front() {
+                        self.book.remove(&oldest);
+                    }
                 }
             }
         }
@@ -82,6 +88,9 @@ mod tests {
         goals.finish("g0", GoalState::Succeeded, Some(5));
         assert_eq!(goals.get("g0").unwrap().state, GoalState::Cancelled);
         assert_eq!(goals.get("g0").unwrap().end_ns, Some(3));
+        // The answer that took it, booked after its end, does not undo it.
+        goals.record(GoalStatus::running("g0", Some(9)));
+        assert_eq!(goals.get("g0").unwrap().state, GoalState::Cancelled);
         for n in 1..=REMEMBERED_GOALS {
             goals.record(GoalStatus::running(&format!("g{n}"), None));
         }

@@ -40,13 +40,7 @@ pub struct RosArm {
     control: ServiceClient<Control>,
     goals: Goals,
     statuses: mpsc::UnboundedReceiver<GoalStatus>,
-    /// Statuses of goals not in the book yet: a quick skill can end before
-    /// the runtime books the answer that took it.
-    early: Vec<GoalStatus>,
 }
-
-/// Early statuses kept: far more than goals in flight.
-const EARLY_KEPT: usize = 64;
 
 impl RosArm {
     /// Drives the arm through `skill` and `control`, keeping its goals from
@@ -74,30 +68,13 @@ impl RosArm {
             control,
             goals: Goals::default(),
             statuses,
-            early: Vec::new(),
         }
     }
 
     /// Takes in every status the robot has sent.
     fn drain(&mut self) {
         while let Ok(status) = self.statuses.try_recv() {
-            self.take(status);
-        }
-        let early = std::mem::take(&mut self.early);
-        for status in early {
-            self.take(status);
-        }
-    }
-
-    /// Books `status`, or keeps it until its goal is booked.
-    fn take(&mut self, status: GoalStatus) {
-        if self.goals.get(&status.goal).is_some() {
             self.goals.end(status);
-        } else if status.state.is_over() {
-            if self.early.len() == EARLY_KEPT {
-                self.early.remove(0);
-            }
-            self.early.push(status);
         }
     }
 
@@ -111,7 +88,7 @@ impl RosArm {
             }
             let left = deadline.saturating_duration_since(Instant::now());
             match tokio::time::timeout(left, self.statuses.recv()).await {
-                Ok(Some(status)) => self.take(status),
+                Ok(Some(status)) => self.goals.end(status),
                 Ok(None) => return Err("the robot's status topic closed".into()),
                 Err(_) => {
                     return Err(format!(
@@ -202,7 +179,11 @@ impl OnCommand for RosArm {
         for _ in 0..SKILL_CALLS {
             match self.skill.call(&request, SKILL_ANSWER).await {
                 Ok(SkillResponse { accepted: true, .. }) => {
-                    return Ok(CommandReply::of_goal(GoalStatus::running(&goal, None)))
+                    // Booked now, so that the robot's statuses of it (a
+                    // quick skill may already be over) find it.
+                    let running = GoalStatus::running(&goal, None);
+                    self.goals.record(running.clone());
+                    return Ok(CommandReply::of_goal(running));
                 }
                 Ok(SkillResponse { detail, .. }) => {
                     return Ok(CommandReply::of_goal(GoalStatus::failed(
