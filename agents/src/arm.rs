@@ -13,7 +13,9 @@
 //! for one command; `Cancel` and `Stop` halt it where it is, and it holds
 //! that pose until its next goal. Outside its goals the arm follows the
 //! tick's scene (home, or the tongs' hold during a cut). The state stream
-//! carries sensor noise on the force/torque readings. Joint values come from a
+//! carries sensor noise on the force/torque, position and gripper width
+//! readings (and the force sensor a bias per trial, see
+//! [`crate::world::item::Handling`]). Joint values come from a
 //! smooth map of the end-effector pose (a stand-in for the arm's inverse
 //! kinematics, adequate for the features pwf computes, which use the pose).
 
@@ -29,6 +31,12 @@ use pwf_agent::{Agent, BoxError, ConnectArgs, Goals, Grid, OnCommand, Stream, St
 /// Arm state rate, Hz.
 pub const STATE_RATE_HZ: u32 = 1000;
 const FORCE_NOISE_N: f64 = 0.03;
+/// Noise of the end-effector position reading, m: joint encoders through
+/// the kinematic chain.
+const POSITION_NOISE_M: f64 = 0.1e-3;
+/// Noise of the gripper's width reading, m: the finger encoder's
+/// resolution and the fingers' play.
+const GRIPPER_NOISE_M: f64 = 0.5e-3;
 
 /// What the arm holds: which skills it takes and what it feels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -154,6 +162,12 @@ pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
         -0.8 * k.ee_vz_m_s,
         0.0,
     ];
+    let reading = |noise_m: f64, stream: u64| noise_m * noise::gaussian(seed, stream, n);
+    let ee_m = [
+        x + reading(POSITION_NOISE_M, 0xe0),
+        y + reading(POSITION_NOISE_M, 0xe1),
+        z + reading(POSITION_NOISE_M, 0xe2),
+    ];
     let fz = k.force_z_n + FORCE_NOISE_N * noise::gaussian(seed, 0xa2f, n);
     let fx = k.force_x_n + FORCE_NOISE_N * noise::gaussian(seed, 0xa2f0, n);
     let fy = FORCE_NOISE_N * noise::gaussian(seed, 0xa2f1, n);
@@ -164,10 +178,10 @@ pub fn arm_state(seed: u64, n: u64, k: &Kinematics) -> ArmState {
         joint_position_rad: q,
         joint_velocity_rad_s: qd,
         joint_torque_nm: tau.try_into().expect("7 joints"),
-        ee_position_m: k.ee_m,
+        ee_position_m: ee_m,
         ee_orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
         wrench: [fx, fy, fz, 0.0, 0.0, 0.0],
-        gripper_width_m: k.gripper_width_m,
+        gripper_width_m: (k.gripper_width_m + reading(GRIPPER_NOISE_M, 0x961)).max(0.0),
         gripper_force_n: k.gripper_force_n,
     }
 }

@@ -56,7 +56,7 @@ impl SimArgs {
 #[derive(Debug, Clone)]
 pub enum Plan {
     /// Push, reset, grasp, release or a capture.
-    Play(ActionPlan),
+    Play(Box<ActionPlan>),
     /// The cut of the slice.
     Cut(Arc<CutPlan>),
 }
@@ -66,7 +66,7 @@ impl Plan {
     pub fn new(seed: u64, trial: &Trial, action: Action) -> Self {
         match action {
             Action::Cut => Plan::Cut(Arc::new(CutPlan::new(seed, trial))),
-            _ => Plan::Play(ActionPlan::new(seed, trial, action)),
+            _ => Plan::Play(Box::new(ActionPlan::new(seed, trial, action))),
         }
     }
 }

@@ -31,7 +31,8 @@ use std::sync::OnceLock;
 
 use pwf_protocol::messages::Trial;
 
-use super::catalog::{food_of, Food, Shape};
+use super::catalog::{Food, Shape};
+use super::item::{Item, Keys};
 use super::noise;
 use super::plan::{min_jerk, slice_position_m, Kinematics, HOME_Z_M};
 use crate::dmp::{chain, Demonstration, Dmp, DmpConfig, Link, State};
@@ -162,6 +163,7 @@ pub struct CutPlan {
     in_hand: bool,
     /// Where the tongs hold the food, m.
     hold_m: [f64; 3],
+    keys: Keys,
 }
 
 /// A minimum-jerk move from `from` to `to` over [`MOVE_S`], both ends
@@ -177,9 +179,11 @@ fn move_between(from: [f64; 3], to: [f64; 3]) -> Vec<[f64; 3]> {
 }
 
 impl CutPlan {
-    /// Plans the cut of `trial`'s slice: its food, thickness and angle.
+    /// Plans the cut of `trial`'s slice: its food (as this item is),
+    /// thickness and angle.
     pub fn new(seed: u64, trial: &Trial) -> Self {
-        let food = food_of(trial);
+        let item = Item::of(seed, trial);
+        let food = item.food;
         let properties = cut_properties(&food);
         let height_m = food_height_m(&food);
         let angle_rad = trial.angle_deg.to_radians();
@@ -188,7 +192,7 @@ impl CutPlan {
         // the plane `thickness` from the food's end.
         let top = [
             x - 0.03,
-            y + trial.thickness_mm * 1e-3,
+            y + item.thickness_mm * 1e-3,
             height_m + APPROACH_GAP_M,
         ];
         let mut path = move_between(KNIFE_HOME_M, top);
@@ -253,7 +257,13 @@ impl CutPlan {
             path,
             strokes: stroke_count,
             through_s: through_index as f64 / RATE_HZ,
+            keys: Keys::of(trial),
         }
+    }
+
+    /// The streams that key this cut's noise.
+    pub fn keys(&self) -> Keys {
+        self.keys
     }
 
     /// The food being cut.

@@ -4,10 +4,11 @@
 //! other: each agent computes its data from the same pure functions of
 //! (seed, trial, action, time). The arm's force curve, the microphones'
 //! squish and drop sounds and the cameras' pictures of the slice all follow
-//! from one [`catalog::Food`]'s physical values and one [`plan::ActionPlan`].
+//! from one [`item::Item`]'s physical values and one [`plan::ActionPlan`].
 //!
 //! - [`catalog`]: the paper's 21 foods and 7 boiled variants, and the 14
 //!   slice types;
+//! - [`item`]: each slice's own values and each trial's handling of it;
 //! - [`contact`]: force versus compression of a slice;
 //! - [`plan`]: the arm's trajectory for each skill, as a function of time;
 //! - [`sound`]: contact-microphone signals (push, grasp, drop impact);
@@ -17,6 +18,7 @@
 pub mod catalog;
 pub mod contact;
 pub mod cut;
+pub mod item;
 pub mod noise;
 pub mod plan;
 pub mod render;

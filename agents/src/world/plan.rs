@@ -6,10 +6,11 @@
 //! so they agree. Coordinates: base frame, z up, z = 0 on the board; the
 //! slice lies at [`slice_position_m`] with its top at its thickness.
 
-use pwf_protocol::messages::{Action, Hardness, Trial};
+use pwf_protocol::messages::{Action, Trial};
 
-use super::catalog::{food_of, Food};
+use super::catalog::Food;
 use super::contact::{Contact, PAD_AREA_M2, PUSH_AREA_M2};
+use super::item::{Handling, Item, Keys};
 use super::noise;
 
 /// Height of the home pose above the board, m.
@@ -83,6 +84,14 @@ pub enum Cue {
         /// Whether the pads (hand microphone side) or the fingertip pushes.
         grasp: bool,
     },
+    /// The arm makes a fast move from `start_s` to `end_s`: its motors
+    /// whine, loudest at the move's peak speed.
+    Motion {
+        /// When the move starts.
+        start_s: f64,
+        /// When it ends.
+        end_s: f64,
+    },
     /// The slice hits the board at `t_s` with `speed_m_s`.
     Impact {
         /// When.
@@ -98,7 +107,12 @@ pub struct ActionPlan {
     action: Action,
     food: Food,
     xy_m: [f64; 2],
+    /// The slice's thickness at its centre, m.
     thickness_m: f64,
+    /// The slice's thickness under the fingertip, m.
+    push_length_m: f64,
+    /// The chord the pads close on, m.
+    grasp_length_m: f64,
     mass_kg: f64,
     /// Breakpoints of the skill's segments, s since start.
     t: Vec<f64>,
@@ -109,6 +123,11 @@ pub struct ActionPlan {
     /// Finger opening when the grasp reaches its force, m.
     grasp_width_m: f64,
     restitution: f64,
+    /// What the force sensor reads with no force, N.
+    force_bias_n: f64,
+    /// Where the dropped slice comes to rest, m.
+    landing_m: [f64; 2],
+    keys: Keys,
 }
 
 /// Minimum-jerk progress from 0 to 1 and its derivative, for `tau` in [0, 1].
@@ -118,6 +137,17 @@ pub(crate) fn min_jerk(tau: f64) -> (f64, f64) {
         t * t * t * (10.0 - 15.0 * t + 6.0 * t * t),
         30.0 * t * t * (1.0 - t) * (1.0 - t),
     )
+}
+
+/// Where the drop of a trial leaves its slice, m: a few centimetres from
+/// where it was placed.
+pub fn landing_position_m(seed: u64, trial: &Trial) -> [f64; 2] {
+    let xy = slice_position_m(seed, trial);
+    let stream = noise::hash_str(&trial.id) ^ 0xd209;
+    [
+        xy[0] + 0.015 * noise::gaussian(seed, stream, 1),
+        xy[1] + 0.015 * noise::gaussian(seed, stream, 2),
+    ]
 }
 
 /// Position of the slice's centre on the board for a trial, m: the board's
@@ -131,26 +161,36 @@ pub fn slice_position_m(seed: u64, trial: &Trial) -> [f64; 2] {
 }
 
 impl ActionPlan {
-    /// Plans `action` on the trial's slice.
+    /// Plans `action` on the trial's slice: the slice as it is at this
+    /// trial ([`Item`]), handled as this trial handles it ([`Handling`]).
     pub fn new(seed: u64, trial: &Trial, action: Action) -> Self {
-        let food = food_of(trial);
-        let thickness_m = trial.thickness_mm * 1e-3;
-        let push = Contact::new(&food, PUSH_AREA_M2, thickness_m);
-        let grasp = Contact::new(&food, PAD_AREA_M2, thickness_m);
-        let push_depth_m = push.depth_for_force_m(PUSH_FORCE_N);
-        let grasp_width_m = thickness_m - grasp.depth_for_force_m(GRASP_FORCE_N);
+        let item = Item::of(seed, trial);
+        let handling = Handling::of(seed, trial);
+        let food = item.food.clone();
+        let thickness_m = item.thickness_mm * 1e-3;
+        let [push_u, push_v] = handling.push_offset_mm;
+        let push_r = push_u.hypot(push_v) / (food.size_mm * 0.5);
+        let push_length_m = item.thickness_at_mm(push_u, push_r) * 1e-3;
+        let grasp_length_m = item.thickness_at_mm(handling.grasp_offset_mm, 0.0) * 1e-3
+            / handling.grasp_yaw_rad.cos()
+            + handling.slip_m;
+        let push = Contact::new(&food, PUSH_AREA_M2, push_length_m);
+        let grasp = Contact::new(&food, PAD_AREA_M2, grasp_length_m);
+        // The push stops on the sensor's reading, bias and all.
+        let push_depth_m = push.depth_for_force_m(PUSH_FORCE_N - handling.force_bias_n);
+        let grasp_width_m = grasp_length_m - grasp.depth_for_force_m(GRASP_FORCE_N);
         let face_m2 = std::f64::consts::PI * (food.size_mm * 0.5e-3).powi(2);
         let mass_kg = food.density_kg_m3 * face_m2 * thickness_m;
-        let restitution = match food.hardness {
-            Hardness::Hard => 0.35,
-            Hardness::Medium => 0.2,
-            Hardness::Soft => 0.06,
-        };
+        // Firm flesh bounces, soft flesh splats; how it lands does the rest.
+        let firmness = (food.youngs_modulus_kpa / 8000.0).sqrt().min(1.0);
+        let restitution = ((0.06 + 0.3 * firmness) * handling.restitution_factor).min(0.6);
         let mut plan = Self {
             action,
             xy_m: slice_position_m(seed, trial),
             food,
             thickness_m,
+            push_length_m,
+            grasp_length_m,
             mass_kg,
             t: Vec::new(),
             push,
@@ -158,6 +198,9 @@ impl ActionPlan {
             push_depth_m,
             grasp_width_m,
             restitution,
+            force_bias_n: handling.force_bias_n,
+            landing_m: landing_position_m(seed, trial),
+            keys: Keys::of(trial),
         };
         plan.t = plan.breakpoints();
         plan
@@ -178,18 +221,18 @@ impl ActionPlan {
             // The playing arm takes no part in a cut: it stays home.
             Action::Cut => {}
             Action::Push => {
-                let approach_z = self.thickness_m + APPROACH_GAP_M;
+                let approach_z = self.push_length_m + APPROACH_GAP_M;
                 add(fast_move_s(HOME_Z_M - approach_z));
                 add(APPROACH_GAP_M / APPROACH_SPEED_M_S);
                 add(self.push_depth_m / PUSH_SPEED_M_S);
                 add(HOLD_S);
-                add(fast_move_s(HOME_Z_M - self.thickness_m));
+                add(fast_move_s(HOME_Z_M - self.push_length_m));
             }
             Action::Reset => add(fast_move_s(HOME_Z_M - self.pregrasp_z())),
             Action::Grasp => {
                 add(fast_move_s(0.05));
-                add((OPEN_WIDTH_M - self.thickness_m) / CLOSE_SPEED_M_S);
-                add((self.thickness_m - self.grasp_width_m) / SQUEEZE_SPEED_M_S);
+                add((OPEN_WIDTH_M - self.grasp_length_m) / CLOSE_SPEED_M_S);
+                add((self.grasp_length_m - self.grasp_width_m) / SQUEEZE_SPEED_M_S);
                 add(HOLD_S);
             }
             Action::Release => {
@@ -225,7 +268,7 @@ impl ActionPlan {
 
     /// When the fingers, opening after a lift of `lift_s`, let the slice go, s.
     fn release_after_lift_s(&self, lift_s: f64) -> f64 {
-        lift_s + (self.thickness_m - self.grasp_width_m).max(0.0) / OPEN_SPEED_M_S
+        lift_s + (self.grasp_length_m - self.grasp_width_m).max(0.0) / OPEN_SPEED_M_S
     }
 
     /// When the fingers let the slice go (release), s.
@@ -260,17 +303,33 @@ impl ActionPlan {
 
     /// The sound-producing moments of this skill.
     pub fn cues(&self) -> Vec<Cue> {
+        let mut cues = self.deform_cues();
+        let fast_moves: &[usize] = match self.action {
+            Action::Push => &[0, 4],
+            Action::Reset | Action::Grasp => &[0],
+            Action::Release => &[0, 3],
+            _ => &[],
+        };
+        cues.extend(fast_moves.iter().map(|&i| Cue::Motion {
+            start_s: self.t[i],
+            end_s: self.t[i + 1],
+        }));
+        cues
+    }
+
+    /// The moments the skill deforms the slice or the slice lands.
+    fn deform_cues(&self) -> Vec<Cue> {
         match self.action {
             Action::Push => vec![Cue::Deform {
                 start_s: self.t[2],
                 end_s: self.t[3],
-                strain_rate: PUSH_SPEED_M_S / self.thickness_m,
+                strain_rate: PUSH_SPEED_M_S / self.push_length_m,
                 grasp: false,
             }],
             Action::Grasp => vec![Cue::Deform {
                 start_s: self.t[2],
                 end_s: self.t[3],
-                strain_rate: SQUEEZE_SPEED_M_S / self.thickness_m,
+                strain_rate: SQUEEZE_SPEED_M_S / self.grasp_length_m,
                 grasp: true,
             }],
             Action::Release => self
@@ -299,6 +358,7 @@ impl ActionPlan {
         match self.action {
             Action::CaptureBefore | Action::CaptureAfter | Action::Cut => {}
             Action::Push => {
+                let h = self.push_length_m;
                 let approach_z = h + APPROACH_GAP_M;
                 let closing = phase(0);
                 k.gripper_width_m = OPEN_WIDTH_M * (1.0 - closing);
@@ -316,7 +376,7 @@ impl ActionPlan {
                     k.ee_m[2] = h - self.push_depth_m;
                     // Stress relaxation while holding: softer, wetter food relaxes more.
                     let relax = 1.0 - 0.08 * (1.0 - (-(t_s - t[3]) / 0.08).exp());
-                    k.force_z_n = PUSH_FORCE_N * relax;
+                    k.force_z_n = (PUSH_FORCE_N - self.force_bias_n) * relax;
                 } else {
                     moving(&mut k, 4, h - self.push_depth_m, HOME_Z_M);
                     let depth = h - k.ee_m[2];
@@ -330,13 +390,15 @@ impl ActionPlan {
             Action::Grasp => {
                 let grasp_z = h * 0.5;
                 moving(&mut k, 0, self.pregrasp_z(), grasp_z);
+                let chord = self.grasp_length_m;
                 if t_s >= t[1] {
                     let closing = phase(1);
-                    k.gripper_width_m = OPEN_WIDTH_M + (h - OPEN_WIDTH_M) * closing;
+                    k.gripper_width_m = OPEN_WIDTH_M + (chord - OPEN_WIDTH_M) * closing;
                 }
                 if t_s >= t[2] {
-                    let squeeze = (SQUEEZE_SPEED_M_S * (t_s - t[2])).min(h - self.grasp_width_m);
-                    k.gripper_width_m = h - squeeze;
+                    let squeeze =
+                        (SQUEEZE_SPEED_M_S * (t_s - t[2])).min(chord - self.grasp_width_m);
+                    k.gripper_width_m = chord - squeeze;
                     let speed = if t_s < t[3] { SQUEEZE_SPEED_M_S } else { 0.0 };
                     k.gripper_force_n =
                         self.grasp.force_n(squeeze, speed).min(GRASP_FORCE_N * 1.02);
@@ -378,6 +440,7 @@ impl ActionPlan {
                 }
             }
         }
+        k.force_z_n += self.force_bias_n;
         k
     }
 
@@ -401,14 +464,24 @@ impl ActionPlan {
         0.0
     }
 
-    /// The food this plan acts on.
+    /// The food this plan acts on, as its slice is.
     pub fn food(&self) -> &Food {
         &self.food
+    }
+
+    /// The streams that key this plan's noise.
+    pub fn keys(&self) -> Keys {
+        self.keys
+    }
+
+    /// Where the dropped slice comes to rest, m.
+    pub fn landing_m(&self) -> [f64; 2] {
+        self.landing_m
     }
 }
 
 /// Peak over mean speed of a minimum-jerk move.
-const MIN_JERK_PEAK: f64 = 1.875;
+pub(crate) const MIN_JERK_PEAK: f64 = 1.875;
 
 /// Duration of a minimum-jerk move over `distance_m` whose peak speed is the fast speed.
 fn fast_move_s(distance_m: f64) -> f64 {
@@ -444,7 +517,7 @@ mod tests {
         let bread = plan("bread", Action::Grasp);
         let end = |p: &ActionPlan| p.at(p.duration_s());
         assert_eq!(end(&carrot).gripper_force_n, GRASP_FORCE_N);
-        let squeezed = |p: &ActionPlan| end(p).gripper_width_m / p.thickness_m;
+        let squeezed = |p: &ActionPlan| end(p).gripper_width_m / p.grasp_length_m;
         assert!(squeezed(&bread) < 0.7, "bread keeps {}", squeezed(&bread));
         assert!(
             squeezed(&carrot) > 0.95,

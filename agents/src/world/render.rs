@@ -12,9 +12,10 @@
 use image::{ImageBuffer, Luma, Rgb, RgbImage};
 use pwf_protocol::messages::Trial;
 
-use super::catalog::{food_of, Food, Shape};
+use super::catalog::{Food, Shape};
+use super::item::Item;
 use super::noise;
-use super::plan::{slice_position_m, Kinematics, OPEN_WIDTH_M};
+use super::plan::{landing_position_m, slice_position_m, Kinematics, OPEN_WIDTH_M};
 
 /// Height of the overhead camera above the board, mm.
 pub const OVERHEAD_HEIGHT_MM: f64 = 600.0;
@@ -35,19 +36,15 @@ impl SlicePose {
     /// Before the trial: where the slice was placed. After: where the drop
     /// left it, a few centimetres away and turned.
     pub fn of(seed: u64, trial: &Trial, after: bool) -> Self {
-        let xy = slice_position_m(seed, trial);
         let stream = noise::hash_str(&trial.id) ^ 0xd209;
         if !after {
             return Self {
-                xy_m: xy,
+                xy_m: slice_position_m(seed, trial),
                 yaw_rad: 0.3 * noise::gaussian(seed, stream, 0),
             };
         }
         Self {
-            xy_m: [
-                xy[0] + 0.015 * noise::gaussian(seed, stream, 1),
-                xy[1] + 0.015 * noise::gaussian(seed, stream, 2),
-            ],
+            xy_m: landing_position_m(seed, trial),
             yaw_rad: 0.3 * noise::gaussian(seed, stream, 0)
                 + 0.6 * noise::gaussian(seed, stream, 3),
         }
@@ -65,26 +62,114 @@ fn face_half_extents_mm(food: &Food, trial: &Trial) -> (f64, f64) {
 }
 
 /// Signed "inside" measure of the face outline at local point (u, v) mm:
-/// < 1 inside, with the rim where it approaches 1.
-fn outline(food: &Food, seed: u64, trial: &Trial, u: f64, v: f64) -> f64 {
+/// < 1 inside, with the rim where it approaches 1. A lump's outline is the
+/// slice's own; a boiled slice's edge sags into a wavier one.
+fn outline(item: &Item, seed: u64, trial: &Trial, u: f64, v: f64) -> f64 {
+    let food = &item.food;
     let (a, b) = face_half_extents_mm(food, trial);
-    match food.shape {
-        Shape::Round => ((u / a).powi(2) + (v / b).powi(2)).sqrt(),
+    let phase = |n: u64| TAU_F * noise::uniform(seed, item.key, 100 + n);
+    let ellipse = ((u / a).powi(2) + (v / b).powi(2)).sqrt();
+    // Far outside even the widest wobble: no need for the angle.
+    if ellipse > 1.5 {
+        return ellipse;
+    }
+    let r = match food.shape {
+        Shape::Round => ellipse,
         Shape::Strip | Shape::Rectangle => (u / a).abs().max((v / b).abs()),
         Shape::Irregular => {
             let phi = v.atan2(u);
-            let stream = noise::hash_str(&trial.food);
-            let p1 = TAU_F * noise::uniform(seed, stream, 1);
-            let p2 = TAU_F * noise::uniform(seed, stream, 2);
-            let wobble = 1.0 + 0.12 * (3.0 * phi + p1).sin() + 0.07 * (5.0 * phi + p2).sin();
-            ((u / a).powi(2) + (v / b).powi(2)).sqrt() / wobble
+            let wobble =
+                1.0 + 0.12 * (3.0 * phi + phase(1)).sin() + 0.07 * (5.0 * phi + phase(2)).sin();
+            ellipse / wobble
         }
+    };
+    if item.sag > 0.0 {
+        let phi = v.atan2(u);
+        let droop = 0.12 * (3.0 * phi + phase(3)).sin() + 0.08 * (5.0 * phi + phase(4)).sin();
+        r / (1.0 + item.sag * droop)
+    } else {
+        r
     }
 }
 
 const TAU_F: f64 = std::f64::consts::TAU;
 
+/// Direction towards the overhead camera's key light (from the rig's left
+/// and behind, 55° up), unit length.
+const KEY_LIGHT: [f64; 3] = [-0.4657, -0.3622, 0.8073];
+/// Share of the light that reaches every surface whatever its slope.
+const AMBIENT: f64 = 0.45;
+/// How much of the light a shadowed board still gets.
+const SHADOW: f64 = 0.55;
+
+/// Brightness of a surface with normal `n` under the key light, 1 for a
+/// level surface.
+fn shade(n: [f64; 3]) -> f64 {
+    let lit = (n[0] * KEY_LIGHT[0] + n[1] * KEY_LIGHT[1] + n[2] * KEY_LIGHT[2]).max(0.0);
+    AMBIENT + (1.0 - AMBIENT) * lit / KEY_LIGHT[2]
+}
+
+/// Value noise in the slice's own coordinates: smooth, ±1, the same on
+/// every capture of the slice wherever it lies.
+fn value_noise(seed: u64, key: u64, x: f64, y: f64) -> f64 {
+    let (ix, iy) = (x.floor(), y.floor());
+    let (fx, fy) = (x - ix, y - iy);
+    let corner = |dx: f64, dy: f64| {
+        let cell = ((ix + dx) as i64 as u64).wrapping_mul(0x9e37_79b9) ^ ((iy + dy) as i64 as u64);
+        2.0 * noise::uniform(seed, key, cell) - 1.0
+    };
+    let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
+    let top = corner(0.0, 0.0) + (corner(1.0, 0.0) - corner(0.0, 0.0)) * sx;
+    let bottom = corner(0.0, 1.0) + (corner(1.0, 1.0) - corner(0.0, 1.0)) * sx;
+    top + (bottom - top) * sy
+}
+
+/// The cut face's texture at (u, v) mm, `r` out from its centre, as a
+/// brightness factor: crumb for bread and cheese, fibres along a lump,
+/// rings and seeds in a fruit's section. Boiled flesh is smoother.
+fn texture(item: &Item, seed: u64, u: f64, v: f64, r: f64) -> f64 {
+    let (cell_u, cell_v) = match item.food.shape {
+        Shape::Rectangle => (0.8, 0.8),
+        Shape::Irregular => (4.0, 0.8),
+        Shape::Round | Shape::Strip => (1.5, 1.5),
+    };
+    let mut t = 0.08 * value_noise(seed, item.key, u / cell_u, v / cell_v);
+    if item.food.shape == Shape::Round {
+        let rings = 3.0 + (item.key % 4) as f64;
+        t += 0.04 * (TAU_F * rings * r).sin();
+        // Seeds: dark dots on a ring half way out.
+        let (gu, gv) = ((u / 3.0).floor(), (v / 3.0).floor());
+        let cell = (gu as i64 as u64).wrapping_mul(0x9e37_79b9) ^ (gv as i64 as u64);
+        if (0.25..0.5).contains(&r) && noise::uniform(seed, item.key ^ 0x5eed, cell) < 0.2 {
+            let (du, dv) = (u - (gu + 0.5) * 3.0, v - (gv + 0.5) * 3.0);
+            if du.hypot(dv) < 0.8 {
+                t -= 0.35;
+            }
+        }
+    }
+    let smooth = if item.food.cooked { 0.4 } else { 1.0 };
+    1.0 + smooth * t
+}
+
+/// One capture's exposure and white balance: the camera's automatic
+/// exposure moves by σ 0.15 stop, its white balance by σ 4 % in red and
+/// blue, from one capture to the next.
+fn capture_gains(seed: u64, stream: u64) -> [f64; 3] {
+    let exposure = (0.15 * std::f64::consts::LN_2 * noise::gaussian(seed, stream, 10)).exp();
+    [
+        exposure * (1.0 + 0.04 * noise::gaussian(seed, stream, 11)),
+        exposure,
+        exposure * (1.0 + 0.04 * noise::gaussian(seed, stream, 12)),
+    ]
+}
+
 /// Renders the overhead colour image and depth map (mm) of a trial's slice.
+///
+/// A pinhole camera [`OVERHEAD_HEIGHT_MM`] above the board, 0.5 mm per
+/// pixel at board level, sees the slice's top (its own colour and texture,
+/// shaded by its slope under the key light, with a sheen on wet flesh), its
+/// side walls where they face the camera, and its shadow on the board: the
+/// thicker the slice, the longer the shadow and the more wall shows.
 pub fn overhead(
     seed: u64,
     trial: &Trial,
@@ -92,45 +177,116 @@ pub fn overhead(
     width: u32,
     height: u32,
 ) -> (RgbImage, ImageBuffer<Luma<u16>, Vec<u16>>) {
-    let food = food_of(trial);
+    let item = Item::of(seed, trial);
+    let food = &item.food;
     let pose = SlicePose::of(seed, trial, after);
     let capture_stream = noise::hash_str(&trial.id) ^ if after { 0xaf7e } else { 0xbef0 };
+    let gains = capture_gains(seed, capture_stream);
+    let gloss = item.gloss();
     let (sin, cos) = pose.yaw_rad.sin_cos();
+    let centre_mm = [pose.xy_m[0] * 1e3, pose.xy_m[1] * 1e3];
+    let camera_mm = [500.0, 0.0, OVERHEAD_HEIGHT_MM];
+    let focal_px = OVERHEAD_HEIGHT_MM / OVERHEAD_MM_PER_PX;
+    let (half_along, _) = face_half_extents_mm(food, trial);
+    let h0 = item.thickness_mm;
     let mut color = RgbImage::new(width, height);
     let mut depth = ImageBuffer::new(width, height);
-    let thickness_mm = trial.thickness_mm;
     for py in 0..height {
         for px in 0..width {
-            // Pixel → board mm, relative to the slice centre, then into the slice frame.
-            let x = (f64::from(px) - f64::from(width) / 2.0) * OVERHEAD_MM_PER_PX + 500.0
-                - pose.xy_m[0] * 1e3;
-            let y =
-                (f64::from(py) - f64::from(height) / 2.0) * OVERHEAD_MM_PER_PX - pose.xy_m[1] * 1e3;
-            let (u, v) = (cos * x + sin * y, -sin * x + cos * y);
-            let r = outline(&food, seed, trial, u, v);
+            let ray = [
+                (f64::from(px) - f64::from(width) / 2.0) / focal_px,
+                (f64::from(py) - f64::from(height) / 2.0) / focal_px,
+            ];
+            // Where the pixel's ray is at height `z`, in the board's mm.
+            let at = |z: f64| {
+                let drop = OVERHEAD_HEIGHT_MM - z;
+                [camera_mm[0] + ray[0] * drop, camera_mm[1] + ray[1] * drop]
+            };
+            // A board point in the slice's frame, and its outline measure.
+            let local = |p: [f64; 2]| {
+                let (x, y) = (p[0] - centre_mm[0], p[1] - centre_mm[1]);
+                let (u, v) = (cos * x + sin * y, -sin * x + cos * y);
+                (u, v, outline(&item, seed, trial, u, v))
+            };
             let pixel_id = u64::from(py) * u64::from(width) + u64::from(px);
             let grain = noise::dither(seed, capture_stream, pixel_id);
+            let (mut u, mut v, mut r) = local(at(h0));
+            let mut top_mm = h0;
+            if r < 1.0 {
+                top_mm = item.thickness_at_mm(u, r);
+                (u, v, r) = local(at(top_mm));
+            }
             let (rgb, surface_mm) = if r < 1.0 {
+                // The top: its slope (the wedge, the sag) tilts its normal.
+                let radial = -4.0 * h0 * item.sag * r.powi(3) / half_along;
+                let norm = u.hypot(v).max(1e-9);
+                let grad_local = [item.wedge_slope + radial * u / norm, radial * v / norm];
+                let grad = [
+                    cos * grad_local[0] - sin * grad_local[1],
+                    sin * grad_local[0] + cos * grad_local[1],
+                ];
+                let n = normalize([-grad[0], -grad[1], 1.0]);
                 let base = if r > 0.93 {
                     food.rim_rgb
                 } else {
                     food.face_rgb
                 };
-                let texture =
-                    1.0 + 0.05 * noise::dither(seed, noise::hash_str(&food.name), pixel_id % 4099);
-                (base.map(|c| f64::from(c) * texture), thickness_mm)
+                let lit = shade(n) * texture(&item, seed, u, v, r);
+                let p = at(top_mm);
+                let view = normalize([
+                    camera_mm[0] - p[0],
+                    camera_mm[1] - p[1],
+                    OVERHEAD_HEIGHT_MM - top_mm,
+                ]);
+                let half = normalize([0, 1, 2].map(|d| view[d] + KEY_LIGHT[d]));
+                let n_dot_h = (0..3).map(|d| n[d] * half[d]).sum::<f64>().max(0.0);
+                let sheen = 35.0 * gloss * n_dot_h.powi(20);
+                (base.map(|c| f64::from(c) * lit + sheen), top_mm)
             } else {
-                let wood = 1.0
-                    + 0.06 * ((f64::from(py) * 0.21 + 3.0 * (f64::from(px) * 0.013).sin()).sin());
-                (BOARD_RGB.map(|c| c * wood), 0.0)
+                let board = at(0.0);
+                let (u0, v0, r0) = local(board);
+                if r0 < 1.0 {
+                    // A side wall, facing out from the slice's centre.
+                    let norm = u0.hypot(v0).max(1e-9);
+                    let (nu, nv) = (u0 / norm, v0 / norm);
+                    let n = [cos * nu - sin * nv, sin * nu + cos * nv, 0.0];
+                    let wall = item.thickness_at_mm(u0, 1.0);
+                    (
+                        food.rim_rgb.map(|c| f64::from(c) * shade(n) * 0.8),
+                        wall * 0.5,
+                    )
+                } else {
+                    let wood = 1.0
+                        + 0.06
+                            * ((f64::from(py) * 0.21 + 3.0 * (f64::from(px) * 0.013).sin()).sin());
+                    // In shadow if the way to the light passes under the slice's top.
+                    let towards_light = [
+                        board[0] + KEY_LIGHT[0] / KEY_LIGHT[2] * h0,
+                        board[1] + KEY_LIGHT[1] / KEY_LIGHT[2] * h0,
+                    ];
+                    let light = if local(towards_light).2 < 1.0 {
+                        SHADOW
+                    } else {
+                        1.0
+                    };
+                    (BOARD_RGB.map(|c| c * wood * light), 0.0)
+                }
             };
-            let [r8, g8, b8] = rgb.map(|c| (c + 3.0 * grain).clamp(0.0, 255.0) as u8);
-            color.put_pixel(px, py, Rgb([r8, g8, b8]));
+            let mut out = [0u8; 3];
+            for c in 0..3 {
+                out[c] = (rgb[c] * gains[c] + 3.0 * grain).clamp(0.0, 255.0) as u8;
+            }
+            color.put_pixel(px, py, Rgb(out));
             let d = OVERHEAD_HEIGHT_MM - surface_mm + 0.8 * grain;
             depth.put_pixel(px, py, Luma([d.round() as u16]));
         }
     }
     (color, depth)
+}
+
+fn normalize(v: [f64; 3]) -> [f64; 3] {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    v.map(|c| c / n)
 }
 
 /// Entries of the sensor-noise table (a power of two).
@@ -230,15 +386,15 @@ impl SideRenderer {
             }
         };
         if let Some(t) = trial {
-            let food = food_of(t);
-            let (half_len, _) = face_half_extents_mm(&food, t);
+            let item = Item::of(seed, t);
+            let (half_len, _) = face_half_extents_mm(&item.food, t);
             let centre = slice_position_m(seed, t)[0];
             fill(
                 to_px_x(centre - half_len * 1e-3),
                 to_px_x(centre + half_len * 1e-3),
-                to_px_z(arm.slice_bottom_m + t.thickness_mm * 1e-3),
+                to_px_z(arm.slice_bottom_m + item.thickness_mm * 1e-3),
                 to_px_z(arm.slice_bottom_m),
-                food.rim_rgb,
+                item.food.rim_rgb,
             );
         }
         let finger_w_m = 0.008;
@@ -426,7 +582,7 @@ impl WristRenderer {
 /// The top of the food being cut, looked up once a frame.
 struct FoodTop<'a> {
     trial: &'a Trial,
-    food: Food,
+    item: Item,
     /// Where the cut's plane crosses the food's middle, m: it runs along
     /// x, `thickness` from the food's end.
     centre_m: [f64; 2],
@@ -436,10 +592,11 @@ struct FoodTop<'a> {
 impl<'a> FoodTop<'a> {
     fn new(seed: u64, trial: &'a Trial, kerf: Kerf) -> Self {
         let [x0, y0] = slice_position_m(seed, trial);
+        let item = Item::of(seed, trial);
         Self {
             trial,
-            food: food_of(trial),
-            centre_m: [x0, y0 + trial.thickness_mm * 1e-3],
+            centre_m: [x0, y0 + item.thickness_mm * 1e-3],
+            item,
             kerf,
         }
     }
@@ -449,13 +606,14 @@ impl<'a> FoodTop<'a> {
     /// the board between slice and rest.
     fn rgb(&self, seed: u64, x: f64, y: f64) -> Option<[u8; 3]> {
         let (u, v) = ((x - self.centre_m[0]) * 1e3, (y - self.centre_m[1]) * 1e3);
-        if outline(&self.food, seed, self.trial, u, v) >= 1.0 {
+        if outline(&self.item, seed, self.trial, u, v) >= 1.0 {
             return None;
         }
+        let food = &self.item.food;
         match self.kerf {
             Kerf::Through if v.abs() < 1.5 => None,
-            Kerf::Cutting if v.abs() < 0.75 => Some(self.food.face_rgb.map(|c| c / 2)),
-            _ => Some(self.food.rim_rgb),
+            Kerf::Cutting if v.abs() < 0.75 => Some(food.face_rgb.map(|c| c / 2)),
+            _ => Some(food.rim_rgb),
         }
     }
 }
@@ -473,7 +631,8 @@ mod tests {
         let centre_depth = depth.get_pixel(160, 120).0[0];
         let corner_depth = depth.get_pixel(2, 2).0[0];
         assert!((f64::from(corner_depth) - OVERHEAD_HEIGHT_MM).abs() <= 3.0);
-        assert!((f64::from(corner_depth - centre_depth) - t.thickness_mm).abs() <= 3.0);
+        let thickness_mm = Item::of(1, &t).thickness_mm;
+        assert!((f64::from(corner_depth - centre_depth) - thickness_mm).abs() <= 3.0);
         let [r, g, b] = color.get_pixel(160, 120).0;
         assert!(r > g && g > b, "carrot orange, got {r},{g},{b}");
     }
@@ -499,13 +658,13 @@ mod tests {
     #[test]
     fn the_knife_wrist_camera_sees_the_food_grow_the_kerf_open_and_the_slice_part() {
         let t = trial(&food("carrot", false).unwrap(), 2, 0);
-        let carrot = food_of(&t);
+        let carrot = Item::of(1, &t).food;
         let top_m = crate::world::cut::food_height_m(&carrot);
         let [x0, y0] = slice_position_m(1, &t);
         let renderer = WristRenderer::new(1, Wrist::Knife, 320, 240);
         let view = |z_m: f64, kerf: Kerf| {
             let scene = WristScene {
-                tool_m: [x0, y0 + t.thickness_mm * 1e-3, z_m],
+                tool_m: [x0, y0 + Item::of(1, &t).thickness_mm * 1e-3, z_m],
                 opening_m: 0.0,
                 food: Some((&t, top_m, kerf)),
             };

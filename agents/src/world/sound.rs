@@ -9,23 +9,30 @@
 //!   that rises with stiffness, denser for hard, dry food;
 //! - **drop impact** when the released slice hits the board (and bounces):
 //!   three damped modes whose pitch rises and whose decay lengthens with
-//!   stiffness, and whose amplitude follows the impact energy;
+//!   stiffness, whose amplitude follows the impact energy and, on the
+//!   board, falls with the landing's distance from the microphone, and
+//!   whose mix changes with how the slice lands;
+//! - **motors** whining while the arm makes a fast move, loudest on the
+//!   hand;
 //! - **cutting**, from a [`CutPlan`]: the blade's sawing hiss while it draws
 //!   through the food (louder for a faster draw, a longer chord and a
 //!   stickier or wetter flesh, brighter for crunchy food), a click at each
 //!   crack of crunchy food, and the board's knock at cut-through.
 //!
-//! Every sample is a function of its absolute frame index (noise is
-//! counter-addressed), so the signal does not depend on chunking or on how
-//! fast the rig clock runs.
+//! Each trial couples to each microphone a little differently (within
+//! ±6 dB, see [`Handling::coupling_gain`]), and a slice's crunch clicks are
+//! its own, the same on each of its trials. Every sample is a function of
+//! its absolute frame index (noise is counter-addressed), so the signal
+//! does not depend on chunking or on how fast the rig clock runs.
 
 use std::f64::consts::TAU;
 use std::sync::Arc;
 
 use super::catalog::Food;
 use super::cut::CutPlan;
+use super::item::{Handling, Keys};
 use super::noise;
-use super::plan::{ActionPlan, Cue};
+use super::plan::{min_jerk, ActionPlan, Cue, MIN_JERK_PEAK};
 
 /// Where a contact microphone is mounted; it sets what it hears loudest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,7 +88,7 @@ struct CutSound {
     knock_energy: f64,
 }
 
-/// A cue placed on the rig clock, with the food it sounds like.
+/// A cue placed on the rig clock, with the slice it sounds like.
 #[derive(Debug, Clone)]
 pub struct PlacedCue {
     heard: Heard,
@@ -89,6 +96,9 @@ pub struct PlacedCue {
     origin_s: f64,
     food: Food,
     mass_kg: f64,
+    keys: Keys,
+    /// Where a dropped slice lands, m.
+    landing_m: [f64; 2],
 }
 
 impl PlacedCue {
@@ -101,6 +111,8 @@ impl PlacedCue {
                 origin_s,
                 food: plan.food().clone(),
                 mass_kg: plan.slice_mass_kg(),
+                keys: plan.keys(),
+                landing_m: plan.landing_m(),
             })
             .collect()
     }
@@ -113,6 +125,8 @@ impl PlacedCue {
         PlacedCue {
             food: plan.food().clone(),
             mass_kg: 0.0,
+            keys: plan.keys(),
+            landing_m: [0.0; 2],
             heard: Heard::Cut(CutSound {
                 plan,
                 cracks,
@@ -127,6 +141,9 @@ impl PlacedCue {
         match &self.heard {
             Heard::Contact(Cue::Deform { start_s, end_s, .. }) => {
                 (self.origin_s + start_s, self.origin_s + end_s + CLICK_S)
+            }
+            Heard::Contact(Cue::Motion { start_s, end_s }) => {
+                (self.origin_s + start_s, self.origin_s + end_s)
             }
             Heard::Contact(Cue::Impact { t_s, .. }) => {
                 let (_, decay) = modes(&self.food);
@@ -172,19 +189,20 @@ pub fn render(
     let dt = 1.0 / f64::from(rate_hz);
     let start_s = first_frame as f64 * dt;
     let end_s = start_s + out.len() as f64 * dt;
-    let audible: Vec<&PlacedCue> = cues
+    let audible: Vec<(&PlacedCue, f64)> = cues
         .iter()
         .filter(|c| {
             let (a, b) = c.span_s();
             a < end_s && b > start_s
         })
+        .map(|c| (c, Handling::coupling_gain(seed, c.keys.trial, mic_stream)))
         .collect();
     for (i, sample) in out.iter_mut().enumerate() {
         let n = first_frame + i as u64;
         let t = n as f64 * dt;
         let mut value = NOISE_FLOOR * noise::gaussian(seed, mic_stream, n);
-        for cue in &audible {
-            value += cue_sample(cue, t, n, seed, mount);
+        for (cue, coupling) in &audible {
+            value += coupling * cue_sample(cue, t, n, seed, mount);
         }
         *sample = value.clamp(-1.0, 1.0) as f32;
     }
@@ -195,7 +213,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
     let local = t - placed.origin_s;
     let cue = match &placed.heard {
         Heard::Contact(cue) => *cue,
-        Heard::Cut(cut) => return cut_sample(cut, local, n, seed, mount),
+        Heard::Cut(cut) => return cut_sample(cut, placed.keys, local, n, seed, mount),
     };
     match cue {
         Cue::Deform {
@@ -225,7 +243,21 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                     / 8.0;
                 value += 0.03 * loudness * wet * wet * squish;
             }
-            value + loudness * crunch(food, seed, start_s, end_s, local)
+            value + loudness * crunch(food, placed.keys.item, seed, start_s, end_s, local)
+        }
+        Cue::Motion { start_s, end_s } => {
+            if local < start_s || local > end_s {
+                return 0.0;
+            }
+            let gain = match mount {
+                Mount::Hand => 1.0,
+                Mount::Board => 0.15,
+                Mount::Knife | Mount::Tongs => 0.03,
+            };
+            // Relative speed of the minimum-jerk move, 1 at its peak.
+            let speed = min_jerk((local - start_s) / (end_s - start_s)).1 / MIN_JERK_PEAK;
+            let whine = (TAU * MOTOR_HZ * local).sin() + 0.5 * (TAU * 2.0 * MOTOR_HZ * local).sin();
+            gain * speed * (0.004 * whine + 0.002 * noise::gaussian(seed, 0x30f0, n))
         }
         Cue::Impact { t_s, speed_m_s } => {
             let since = local - t_s;
@@ -239,10 +271,21 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
             };
             let (f0, decay) = modes(food);
             let energy = (placed.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
+            let distance = match mount {
+                Mount::Board => {
+                    let d = |xy: [f64; 2]| (xy[0] - BOARD_MIC_M[0]).hypot(xy[1] - BOARD_MIC_M[1]);
+                    (ATTENUATION_M + d([0.5, 0.0])) / (ATTENUATION_M + d(placed.landing_m))
+                }
+                _ => 1.0,
+            };
+            // How the slice lands (flat, on an edge) sets which modes ring.
+            let landing = noise::hash_str("landing") ^ placed.keys.trial;
             let ring: f64 = [(1.0, 1.0), (2.76, 0.5), (5.40, 0.25)]
                 .iter()
-                .map(|&(ratio, weight)| {
-                    weight * (-since * ratio / decay).exp() * (TAU * f0 * ratio * since).sin()
+                .enumerate()
+                .map(|(k, &(ratio, weight))| {
+                    let excited = weight * (0.4 * noise::gaussian(seed, landing, k as u64)).exp();
+                    excited * (-since * ratio / decay).exp() * (TAU * f0 * ratio * since).sin()
                 })
                 .sum();
             let thud = if since < 0.002 {
@@ -250,10 +293,17 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
             } else {
                 0.0
             };
-            gain * energy * (0.25 * ring + 0.05 * thud)
+            gain * distance * energy * (0.25 * ring + 0.05 * thud)
         }
     }
 }
+
+/// Where the board's microphone is taped, m, base frame.
+const BOARD_MIC_M: [f64; 2] = [0.35, 0.12];
+/// Distance over which a knock through the board halves, m.
+const ATTENUATION_M: f64 = 0.1;
+/// The arm's motor whine, Hz.
+const MOTOR_HZ: f64 = 157.0;
 
 /// How long the board's knock at cut-through rings, s.
 const KNOCK_DECAY_S: f64 = 0.02;
@@ -261,7 +311,7 @@ const KNOCK_DECAY_S: f64 = 0.02;
 const BOARD_HZ: f64 = 820.0;
 
 /// One frame of a cut `local` seconds after it began.
-fn cut_sample(cut: &CutSound, local: f64, n: u64, seed: u64, mount: Mount) -> f64 {
+fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: Mount) -> f64 {
     let (plan, cracks) = (&cut.plan, &cut.cracks);
     let (hiss_gain, crack_gain, knock_gain) = mount.cut_gains();
     let food = plan.food();
@@ -296,7 +346,7 @@ fn cut_sample(cut: &CutSound, local: f64, n: u64, seed: u64, mount: Mount) -> f6
         }
         let amp = 0.15
             * properties.crunch
-            * (0.6 + 0.8 * noise::uniform(seed, 0xc2c7, (first + i) as u64));
+            * (0.6 + 0.8 * noise::uniform(seed, keys.item ^ 0xc2c7, (first + i) as u64));
         value += crack_gain * amp * (-since / (CLICK_S / 4.0)).exp() * (TAU * pitch * since).sin();
     }
     let since_knock = local - plan.through_s();
@@ -311,7 +361,7 @@ fn cut_sample(cut: &CutSound, local: f64, n: u64, seed: u64, mount: Mount) -> f6
 }
 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
-fn crunch(food: &Food, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
+fn crunch(food: &Food, item: u64, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
     let s = stiffness(food);
     let dryness = 1.0 - food.water_pct / 100.0;
     let probability = (0.05 + 0.5 * dryness) * s.min(1.0);
@@ -321,7 +371,7 @@ fn crunch(food: &Food, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
     let mut value = 0.0;
     for bin in (now_bin - bins_ringing).max(0)..=now_bin.min(last_bin) {
-        let address = noise::hash_str(&food.name) ^ (bin as u64);
+        let address = item ^ (bin as u64);
         if noise::uniform(seed, 0xc2c4, address) >= probability {
             continue;
         }
