@@ -9,6 +9,7 @@
 //! crate of its own would add a compile unit and split nothing apart.
 
 pub mod bench;
+pub mod calibration;
 pub mod cli;
 pub mod dataset;
 pub mod eval;

@@ -55,8 +55,12 @@ fn live_and_offline_features_agree_and_the_fitted_pca_projects_live() {
         assert_eq!(f.a_play.as_ref().map(Vec::len), Some(2 * 3 * 2 * 20));
         let (z_f, dz, w_g) = (f.z_f_m.unwrap(), f.delta_z_m.unwrap(), f.w_g_m.unwrap());
         assert!(z_f > 0.0 && dz > 0.0 && w_g > 0.0, "{}", f.trial.id);
+        // No wider than the slice can be: a cut is within 15 % of its
+        // nominal thickness, an angled one a wedge to 1.5 times it, the
+        // pads' yaw and the reading's noise add a little.
+        let wedge = if f.trial.angle_deg == 0.0 { 1.0 } else { 1.5 };
         assert!(
-            w_g < f.trial.thickness_mm * 1e-3,
+            w_g < f.trial.thickness_mm * 1e-3 * 1.15 * wedge * 1.1 + 2e-3,
             "{}: grasped wider than the slice",
             f.trial.id
         );

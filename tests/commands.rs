@@ -15,6 +15,10 @@ use crate::common::*;
 /// The default rig clock epoch of simulated agents.
 const EPOCH_NS: i64 = 1_767_225_600_000_000_000;
 const S: i64 = 1_000_000_000;
+/// Two readings of a still arm differ by less than this: the simulated
+/// position's noise is 0.1 mm, so over thousands of readings 1 mm is many
+/// deviations, while any move of a skill is centimetres.
+const POSITION_NOISE_BOUND_M: f64 = 1e-3;
 
 fn goal_of(reply: &CommandReply) -> (GoalState, Option<i64>) {
     let goal = reply
@@ -101,9 +105,11 @@ fn a_skill_asked_twice_moves_the_arm_once_and_a_cancel_stops_it_mid_push() {
     tick(&session, "arm", idle_until);
     let idle = heights(&states, end_ns + 1, idle_until);
     assert_eq!(idle.len(), 4000, "1 kHz for 4 s");
+    // Still: no joint moves, and the height stays within its reading's
+    // noise (0.1 mm) of home.
     assert!(
         idle.iter()
-            .all(|s| (s.1 - home_z).abs() < 1e-9 && s.2 == 0.0),
+            .all(|s| (s.1 - home_z).abs() < POSITION_NOISE_BOUND_M && s.2 == 0.0),
         "the arm moved again for a goal asked twice"
     );
 
@@ -126,7 +132,8 @@ fn a_skill_asked_twice_moves_the_arm_once_and_a_cancel_stops_it_mid_push() {
     let held = heights(&states, cancel_at + 1, held_until);
     assert_eq!(held.len(), 3000);
     assert!(
-        held.iter().all(|s| s.1 == at_cancel && s.2 == 0.0),
+        held.iter()
+            .all(|s| (s.1 - at_cancel).abs() < POSITION_NOISE_BOUND_M && s.2 == 0.0),
         "the arm held still where it was cancelled"
     );
     assert_eq!(

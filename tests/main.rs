@@ -8,6 +8,7 @@
 mod common;
 
 mod analyzer;
+mod calibration;
 mod cli;
 mod clock;
 mod commands;

@@ -4,7 +4,9 @@
 //! - `z_f`: end-effector z at the first sample where the push force
 //!   (`wrench[2]`) reaches [`PUSH_TARGET_N`];
 //! - `Δz`: z at first contact minus `z_f`, where first contact is the first
-//!   sample of the push window with a force of at least [`CONTACT_FORCE_N`];
+//!   sample of the push window whose force is at least [`CONTACT_FORCE_N`]
+//!   above the window's first readings (the sensor's reading with nothing
+//!   touched: a wrist sensor carries a bias that nobody re-zeroes);
 //! - `w_g`: gripper width at the first sample where the grasp force reaches
 //!   [`GRASP_TARGET_N`].
 //!
@@ -20,6 +22,9 @@ use pwf_protocol::Sample;
 pub const PUSH_TARGET_N: f64 = 10.0;
 /// The grasp skill's target force, N.
 pub const GRASP_TARGET_N: f64 = 60.0;
+/// Readings at the start of the push window, taken before the arm reaches
+/// the slice, whose median is the sensor's reading with nothing touched.
+pub const TARE_SAMPLES: usize = 20;
 /// Fraction below a target that still counts as reaching it.
 pub const TARGET_TOLERANCE: f64 = 0.01;
 /// Force that marks first contact, N: well above the force sensor's noise
@@ -38,10 +43,14 @@ pub fn push_depth(states: &[Sample<ArmState>]) -> Result<(f64, f64), String> {
             peak(states, force)
         )
     })?;
+    let mut untouched: Vec<f64> = states.iter().take(TARE_SAMPLES).map(force).collect();
+    untouched.sort_by(f64::total_cmp);
+    let tare = untouched[untouched.len() / 2];
     let contact = states
         .iter()
-        .find(|s| force(s) >= CONTACT_FORCE_N)
-        .expect("the sample reaching the target is a contact");
+        .take_while(|s| s.seq <= reached.seq)
+        .find(|s| force(s) - tare >= CONTACT_FORCE_N)
+        .unwrap_or(reached);
     let z_f = reached.body.ee_position_m[2];
     Ok((z_f, contact.body.ee_position_m[2] - z_f))
 }
@@ -105,18 +114,31 @@ mod tests {
         }
     }
 
-    #[test]
-    fn push_depth_is_from_first_contact_to_the_target_force() {
-        // z falls 1 mm per sample; force rises 2 N per mm after contact at z = 0.020.
-        let states: Vec<_> = (0..20)
+    /// A push from 45 mm down, 1 mm per sample; force rises 2 N per mm
+    /// after contact at z = 0.0205, on a sensor reading `bias` untouched.
+    fn push(bias: f64) -> Vec<Sample<ArmState>> {
+        (0..40)
             .map(|i| {
-                let z = 0.025 - 0.001 * i as f64;
-                let fz = ((0.0205 - z) * 2000.0).max(0.0);
+                let z = 0.045 - 0.001 * i as f64;
+                let fz = ((0.0205 - z) * 2000.0).max(0.0) + bias;
                 state(i, z, fz, 0.0, 0.0)
             })
-            .collect();
-        let (z_f, dz) = push_depth(&states).unwrap();
+            .collect()
+    }
+
+    #[test]
+    fn push_depth_is_from_first_contact_to_the_target_force() {
+        let (z_f, dz) = push_depth(&push(0.0)).unwrap();
         // Contact (≥ 0.5 N) first at z = 0.020 (1 N); 9.9 N first at z = 0.015 (11 N).
+        assert!((z_f - 0.015).abs() < 1e-12, "{z_f}");
+        assert!((dz - 0.005).abs() < 1e-12, "{dz}");
+    }
+
+    #[test]
+    fn a_biased_sensor_finds_contact_where_the_force_rises_from_its_reading() {
+        // Read 0.6 N untouched: contact is 0.5 N above that, at z = 0.020
+        // still, not at the first sample (which reads over 0.5 N).
+        let (z_f, dz) = push_depth(&push(0.6)).unwrap();
         assert!((z_f - 0.015).abs() < 1e-12, "{z_f}");
         assert!((dz - 0.005).abs() < 1e-12, "{dz}");
     }

@@ -11,7 +11,9 @@
 //! - [`multihost`]: the real-time rig across network hosts, through zenohd
 //!   with TLS and access control, against plain TCP;
 //! - [`ros2`]: the ROS 2 bridge's throughput and added latency, against a
-//!   plain subscriber of the robot's keys.
+//!   plain subscriber of the robot's keys;
+//! - [`world`]: the simulated world's render time per frame and chunk,
+//!   against the JPEG encoding of the same frame and real time.
 //!
 //! The machine is shared and noisy: read the ratios, not the absolute times.
 
@@ -22,6 +24,7 @@ mod mfcc;
 mod multihost;
 mod recorder;
 mod ros2;
+mod world;
 
 use std::path::Path;
 
@@ -33,7 +36,7 @@ use crate::rig::RigReport;
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// What to measure: `fabric`, `recorder`, `mfcc`, `analyzer`, `embed`,
-    /// `multihost` or `ros2`.
+    /// `multihost`, `ros2` or `world`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -84,9 +87,10 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "embed" => embed::run(&args),
         "multihost" => multihost::run(&args).await,
         "ros2" => ros2::run(&args).await,
+        "world" => world::run(&args),
         other => {
             bail!(
-                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed, multihost or ros2"
+                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed, multihost, ros2 or world"
             )
         }
     }

@@ -110,7 +110,7 @@ const JPEG_QUALITY: u8 = 85;
 /// Encodes a colour frame as JPEG with `jpeg-encoder`, whose AVX2 path is
 /// several times faster than `image`'s encoder: what lets a 1280×720 side
 /// camera keep 30 fps.
-fn encode_jpeg(rgb: &image::RgbImage) -> Result<Vec<u8>> {
+pub fn encode_jpeg(rgb: &image::RgbImage) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(rgb.as_raw().len() / 8);
     let (width, height) = (u16::try_from(rgb.width())?, u16::try_from(rgb.height())?);
     jpeg_encoder::Encoder::new(&mut out, JPEG_QUALITY).encode(

@@ -24,6 +24,7 @@
 //! | grasp yaw, slip | the pads meet the faces at an angle, the slice rolls | σ 6°, σ 0.3 mm |
 //! | restitution | how the slice lands: flat, on an edge | lognormal, σ_log 0.3 |
 //! | force bias | the wrist sensor's drift with temperature | σ [`FORCE_BIAS_SIGMA_N`] per trial |
+//! | cracking | the slice's own cells | click density ×lognormal(σ_log 0.3), pitch σ 8 %; the clicks fall anew each trial |
 //! | coupling gain | how the contact microphone sits each time | uniform ±[`COUPLING_DB`] dB |
 //! | exposure, white balance | auto exposure, light drifting | σ 0.15 stop, σ 4 % per channel |
 
@@ -65,8 +66,22 @@ pub struct Item {
     pub wedge_slope: f64,
     /// How far a boiled slice's edges sag below its centre, relative.
     pub sag: f64,
-    /// Stream id of everything keyed on this slice (its texture, its clicks).
+    /// Stream id of everything keyed on this slice (its texture, its outline).
     pub key: u64,
+    /// How this slice cracks under the hand.
+    pub crackle: Crackle,
+}
+
+/// A slice's own way of cracking under the hand: how often and how high,
+/// the same on each of its trials (its cells are what they are), while
+/// the cracks themselves fall anew each trial.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crackle {
+    /// Clicks per unit of compression against the food's typical, ×
+    /// (lognormal, σ_log 0.3).
+    pub density: f64,
+    /// Their ringing pitch against the food's typical, × (σ 8 %).
+    pub pitch: f64,
 }
 
 /// The slice a trial plays with: its id without the trial part
@@ -161,12 +176,17 @@ impl Item {
         } else {
             0.0
         };
+        let crackle = Crackle {
+            density: (0.3 * draw(9)).exp(),
+            pitch: (1.0 + 0.08 * draw(10)).max(0.7),
+        };
         Self {
             food,
             thickness_mm,
             wedge_slope,
             sag,
             key,
+            crackle,
         }
     }
 

@@ -10,7 +10,7 @@ use pwf_protocol::messages::{Action, Trial};
 
 use super::catalog::Food;
 use super::contact::{Contact, PAD_AREA_M2, PUSH_AREA_M2};
-use super::item::{Handling, Item, Keys};
+use super::item::{Crackle, Handling, Item, Keys};
 use super::noise;
 
 /// Height of the home pose above the board, m.
@@ -128,6 +128,7 @@ pub struct ActionPlan {
     /// Where the dropped slice comes to rest, m.
     landing_m: [f64; 2],
     keys: Keys,
+    crackle: Crackle,
 }
 
 /// Minimum-jerk progress from 0 to 1 and its derivative, for `tau` in [0, 1].
@@ -201,6 +202,7 @@ impl ActionPlan {
             force_bias_n: handling.force_bias_n,
             landing_m: landing_position_m(seed, trial),
             keys: Keys::of(trial),
+            crackle: item.crackle,
         };
         plan.t = plan.breakpoints();
         plan
@@ -472,6 +474,11 @@ impl ActionPlan {
     /// The streams that key this plan's noise.
     pub fn keys(&self) -> Keys {
         self.keys
+    }
+
+    /// How the slice cracks under the hand.
+    pub fn crackle(&self) -> Crackle {
+        self.crackle
     }
 
     /// Where the dropped slice comes to rest, m.

@@ -20,8 +20,8 @@
 //!   crack of crunchy food, and the board's knock at cut-through.
 //!
 //! Each trial couples to each microphone a little differently (within
-//! ±6 dB, see [`Handling::coupling_gain`]), and a slice's crunch clicks are
-//! its own, the same on each of its trials. Every sample is a function of
+//! ±6 dB, see [`Handling::coupling_gain`]), and a slice cracks its own way
+//! (how often, how high; [`Crackle`]) while its clicks fall anew each trial. Every sample is a function of
 //! its absolute frame index (noise is counter-addressed), so the signal
 //! does not depend on chunking or on how fast the rig clock runs.
 
@@ -30,7 +30,7 @@ use std::sync::Arc;
 
 use super::catalog::Food;
 use super::cut::CutPlan;
-use super::item::{Handling, Keys};
+use super::item::{Crackle, Handling, Keys};
 use super::noise;
 use super::plan::{min_jerk, ActionPlan, Cue, MIN_JERK_PEAK};
 
@@ -99,6 +99,7 @@ pub struct PlacedCue {
     keys: Keys,
     /// Where a dropped slice lands, m.
     landing_m: [f64; 2],
+    crackle: Crackle,
 }
 
 impl PlacedCue {
@@ -113,6 +114,7 @@ impl PlacedCue {
                 mass_kg: plan.slice_mass_kg(),
                 keys: plan.keys(),
                 landing_m: plan.landing_m(),
+                crackle: plan.crackle(),
             })
             .collect()
     }
@@ -127,6 +129,11 @@ impl PlacedCue {
             mass_kg: 0.0,
             keys: plan.keys(),
             landing_m: [0.0; 2],
+            // A cut's cracks come from its plan; this is for the hand's.
+            crackle: Crackle {
+                density: 1.0,
+                pitch: 1.0,
+            },
             heard: Heard::Cut(CutSound {
                 plan,
                 cracks,
@@ -243,7 +250,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                     / 8.0;
                 value += 0.03 * loudness * wet * wet * squish;
             }
-            value + loudness * crunch(food, placed.keys.item, seed, start_s, end_s, local)
+            value + loudness * crunch(placed, seed, start_s, end_s, local)
         }
         Cue::Motion { start_s, end_s } => {
             if local < start_s || local > end_s {
@@ -361,17 +368,18 @@ fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: 
 }
 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
-fn crunch(food: &Food, item: u64, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
+fn crunch(placed: &PlacedCue, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
+    let food = &placed.food;
     let s = stiffness(food);
     let dryness = 1.0 - food.water_pct / 100.0;
-    let probability = (0.05 + 0.5 * dryness) * s.min(1.0);
-    let pitch = 1500.0 + 3500.0 * s;
+    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * placed.crackle.density;
+    let pitch = (1500.0 + 3500.0 * s) * placed.crackle.pitch;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
     let mut value = 0.0;
     for bin in (now_bin - bins_ringing).max(0)..=now_bin.min(last_bin) {
-        let address = item ^ (bin as u64);
+        let address = placed.keys.trial ^ (bin as u64);
         if noise::uniform(seed, 0xc2c4, address) >= probability {
             continue;
         }
