@@ -18,10 +18,12 @@
 //!   classifier and regressor, cross-validated by group (a slice, a world
 //!   seed), so that no test row has a sibling in training.
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 
 use image::RgbImage;
 use pwf_agents::arm::{arm_state, STATE_RATE_HZ};
+use pwf_agents::world::catalog::{self, Food};
 use pwf_agents::world::plan::ActionPlan;
 use pwf_agents::world::render;
 use pwf_agents::world::sound::{self, Mount, PlacedCue};
@@ -152,39 +154,46 @@ pub fn overhead_image(seed: u64, trial: &Trial) -> RgbImage {
 /// Share of the variance of `values` that lies within their groups (the
 /// mean squared distance to one's group mean over that to the grand mean),
 /// 0 when every group is constant, about 1 when groups mean nothing.
-pub fn within_slice_share<G: PartialEq>(values: &[f64], groups: &[G]) -> f64 {
-    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len() as f64;
-    let grand = mean(values);
+pub fn within_slice_share(values: &[f64], groups: &[usize]) -> f64 {
+    let mut sums: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
+    for (&v, &g) in values.iter().zip(groups) {
+        let entry = sums.entry(g).or_default();
+        *entry = (entry.0 + v, entry.1 + 1);
+    }
+    let group_mean = |g: usize| sums[&g].0 / sums[&g].1 as f64;
+    let grand = values.iter().sum::<f64>() / values.len() as f64;
     let total: f64 = values.iter().map(|v| (v - grand).powi(2)).sum();
     let within: f64 = values
         .iter()
         .zip(groups)
-        .map(|(v, g)| {
-            let mates: Vec<f64> = values
-                .iter()
-                .zip(groups)
-                .filter(|(_, h)| *h == g)
-                .map(|(w, _)| *w)
-                .collect();
-            (v - mean(&mates)).powi(2)
-        })
+        .map(|(v, &g)| (v - group_mean(g)).powi(2))
         .sum();
     within / total
 }
 
-/// The test rows of each fold: every group (a slice, a world seed) whose
-/// number falls in the fold, `folds` folds by group number modulo.
-fn folds(groups: &[usize], folds: usize) -> impl Iterator<Item = (Vec<usize>, Vec<usize>)> + '_ {
-    (0..folds).map(move |fold| (0..groups.len()).partition(|&i| groups[i] % folds != fold))
-}
-
-fn rows_of(rows: &[Vec<f32>], indices: &[usize]) -> Vec<Vec<f32>> {
-    indices.iter().map(|&i| rows[i].clone()).collect()
+/// Every row's prediction by a model fitted on the other folds, as (row,
+/// prediction): `fold_count` folds by group number modulo, so that a
+/// group's rows (a slice's, a world seed's) are all in training or all in
+/// the test. `fit_predict` fits on its first rows and predicts its second.
+fn cross_predicted<T>(
+    rows: &[Vec<f32>],
+    groups: &[usize],
+    fold_count: usize,
+    mut fit_predict: impl FnMut(&[usize], Vec<Vec<f32>>, Vec<Vec<f32>>) -> Vec<T>,
+) -> Vec<(usize, T)> {
+    let rows_of = |indices: &[usize]| indices.iter().map(|&i| rows[i].clone()).collect();
+    (0..fold_count)
+        .flat_map(|fold| {
+            let (train, test): (Vec<usize>, Vec<usize>) =
+                (0..groups.len()).partition(|&i| groups[i] % fold_count != fold);
+            let predicted = fit_predict(&train, rows_of(&train), rows_of(&test));
+            test.into_iter().zip(predicted).collect::<Vec<_>>()
+        })
+        .collect()
 }
 
 /// Accuracy of the evaluation's classifier on `rows`, cross-validated over
-/// `fold_count` folds by group: a group's rows are all in training or all
-/// in the test.
+/// `fold_count` folds by group ([`cross_predicted`]).
 pub fn probe_accuracy(
     rows: &[Vec<f32>],
     labels: &[usize],
@@ -192,60 +201,36 @@ pub fn probe_accuracy(
     fold_count: usize,
 ) -> f64 {
     let classes = labels.iter().max().map_or(0, |m| m + 1);
-    let (mut right, mut total) = (0, 0);
-    for (train, test) in folds(groups, fold_count) {
+    let predicted = cross_predicted(rows, groups, fold_count, |train, fit, test| {
         let train_labels: Vec<usize> = train.iter().map(|&i| labels[i]).collect();
-        let predicted = classify(
-            &rows_of(rows, &train),
-            &train_labels,
-            classes,
-            &rows_of(rows, &test),
-            &FitConfig::default(),
-        );
-        right += test
-            .iter()
-            .zip(predicted)
-            .filter(|(&i, p)| labels[i] == *p)
-            .count();
-        total += test.len();
-    }
-    right as f64 / total as f64
+        classify(&fit, &train_labels, classes, &test, &FitConfig::default())
+    });
+    let right = predicted.iter().filter(|(i, p)| labels[*i] == *p).count();
+    right as f64 / predicted.len() as f64
 }
 
 /// RMSE of the evaluation's regressor on `rows`, cross-validated as
 /// [`probe_accuracy`] is.
 pub fn probe_rmse(rows: &[Vec<f32>], values: &[f64], groups: &[usize], fold_count: usize) -> f64 {
-    let (mut squared, mut total) = (0.0, 0);
-    for (train, test) in folds(groups, fold_count) {
+    let predicted = cross_predicted(rows, groups, fold_count, |train, fit, test| {
         let train_values: Vec<f64> = train.iter().map(|&i| values[i]).collect();
-        let predicted = regress(
-            &rows_of(rows, &train),
-            &train_values,
-            &rows_of(rows, &test),
-            &FitConfig::default(),
-        );
-        squared += test
-            .iter()
-            .zip(predicted)
-            .map(|(&i, p)| (values[i] - p).powi(2))
-            .sum::<f64>();
-        total += test.len();
-    }
-    (squared / total as f64).sqrt()
+        regress(&fit, &train_values, &test, &FitConfig::default())
+    });
+    let squared: f64 = predicted
+        .iter()
+        .map(|(i, p)| (values[*i] - p).powi(2))
+        .sum();
+    (squared / predicted.len() as f64).sqrt()
 }
 
 /// The slices `range` of every food in `foods`, `trials` trials each.
-pub fn playing_trials(
-    foods: &[pwf_agents::world::catalog::Food],
-    range: Range<u8>,
-    trials: u32,
-) -> Vec<Trial> {
+pub fn playing_trials(foods: &[Food], range: Range<u8>, trials: u32) -> Vec<Trial> {
     foods
         .iter()
         .flat_map(|food| {
-            range.clone().flat_map(move |slice| {
-                (0..trials).map(move |t| pwf_agents::world::catalog::trial(food, slice, t))
-            })
+            range
+                .clone()
+                .flat_map(move |slice| (0..trials).map(move |t| catalog::trial(food, slice, t)))
         })
         .collect()
 }

@@ -64,8 +64,9 @@ impl Food {
 
     /// Index of this food among the raw foods (boiled ones share their raw index).
     pub fn raw_index(&self) -> usize {
-        raw_foods()
+        catalog()
             .iter()
+            .filter(|f| !f.cooked)
             .position(|f| f.name == self.name)
             .expect("every boiled food has a raw one")
     }
@@ -81,6 +82,16 @@ fn parse_rgb(field: &str) -> [u8; 3] {
 
 /// Every food of the catalog, raw ones first, in the file's order.
 pub fn foods() -> Vec<Food> {
+    catalog().to_vec()
+}
+
+/// The catalog, parsed once: every simulated sample looks its food up.
+fn catalog() -> &'static [Food] {
+    static CATALOG: std::sync::OnceLock<Vec<Food>> = std::sync::OnceLock::new();
+    CATALOG.get_or_init(parse_catalog)
+}
+
+fn parse_catalog() -> Vec<Food> {
     CATALOG_CSV
         .lines()
         .filter(|line| !line.starts_with('#') && !line.starts_with("food,"))
@@ -131,9 +142,10 @@ pub fn boiled_foods() -> Vec<Food> {
 /// Finds a food by name (`apple`, `bell pepper` or `bell-pepper`), raw or boiled.
 pub fn food(name: &str, cooked: bool) -> Option<Food> {
     let wanted = name.replace('-', " ");
-    foods()
-        .into_iter()
+    catalog()
+        .iter()
         .find(|f| f.name == wanted && f.cooked == cooked)
+        .cloned()
 }
 
 /// One of the 14 slice types.

@@ -132,7 +132,7 @@ impl Item {
     ///   with edges that sag up to 30 % below the centre.
     pub fn of(seed: u64, trial: &Trial) -> Self {
         let catalog = food_of(trial);
-        let key = noise::hash_str(slice_key(trial));
+        let key = Keys::of(trial).item;
         let draw = |n: u64| noise::gaussian(seed, key, n);
         let mut food = catalog.clone();
         let fresh_modulus = catalog.youngs_modulus_kpa * (MODULUS_SIGMA_LOG * draw(0)).exp();
@@ -229,6 +229,9 @@ pub struct Handling {
     pub slip_m: f64,
     /// Restitution of the landing against the flesh's own, ×.
     pub restitution_factor: f64,
+    /// How strongly the landing excites each of the slice's three ringing
+    /// modes against a flat landing, × (flat or on an edge).
+    pub mode_mix: [f64; 3],
     /// The wrist force sensor's bias during the trial, N: it wanders with
     /// temperature and nobody re-zeroes it between trials, so the arm
     /// stops its push when the reading, not the force, reaches the target.
@@ -238,7 +241,7 @@ pub struct Handling {
 impl Handling {
     /// How `trial` handles its slice.
     pub fn of(seed: u64, trial: &Trial) -> Self {
-        let stream = noise::hash_str(&trial.id) ^ 0x4a4d;
+        let stream = Keys::of(trial).trial ^ 0x4a4d;
         let draw = |n: u64| noise::gaussian(seed, stream, n);
         Self {
             push_offset_mm: [
@@ -249,6 +252,7 @@ impl Handling {
             grasp_yaw_rad: 6f64.to_radians() * draw(3),
             slip_m: 0.3e-3 * draw(4),
             restitution_factor: (0.3 * draw(5)).exp(),
+            mode_mix: [7, 8, 9].map(|n| (0.4 * draw(n)).exp()),
             force_bias_n: FORCE_BIAS_SIGMA_N * draw(6),
         }
     }

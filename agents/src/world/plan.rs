@@ -127,6 +127,8 @@ pub struct ActionPlan {
     force_bias_n: f64,
     /// Where the dropped slice comes to rest, m.
     landing_m: [f64; 2],
+    /// How its landing excites each ringing mode, ×.
+    mode_mix: [f64; 3],
     keys: Keys,
     crackle: Crackle,
 }
@@ -201,6 +203,7 @@ impl ActionPlan {
             restitution,
             force_bias_n: handling.force_bias_n,
             landing_m: landing_position_m(seed, trial),
+            mode_mix: handling.mode_mix,
             keys: Keys::of(trial),
             crackle: item.crackle,
         };
@@ -484,6 +487,11 @@ impl ActionPlan {
     /// Where the dropped slice comes to rest, m.
     pub fn landing_m(&self) -> [f64; 2] {
         self.landing_m
+    }
+
+    /// How the slice's landing excites each of its three ringing modes, ×.
+    pub fn mode_mix(&self) -> [f64; 3] {
+        self.mode_mix
     }
 }
 

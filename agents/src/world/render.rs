@@ -61,34 +61,59 @@ fn face_half_extents_mm(food: &Food, trial: &Trial) -> (f64, f64) {
     }
 }
 
-/// Signed "inside" measure of the face outline at local point (u, v) mm:
-/// < 1 inside, with the rim where it approaches 1. A lump's outline is the
-/// slice's own; a boiled slice's edge sags into a wavier one.
-fn outline(item: &Item, seed: u64, trial: &Trial, u: f64, v: f64) -> f64 {
-    let food = &item.food;
-    let (a, b) = face_half_extents_mm(food, trial);
-    let phase = |n: u64| TAU_F * noise::uniform(seed, item.key, 100 + n);
-    let ellipse = ((u / a).powi(2) + (v / b).powi(2)).sqrt();
-    // Far outside even the widest wobble: no need for the angle.
-    if ellipse > 1.5 {
-        return ellipse;
-    }
-    let r = match food.shape {
-        Shape::Round => ellipse,
-        Shape::Strip | Shape::Rectangle => (u / a).abs().max((v / b).abs()),
-        Shape::Irregular => {
-            let phi = v.atan2(u);
-            let wobble =
-                1.0 + 0.12 * (3.0 * phi + phase(1)).sin() + 0.07 * (5.0 * phi + phase(2)).sin();
-            ellipse / wobble
+/// A slice's cut face seen from above, worked out once per frame: its
+/// half-extents and the phases of its lumps, so that the measure of each
+/// pixel costs no hashing.
+struct Outline {
+    shape: Shape,
+    half_extents_mm: (f64, f64),
+    /// A lump's own outline: the phases of its 3- and 5-fold wobble.
+    lump: [f64; 2],
+    /// A boiled slice's sagging edge: how far it droops, and its phases.
+    sag: f64,
+    droop: [f64; 2],
+}
+
+impl Outline {
+    fn new(item: &Item, seed: u64, trial: &Trial) -> Self {
+        let phase = |n: u64| TAU_F * noise::uniform(seed, item.key, 100 + n);
+        Self {
+            shape: item.food.shape,
+            half_extents_mm: face_half_extents_mm(&item.food, trial),
+            lump: [phase(1), phase(2)],
+            sag: item.sag,
+            droop: [phase(3), phase(4)],
         }
-    };
-    if item.sag > 0.0 {
-        let phi = v.atan2(u);
-        let droop = 0.12 * (3.0 * phi + phase(3)).sin() + 0.08 * (5.0 * phi + phase(4)).sin();
-        r / (1.0 + item.sag * droop)
-    } else {
-        r
+    }
+
+    /// Signed "inside" measure at local point (u, v) mm: < 1 inside, with
+    /// the rim where it approaches 1.
+    fn measure(&self, u: f64, v: f64) -> f64 {
+        let (a, b) = self.half_extents_mm;
+        let ellipse = ((u / a).powi(2) + (v / b).powi(2)).sqrt();
+        // Far outside even the widest wobble: no need for the angle.
+        if ellipse > 1.5 {
+            return ellipse;
+        }
+        let r = match self.shape {
+            Shape::Round => ellipse,
+            Shape::Strip | Shape::Rectangle => (u / a).abs().max((v / b).abs()),
+            Shape::Irregular => {
+                let phi = v.atan2(u);
+                let wobble = 1.0
+                    + 0.12 * (3.0 * phi + self.lump[0]).sin()
+                    + 0.07 * (5.0 * phi + self.lump[1]).sin();
+                ellipse / wobble
+            }
+        };
+        if self.sag > 0.0 {
+            let phi = v.atan2(u);
+            let droop =
+                0.12 * (3.0 * phi + self.droop[0]).sin() + 0.08 * (5.0 * phi + self.droop[1]).sin();
+            r / (1.0 + self.sag * droop)
+        } else {
+            r
+        }
     }
 }
 
@@ -187,7 +212,8 @@ pub fn overhead(
     let centre_mm = [pose.xy_m[0] * 1e3, pose.xy_m[1] * 1e3];
     let camera_mm = [500.0, 0.0, OVERHEAD_HEIGHT_MM];
     let focal_px = OVERHEAD_HEIGHT_MM / OVERHEAD_MM_PER_PX;
-    let (half_along, _) = face_half_extents_mm(food, trial);
+    let outline = Outline::new(&item, seed, trial);
+    let (half_along, _) = outline.half_extents_mm;
     let h0 = item.thickness_mm;
     let mut color = RgbImage::new(width, height);
     let mut depth = ImageBuffer::new(width, height);
@@ -206,7 +232,7 @@ pub fn overhead(
             let local = |p: [f64; 2]| {
                 let (x, y) = (p[0] - centre_mm[0], p[1] - centre_mm[1]);
                 let (u, v) = (cos * x + sin * y, -sin * x + cos * y);
-                (u, v, outline(&item, seed, trial, u, v))
+                (u, v, outline.measure(u, v))
             };
             let pixel_id = u64::from(py) * u64::from(width) + u64::from(px);
             let grain = noise::dither(seed, capture_stream, pixel_id);
@@ -540,7 +566,7 @@ impl WristRenderer {
                 let (fx, fy) = (f64::from(px), f64::from(py));
                 let food = top.as_ref().and_then(|(top, top_m)| {
                     let (x, y) = ground(fx, fy, *top_m);
-                    top.rgb(seed, x, y)
+                    top.rgb(x, y)
                 });
                 let rgb = food.unwrap_or_else(|| {
                     let (x, y) = ground(fx, fy, 0.0);
@@ -580,8 +606,8 @@ impl WristRenderer {
 }
 
 /// The top of the food being cut, looked up once a frame.
-struct FoodTop<'a> {
-    trial: &'a Trial,
+struct FoodTop {
+    outline: Outline,
     item: Item,
     /// Where the cut's plane crosses the food's middle, m: it runs along
     /// x, `thickness` from the food's end.
@@ -589,12 +615,12 @@ struct FoodTop<'a> {
     kerf: Kerf,
 }
 
-impl<'a> FoodTop<'a> {
-    fn new(seed: u64, trial: &'a Trial, kerf: Kerf) -> Self {
+impl FoodTop {
+    fn new(seed: u64, trial: &Trial, kerf: Kerf) -> Self {
         let [x0, y0] = slice_position_m(seed, trial);
         let item = Item::of(seed, trial);
         Self {
-            trial,
+            outline: Outline::new(&item, seed, trial),
             centre_m: [x0, y0 + item.thickness_mm * 1e-3],
             item,
             kerf,
@@ -604,9 +630,9 @@ impl<'a> FoodTop<'a> {
     /// The colour at board point `(x, y)` m, if the food is there: its
     /// skin, the dark kerf along the cut's plane, or (once cut through)
     /// the board between slice and rest.
-    fn rgb(&self, seed: u64, x: f64, y: f64) -> Option<[u8; 3]> {
+    fn rgb(&self, x: f64, y: f64) -> Option<[u8; 3]> {
         let (u, v) = ((x - self.centre_m[0]) * 1e3, (y - self.centre_m[1]) * 1e3);
-        if outline(&self.item, seed, self.trial, u, v) >= 1.0 {
+        if self.outline.measure(u, v) >= 1.0 {
             return None;
         }
         let food = &self.item.food;

@@ -70,7 +70,7 @@ const CLICK_GRID_S: f64 = 0.001;
 #[derive(Debug, Clone)]
 enum Heard {
     /// A moment of a playing skill.
-    Contact(Cue),
+    Contact(ContactSound),
     /// A whole cut.
     Cut(CutSound),
 }
@@ -88,6 +88,20 @@ struct CutSound {
     knock_energy: f64,
 }
 
+/// What a playing skill's cue needs beyond the cue, worked out once per
+/// cue rather than per frame.
+#[derive(Debug, Clone)]
+struct ContactSound {
+    cue: Cue,
+    mass_kg: f64,
+    crackle: Crackle,
+    /// Each ringing mode's weight for how this drop lands.
+    mode_weights: [f64; 3],
+    /// The board microphone's gain for where the slice lands: 1 at the
+    /// board's centre, less the farther away.
+    board_gain: f64,
+}
+
 /// A cue placed on the rig clock, with the slice it sounds like.
 #[derive(Debug, Clone)]
 pub struct PlacedCue {
@@ -95,26 +109,30 @@ pub struct PlacedCue {
     /// When the plan started, s on the stream's own time axis.
     origin_s: f64,
     food: Food,
-    mass_kg: f64,
     keys: Keys,
-    /// Where a dropped slice lands, m.
-    landing_m: [f64; 2],
-    crackle: Crackle,
 }
 
 impl PlacedCue {
     /// The cues of `plan`, whose skill started `origin_s` into the stream.
     pub fn from_plan(plan: &ActionPlan, origin_s: f64) -> Vec<PlacedCue> {
+        let to_mic = |xy: [f64; 2]| (xy[0] - BOARD_MIC_M[0]).hypot(xy[1] - BOARD_MIC_M[1]);
+        let board_gain =
+            (ATTENUATION_M + to_mic([0.5, 0.0])) / (ATTENUATION_M + to_mic(plan.landing_m()));
+        let mix = plan.mode_mix();
+        let mode_weights = [0, 1, 2].map(|k| MODES[k].1 * mix[k]);
         plan.cues()
             .into_iter()
             .map(|cue| PlacedCue {
-                heard: Heard::Contact(cue),
+                heard: Heard::Contact(ContactSound {
+                    cue,
+                    mass_kg: plan.slice_mass_kg(),
+                    crackle: plan.crackle(),
+                    mode_weights,
+                    board_gain,
+                }),
                 origin_s,
                 food: plan.food().clone(),
-                mass_kg: plan.slice_mass_kg(),
                 keys: plan.keys(),
-                landing_m: plan.landing_m(),
-                crackle: plan.crackle(),
             })
             .collect()
     }
@@ -126,14 +144,7 @@ impl PlacedCue {
         let knock_energy = 0.6 + (speed / 0.02).min(1.4);
         PlacedCue {
             food: plan.food().clone(),
-            mass_kg: 0.0,
             keys: plan.keys(),
-            landing_m: [0.0; 2],
-            // A cut's cracks come from its plan; this is for the hand's.
-            crackle: Crackle {
-                density: 1.0,
-                pitch: 1.0,
-            },
             heard: Heard::Cut(CutSound {
                 plan,
                 cracks,
@@ -146,16 +157,16 @@ impl PlacedCue {
     /// The span of stream time this cue can be heard in, s.
     pub fn span_s(&self) -> (f64, f64) {
         match &self.heard {
-            Heard::Contact(Cue::Deform { start_s, end_s, .. }) => {
-                (self.origin_s + start_s, self.origin_s + end_s + CLICK_S)
-            }
-            Heard::Contact(Cue::Motion { start_s, end_s }) => {
-                (self.origin_s + start_s, self.origin_s + end_s)
-            }
-            Heard::Contact(Cue::Impact { t_s, .. }) => {
-                let (_, decay) = modes(&self.food);
-                (self.origin_s + t_s, self.origin_s + t_s + decay * 8.0)
-            }
+            Heard::Contact(contact) => match contact.cue {
+                Cue::Deform { start_s, end_s, .. } => {
+                    (self.origin_s + start_s, self.origin_s + end_s + CLICK_S)
+                }
+                Cue::Motion { start_s, end_s } => (self.origin_s + start_s, self.origin_s + end_s),
+                Cue::Impact { t_s, .. } => {
+                    let (_, decay) = modes(&self.food);
+                    (self.origin_s + t_s, self.origin_s + t_s + decay * 8.0)
+                }
+            },
             Heard::Cut(CutSound { plan, .. }) => (
                 self.origin_s,
                 self.origin_s + plan.through_s() + KNOCK_DECAY_S * 8.0,
@@ -218,11 +229,11 @@ pub fn render(
 fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f64 {
     let food = &placed.food;
     let local = t - placed.origin_s;
-    let cue = match &placed.heard {
-        Heard::Contact(cue) => *cue,
+    let contact = match &placed.heard {
+        Heard::Contact(contact) => contact,
         Heard::Cut(cut) => return cut_sample(cut, placed.keys, local, n, seed, mount),
     };
-    match cue {
+    match contact.cue {
         Cue::Deform {
             start_s,
             end_s,
@@ -250,7 +261,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                     / 8.0;
                 value += 0.03 * loudness * wet * wet * squish;
             }
-            value + loudness * crunch(placed, seed, start_s, end_s, local)
+            value + loudness * crunch(placed, contact.crackle, seed, start_s, end_s, local)
         }
         Cue::Motion { start_s, end_s } => {
             if local < start_s || local > end_s {
@@ -277,22 +288,17 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                 Mount::Knife | Mount::Tongs => 0.05,
             };
             let (f0, decay) = modes(food);
-            let energy = (placed.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
-            let distance = match mount {
-                Mount::Board => {
-                    let d = |xy: [f64; 2]| (xy[0] - BOARD_MIC_M[0]).hypot(xy[1] - BOARD_MIC_M[1]);
-                    (ATTENUATION_M + d([0.5, 0.0])) / (ATTENUATION_M + d(placed.landing_m))
-                }
-                _ => 1.0,
+            let energy = (contact.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
+            let distance = if mount == Mount::Board {
+                contact.board_gain
+            } else {
+                1.0
             };
-            // How the slice lands (flat, on an edge) sets which modes ring.
-            let landing = noise::hash_str("landing") ^ placed.keys.trial;
-            let ring: f64 = [(1.0, 1.0), (2.76, 0.5), (5.40, 0.25)]
+            let ring: f64 = MODES
                 .iter()
-                .enumerate()
-                .map(|(k, &(ratio, weight))| {
-                    let excited = weight * (0.4 * noise::gaussian(seed, landing, k as u64)).exp();
-                    excited * (-since * ratio / decay).exp() * (TAU * f0 * ratio * since).sin()
+                .zip(contact.mode_weights)
+                .map(|(&(ratio, _), weight)| {
+                    weight * (-since * ratio / decay).exp() * (TAU * f0 * ratio * since).sin()
                 })
                 .sum();
             let thud = if since < 0.002 {
@@ -305,6 +311,9 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
     }
 }
 
+/// A slice's three ringing modes: frequency over the fundamental, and
+/// weight in a flat landing.
+const MODES: [(f64, f64); 3] = [(1.0, 1.0), (2.76, 0.5), (5.40, 0.25)];
 /// Where the board's microphone is taped, m, base frame.
 const BOARD_MIC_M: [f64; 2] = [0.35, 0.12];
 /// Distance over which a knock through the board halves, m.
@@ -368,12 +377,19 @@ fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: 
 }
 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
-fn crunch(placed: &PlacedCue, seed: u64, start_s: f64, end_s: f64, local: f64) -> f64 {
+fn crunch(
+    placed: &PlacedCue,
+    crackle: Crackle,
+    seed: u64,
+    start_s: f64,
+    end_s: f64,
+    local: f64,
+) -> f64 {
     let food = &placed.food;
     let s = stiffness(food);
     let dryness = 1.0 - food.water_pct / 100.0;
-    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * placed.crackle.density;
-    let pitch = (1500.0 + 3500.0 * s) * placed.crackle.pitch;
+    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * crackle.density;
+    let pitch = (1500.0 + 3500.0 * s) * crackle.pitch;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
@@ -399,16 +415,39 @@ mod tests {
     use crate::world::catalog::{food, trial};
     use pwf_protocol::messages::Action;
 
+    /// RMS of the 0.25 s from a drop's first impact (the lift's and the
+    /// return's motor whine fall outside it), averaged over 10 trials so
+    /// that each trial's coupling (±6 dB per microphone) averages out.
     fn drop_rms(name: &str, mount: Mount) -> f64 {
-        let plan = ActionPlan::new(
-            3,
-            &trial(&food(name, false).unwrap(), 3, 0),
-            Action::Release,
-        );
-        let cues = PlacedCue::from_plan(&plan, 0.0);
-        let mut out = vec![0.0f32; (plan.duration_s() * 48_000.0) as usize];
-        render(&mut out, 0, 48_000, 3, mount, &cues);
-        (out.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>() / out.len() as f64).sqrt()
+        let rms: f64 = (0..10)
+            .map(|t| {
+                let plan = ActionPlan::new(
+                    3,
+                    &trial(&food(name, false).unwrap(), 3, t),
+                    Action::Release,
+                );
+                let first_impact_s = plan
+                    .cues()
+                    .iter()
+                    .find_map(|c| match c {
+                        Cue::Impact { t_s, .. } => Some(*t_s),
+                        _ => None,
+                    })
+                    .expect("a release drops the slice");
+                let cues = PlacedCue::from_plan(&plan, 0.0);
+                let mut out = vec![0.0f32; 12_000];
+                render(
+                    &mut out,
+                    (first_impact_s * 48_000.0) as u64,
+                    48_000,
+                    3,
+                    mount,
+                    &cues,
+                );
+                rms(&out)
+            })
+            .sum();
+        rms / 10.0
     }
 
     #[test]
