@@ -91,7 +91,7 @@ fn as_f32(rows: &[Vec<f64>]) -> Vec<Vec<f32>> {
 /// Thresholds, and why they are not the 10 % of the total that issue 20
 /// asks for everywhere:
 /// - each principal component of `A_play`: at least 3 % of its variance
-///   within slices. Nine of the ten hold 10 % or more (13–60 %); the sixth
+///   within slices. Nine of the ten hold 10 % or more (14–60 %); the sixth
 ///   holds 5 %, and the reason is not yet found.
 /// - `z_f`, `Δz` and `w_g`: a within-slice deviation of at least 0.1 mm
 ///   (the position reading's noise alone), against micrometres in the
@@ -133,7 +133,9 @@ fn a_slices_trials_are_not_copies() {
 /// width is a direct measure of the slice; a contact microphone's sound
 /// carries its thickness only through loudness and timing, which the
 /// coupling and the landing blur. A world that lets the sound beat the
-/// gripper synthesises the sound from the width.
+/// gripper synthesises the sound from the width. The target is the slice's
+/// nominal thickness (its label), not the evaluation's width target, which
+/// is the gripper's own reading `w_g` and so a part of `P`.
 #[test]
 fn the_sound_predicts_width_no_better_than_the_gripper() {
     let (trials, features) = played();
