@@ -134,6 +134,11 @@ const FAST_M_S: f64 = 0.1;
 const APPROACH_M_S: f64 = 0.01;
 const PRESS_M_S: f64 = 0.005;
 const PRESS_HOLD_S: f64 = 0.25;
+/// How long a grasp holds before the skill ends: the hand's grasp shows in
+/// the arm's states only once the gripper poller has read it, so a skill
+/// that ended as the grasp command returned could end before any state
+/// carried its force (seen under load: `w_g` missing, peak 0 N).
+const GRASP_HOLD_S: f64 = 0.25;
 const DROP_S: f64 = 0.5;
 
 impl Skill {
@@ -176,6 +181,9 @@ impl Skill {
                 Step::Gripper(GripperCommand::MoveTo(site.open_width_m)),
                 fast(site.above_food(site.grasp_height_m)),
                 Step::Gripper(GripperCommand::Grasp(GRASP_FORCE_N)),
+                Step::Arm(Segment::Hold {
+                    seconds: GRASP_HOLD_S,
+                }),
             ],
             Action::Release => vec![
                 fast(site.above_food(RELEASE_HEIGHT_M)),
