@@ -69,6 +69,8 @@ enum Commands {
     Import(dataset::import::ImportArgs),
     /// The paper's evaluation end to end: embeddings, Table 1, Table 2, Figure 7.
     Eval(Box<eval::EvalArgs>),
+    /// One scorecard over `pwf eval` reports of several world seeds.
+    EvalSummary(eval::summary::SummaryArgs),
     /// Measure pwf against its baselines (`pwf bench fabric`).
     Bench(bench::BenchArgs),
     /// A secured rig's CA, certificates, Zenoh configs and access control.
@@ -185,6 +187,7 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
         Commands::Mfcc(args) => mfcc::run(&args),
         Commands::Features(args) => features::run(&args),
         Commands::Eval(args) => eval::run(&args),
+        Commands::EvalSummary(args) => eval::summary::run(&args),
         Commands::Ros2Bag(args) => {
             let written = ros2_bag::run(&args)?;
             println!(

@@ -2,6 +2,7 @@
 //! channel, for `pwf info`, replay and the tests.
 
 use std::collections::BTreeMap;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
@@ -125,12 +126,40 @@ fn stream(
 /// The metadata records of a recording, by name, read past its chunks
 /// without decompressing them.
 pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>>, Error> {
+    let mut out = BTreeMap::new();
+    metadata_records(path, |m| {
+        out.insert(m.name, m.metadata);
+        ControlFlow::Continue(())
+    })?;
+    Ok(out)
+}
+
+/// The recording's `pwf.run` metadata (the rig, when it started, and what
+/// `pwf record --run-info` added), read only as far as it: the recorder
+/// writes it first, so this costs a recording's first chunks, not the
+/// whole file. `None` if the file has none.
+pub fn run_metadata(path: &Path) -> Result<Option<BTreeMap<String, String>>, Error> {
+    let mut found = None;
+    metadata_records(path, |m| {
+        if m.name != sink::RUN_METADATA {
+            return ControlFlow::Continue(());
+        }
+        found = Some(m.metadata);
+        ControlFlow::Break(())
+    })?;
+    Ok(found)
+}
+
+/// Each metadata record of a recording in file order, until `each` breaks.
+fn metadata_records(
+    path: &Path,
+    mut each: impl FnMut(mcap::records::Metadata) -> ControlFlow<()>,
+) -> Result<(), Error> {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     use std::io::Read;
     let mut file = open(path)?;
     let mut reader =
         LinearReader::new_with_options(LinearReaderOptions::default().with_emit_chunks(true));
-    let mut out = BTreeMap::new();
     while let Some(event) = reader.next_event() {
         match event.map_err(Error::mcap(path))? {
             LinearReadEvent::ReadRequest(need) => {
@@ -142,13 +171,15 @@ pub fn metadata(path: &Path) -> Result<BTreeMap<String, BTreeMap<String, String>
                     if let Record::Metadata(m) =
                         mcap::parse_record(opcode, data).map_err(Error::mcap(path))?
                     {
-                        out.insert(m.name, m.metadata);
+                        if each(m).is_break() {
+                            return Ok(());
+                        }
                     }
                 }
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The files of recordings as a user names them, each once, in order: a

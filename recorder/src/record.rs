@@ -28,7 +28,7 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use pwf_agent::clock;
 use pwf_agent::connect::ConnectArgs;
 use pwf_agent::serve::query_body;
@@ -102,8 +102,34 @@ pub struct RecordArgs {
     /// smaller file that Foxglove cannot show.
     #[arg(long)]
     pub no_foxglove: bool,
+    /// A fact about the run for the recording's `pwf.run` metadata, as
+    /// KEY=VALUE (repeatable): what a reader needs to tell runs apart, such
+    /// as the simulated world's seed, which `pwf rig up` adds itself.
+    #[arg(long = "run-info", value_name = "KEY=VALUE", value_parser = parse_run_info)]
+    pub run_info: Vec<(String, String)>,
     #[command(flatten)]
     pub connect: ConnectArgs,
+}
+
+/// Keys of `pwf.run` that the recorder writes itself.
+const RUN_KEYS: [&str; 6] = [
+    "rig",
+    "recorder_version",
+    "started_ns",
+    "subscription",
+    "log_time",
+    "publish_time",
+];
+
+fn parse_run_info(spec: &str) -> Result<(String, String)> {
+    let (key, value) = spec
+        .split_once('=')
+        .filter(|(key, _)| !key.is_empty())
+        .ok_or_else(|| anyhow!("--run-info {spec:?} is not of the form KEY=VALUE"))?;
+    if RUN_KEYS.contains(&key) {
+        bail!("--run-info {key}: the recorder writes {key} itself");
+    }
+    Ok((key.to_owned(), value.to_owned()))
 }
 
 impl RecordArgs {
@@ -299,7 +325,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             .name("mcap-writer".into())
             .spawn(move || writer_thread(sink, shared, metadata_rx, foxglove_views, failed))?
     };
-    let run_metadata: BTreeMap<String, String> = [
+    let built_in = [
         ("rig".to_owned(), rig.to_string()),
         (
             "recorder_version".to_owned(),
@@ -315,9 +341,11 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             "publish_time".to_owned(),
             "capture time t_ns on the agent's clock".to_owned(),
         ),
-    ]
-    .into();
-    metadata_tx.send(("pwf.run".into(), run_metadata))?;
+    ];
+    debug_assert!(built_in.iter().map(|(k, _)| k.as_str()).eq(RUN_KEYS));
+    let run_metadata: BTreeMap<String, String> =
+        built_in.into_iter().chain(args.run_info.clone()).collect();
+    metadata_tx.send((sink::RUN_METADATA.into(), run_metadata))?;
 
     let intake = shared.clone();
     let max_sample = args.max_sample_mb.saturating_mul(1 << 20);
@@ -500,4 +528,23 @@ pub fn print_summary(summary: &RecordSummary) {
         intake.drops
     );
     print!("{}", stats::table(&summary.stats));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_info_takes_key_value_and_refuses_the_recorders_own_keys() {
+        assert_eq!(
+            parse_run_info("world_seed=3").unwrap(),
+            ("world_seed".to_owned(), "3".to_owned())
+        );
+        // A value may hold '=' itself.
+        assert_eq!(parse_run_info("note=a=b").unwrap().1, "a=b");
+        for bad in ["world_seed", "=3", "rig=lab2"] {
+            let error = parse_run_info(bad).unwrap_err().to_string();
+            assert!(error.starts_with("--run-info"), "{bad}: {error}");
+        }
+    }
 }

@@ -33,6 +33,10 @@ use crate::foxglove::{self, View};
 use crate::stats::Stats;
 use crate::Error;
 
+/// The metadata record a recorder writes first, describing the run: the
+/// rig, when it started, and what `pwf record --run-info` added.
+pub const RUN_METADATA: &str = "pwf.run";
+
 /// Longest time a received sample waits in memory before reaching the OS.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// Message encoding of every pwf channel.

@@ -385,7 +385,9 @@ pub fn run(args: &ImportArgs) -> Result<usize> {
     .into_iter()
     .map(|(k, v)| (k.to_owned(), v))
     .collect();
-    writer.sink.add_metadata("pwf.run", run)?;
+    writer
+        .sink
+        .add_metadata(pwf_recorder::sink::RUN_METADATA, run)?;
     let imported = [
         ("source".to_owned(), args.dir.display().to_string()),
         ("trials".to_owned(), trials.len().to_string()),

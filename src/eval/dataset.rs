@@ -65,6 +65,41 @@ pub struct Dataset {
     pub samples: Vec<Sample>,
     /// Trial id and why it was left out.
     pub dropped: Vec<(String, String)>,
+    /// The recordings' simulated-world seeds, one per recording (a split
+    /// recording's files are one): `None` for a real rig's, or for one
+    /// recorded before `pwf rig up` kept the seed.
+    pub world_seeds: Vec<Option<u64>>,
+}
+
+/// Each recording's world seed, from its files' `pwf.run` metadata: the
+/// splits of one recording repeat the same record (rig and start time), so
+/// they count once.
+fn world_seeds(files: &[PathBuf]) -> Result<Vec<Option<u64>>> {
+    let mut runs = std::collections::BTreeMap::new();
+    for file in files {
+        let run = pwf_recorder::read::run_metadata(file)?.unwrap_or_default();
+        let seed = match run.get("world_seed") {
+            Some(seed) => Some(seed.parse::<u64>().with_context(|| {
+                format!(
+                    "{}: world_seed {seed:?} is not an unsigned integer",
+                    file.display()
+                )
+            })?),
+            None => None,
+        };
+        // A file without pwf.run is a recording of its own.
+        let key = (
+            run.get("rig").cloned(),
+            run.get("started_ns").cloned(),
+            file.clone(),
+        );
+        let key = match key {
+            (Some(rig), Some(started), _) => (rig, started, None),
+            (_, _, file) => (String::new(), String::new(), Some(file)),
+        };
+        runs.insert(key, seed);
+    }
+    Ok(runs.into_values().collect())
 }
 
 /// The recordings behind `paths`: a file as it is, a directory's `.mcap`
@@ -133,7 +168,8 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
     let camera_suffix = format!("/{camera}/color");
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
     let mut captures = Captures::default();
-    for file in &pwf_recorder::read::with_splits(files) {
+    let files = pwf_recorder::read::with_splits(files);
+    for file in &files {
         let mut first = true;
         pwf_recorder::read::for_each_message(file, |m| {
             if std::mem::take(&mut first) {
@@ -147,12 +183,13 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
     if features.is_empty() {
         bail!(
             "no trials in {}: a recording needs the conductor's events on pwf/<rig>/events",
-            list(files)
+            list(&files)
         );
     }
     let mut dataset = Dataset {
         samples: Vec::new(),
         dropped: Vec::new(),
+        world_seeds: world_seeds(&files)?,
     };
     // A cutting trial is not a sample: its A_cut is its slice's playing
     // trials' too.

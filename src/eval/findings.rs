@@ -27,6 +27,35 @@ pub struct Finding {
     pub held: Option<bool>,
     /// The numbers that decide it, or why it cannot be checked.
     pub numbers: String,
+    /// Whether it held in each evaluation seed's own tables (the tables'
+    /// means decide `held`).
+    pub per_seed: Vec<Option<bool>>,
+}
+
+impl Finding {
+    /// In how many seeds it held, of those in which it could be checked.
+    pub fn seeds_held(&self) -> (usize, usize) {
+        let checked = self.per_seed.iter().flatten().count();
+        let held = self.per_seed.iter().filter(|h| **h == Some(true)).count();
+        (held, checked)
+    }
+}
+
+/// The findings checked on the means, with each seed's outcome beside
+/// them (`seeds` gives each seed's findings, in the same order).
+pub fn with_seeds(
+    on_means: Vec<Finding>,
+    seeds: impl Iterator<Item = Vec<Finding>>,
+) -> Vec<Finding> {
+    let seeds: Vec<Vec<Finding>> = seeds.collect();
+    on_means
+        .into_iter()
+        .enumerate()
+        .map(|(i, finding)| Finding {
+            per_seed: seeds.iter().map(|s| s[i].held).collect(),
+            ..finding
+        })
+        .collect()
 }
 
 /// Whether a lower value is the better one.
@@ -193,6 +222,7 @@ pub fn check(table1: &Cells, table2_cells: Option<&Cells>) -> Vec<Finding> {
             statement,
             held,
             numbers,
+            per_seed: vec![held],
         })
         .collect()
 }
@@ -254,22 +284,86 @@ pub fn tally(findings: &[Finding]) -> (usize, usize) {
     (held, checked)
 }
 
-/// The scorecard as Markdown: a line per finding.
-pub fn markdown(findings: &[Finding]) -> String {
+/// How far from the paper's a cell may lie and still count as near it,
+/// points of accuracy: the simulated world's target (a world that
+/// reproduces the paper's findings need not reproduce its numbers, but
+/// should not be a different task).
+pub const NEAR_POINTS: f64 = 25.0;
+
+/// How near a report's accuracy cells are to the paper's: how many of the
+/// cells both have lie within `points` of the paper's, and the furthest.
+/// The width is an RMSE, not an accuracy, and is left out.
+pub fn closeness(table1: &Cells, table2: Option<&Cells>, points: f64) -> String {
+    let (paper1, paper2) = super::paper::published();
+    let mut shared = Vec::new();
+    for (table, ours, paper) in [(1, Some(table1), &paper1), (2, table2, &paper2)] {
+        let Some(ours) = ours else { continue };
+        for row in PaperRow::ALL {
+            for task in [
+                Task::Food,
+                Task::Hardness,
+                Task::Juiciness,
+                Task::SliceType,
+                Task::Cooked,
+            ] {
+                if let (Some(o), Some(p)) = (ours.get(row, task), paper.get(row, task)) {
+                    shared.push((table, row, task, o, p));
+                }
+            }
+        }
+    }
+    let within = shared
+        .iter()
+        .filter(|(.., o, p)| (o - p).abs() <= points)
+        .count();
+    let furthest = shared
+        .iter()
+        .max_by(|a, b| (a.3 - a.4).abs().total_cmp(&(b.3 - b.4).abs()))
+        .map(|(table, row, task, o, p)| {
+            format!(
+                "; furthest: Table {table}, {} {}, {o:.1} against {p:.1}",
+                row.name(),
+                task.key()
+            )
+        })
+        .unwrap_or_default();
+    format!(
+        "{within} of the {} accuracy cells shared with the paper lie within {points} points of it{furthest}.",
+        shared.len()
+    )
+}
+
+/// The scorecard as Markdown: a line per finding and, with several seeds
+/// (`seeds` names them: "evaluation seeds", "world seeds"), in how many
+/// each held; then `closeness`.
+pub fn markdown(findings: &[Finding], seeds_are: &str, closeness: &str) -> String {
     let (held, checked) = tally(findings);
+    let seeds = findings.first().map_or(1, |f| f.per_seed.len());
     let mut md = format!(
         "# The paper's findings\n\n{held} of the 12 hold ({checked} could be checked). \
-         Each is a check on this report's tables; the paper's own tables hold all 12.\n\n\
-         | # | finding | held | numbers |\n|---|---|---|---|\n"
+         Each is a check on this report's tables; the paper's own tables hold all 12. {closeness}\n\n"
     );
+    if seeds > 1 {
+        md += &format!(
+            "Held or not on the tables' means over {seeds} {seeds_are}; \"in seeds\" says in how many \
+             of the seeds' own tables it held.\n\n| # | finding | held | in seeds | numbers |\n|---|---|---|---|---|\n"
+        );
+    } else {
+        md += "| # | finding | held | numbers |\n|---|---|---|---|\n";
+    }
     for f in findings {
         let mark = match f.held {
             Some(true) => "yes",
             Some(false) => "**no**",
             None => "—",
         };
+        let in_seeds = match f.seeds_held() {
+            _ if seeds == 1 => String::new(),
+            (_, 0) => "— | ".into(),
+            (held, checked) => format!("{held} of {checked} | "),
+        };
         md += &format!(
-            "| {} | {} | {mark} | {} |\n",
+            "| {} | {} | {mark} | {in_seeds}{} |\n",
             f.number, f.statement, f.numbers
         );
     }
@@ -313,6 +407,48 @@ mod tests {
         let findings = check(&published().0, Some(&cooked));
         assert_eq!(findings[11].held, Some(false), "{}", findings[11].numbers);
         assert_eq!(tally(&findings), (11, 12));
-        assert!(markdown(&findings).contains("11 of the 12 hold"));
+        assert!(markdown(&findings, "evaluation seeds", "").contains("11 of the 12 hold"));
+    }
+
+    #[test]
+    fn each_seeds_outcome_is_kept_beside_the_means() {
+        let (table1, table2) = published();
+        let mut swapped = table1.clone();
+        swapped.set(PaperRow::F, Task::SliceType, 41.0);
+        let seeds = [
+            check(&table1, Some(&table2)),
+            check(&swapped, Some(&table2)),
+            check(&table1, None),
+        ];
+        let findings = with_seeds(check(&table1, Some(&table2)), seeds.into_iter());
+        assert_eq!(findings[5].seeds_held(), (2, 3), "finding 6");
+        assert_eq!(findings[0].seeds_held(), (3, 3), "finding 1");
+        assert_eq!(
+            findings[10].seeds_held(),
+            (2, 2),
+            "finding 11: one seed without Table 2"
+        );
+        let md = markdown(&findings, "world seeds", "");
+        assert!(
+            md.contains("| in seeds |") && md.contains("| yes | 2 of 3 |"),
+            "{md}"
+        );
+        assert!(md.contains("over 3 world seeds"), "{md}");
+    }
+
+    #[test]
+    fn closeness_counts_the_accuracy_cells_near_the_papers() {
+        let (mut table1, table2) = published();
+        assert!(
+            closeness(&table1, Some(&table2), 25.0).starts_with("47 of the 47 accuracy cells"),
+            "Table 1's 40 cells less its 8 widths, and Table 2's 15"
+        );
+        table1.set(PaperRow::S, Task::SliceType, 90.0);
+        let line = closeness(&table1, None, 25.0);
+        assert!(line.starts_with("31 of the 32"), "{line}");
+        assert!(
+            line.contains("furthest: Table 1, S slice_type, 90.0 against 40.5"),
+            "{line}"
+        );
     }
 }

@@ -24,6 +24,7 @@ mod paper;
 mod protocol;
 mod report;
 mod spaces;
+pub mod summary;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -81,6 +82,12 @@ pub struct EvalArgs {
     /// Seeds the split, the initial weights and the triplets.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Evaluation seeds (SEED, SEED+1, …): the splits, embeddings and
+    /// classifiers are made again with each, and every cell reports the
+    /// mean with its 95 % interval. The live models and figures are the
+    /// first seed's.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub seeds: u64,
     /// What the split of food type, slice type and width holds out: a whole
     /// slice of every food (its trials are near-copies), or one trial of
     /// every slice.
@@ -116,12 +123,43 @@ impl Stages {
 }
 
 /// One row of a table: what was scored, and its score on each task.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Row {
     /// Row label.
     pub name: String,
     /// Scores by task.
     pub scores: Vec<(Task, Score)>,
+}
+
+impl Row {
+    /// One table's rows over the evaluation seeds (each seed's rows in the
+    /// same order): each score the seeds' mean, with its interval.
+    pub(crate) fn over_seeds<'r>(seeds: impl Iterator<Item = &'r [Row]>) -> Vec<Row> {
+        let seeds: Vec<&[Row]> = seeds.collect();
+        seeds[0]
+            .iter()
+            .enumerate()
+            .map(|(i, row)| Row {
+                name: row.name.clone(),
+                scores: row
+                    .scores
+                    .iter()
+                    .enumerate()
+                    .map(|(j, (task, _))| {
+                        let scores: Vec<Score> = seeds
+                            .iter()
+                            .map(|rows| {
+                                let (same_task, score) = &rows[i].scores[j];
+                                debug_assert!(rows[i].name == row.name && same_task == task);
+                                score.clone()
+                            })
+                            .collect();
+                        (*task, Score::over_seeds(&scores))
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -239,9 +277,10 @@ impl Training<'_> {
             .clone()
             .unwrap_or_else(|| self.args.out.join("checkpoints"))
             .join(format!(
-                "{}-{}-{:016x}",
+                "{}-{}-seed{}-{:016x}",
                 table.name,
                 metric.name(),
+                self.config.seed,
                 self.inputs_fingerprint(&train_samples)
             ));
         let steps = self.config.epochs * train_samples.len().div_ceil(self.config.batch_size);
@@ -399,14 +438,7 @@ fn floor_rows(tasks: &[Task], table: &Table, held_out: HeldOut) -> [Row; 2] {
             .iter()
             .filter_map(|&task| {
                 let value = protocol::chance(task, &table.samples)?;
-                Some((
-                    task,
-                    Score {
-                        value,
-                        tested: 0,
-                        folds: 0,
-                    },
-                ))
+                Some((task, Score::single(value, 0, 0)))
             })
             .collect(),
     };
@@ -431,7 +463,8 @@ fn evaluate(
     held_outs: &[HeldOut],
     stages: &mut Stages,
 ) -> Result<(Vec<Vec<Row>>, Vec<Embedder>)> {
-    let embedders = stages.time(&format!("embeddings ({})", table.name), || {
+    let seed = training.config.seed;
+    let embedders = stages.time(&format!("embeddings ({}, seed {seed})", table.name), || {
         metrics
             .iter()
             .map(|&m| training.train(m, table))
@@ -468,17 +501,132 @@ fn evaluate(
             as_f32(&spaces::a_cut_space(&table.samples)?),
         ));
     }
-    let rows = stages.time(&format!("classifiers ({})", table.name), || {
-        Ok(held_outs
-            .iter()
-            .map(|&held_out| {
-                let mut rows = score_rows(&inputs, tasks, table, fit, held_out);
-                rows.extend(floor_rows(tasks, table, held_out));
-                rows
-            })
-            .collect())
-    })?;
+    let rows = stages.time(
+        &format!("classifiers ({}, seed {seed})", table.name),
+        || {
+            Ok(held_outs
+                .iter()
+                .map(|&held_out| {
+                    let mut rows = score_rows(&inputs, tasks, table, fit, held_out);
+                    rows.extend(floor_rows(tasks, table, held_out));
+                    rows
+                })
+                .collect())
+        },
+    )?;
     Ok((rows, embedders))
+}
+
+/// What every evaluation seed evaluates: the samples, their trunk
+/// features, Table 1's metrics and the foods that come boiled too.
+struct Inputs<'a> {
+    args: &'a EvalArgs,
+    trunk: &'a Trunk,
+    samples: &'a [Sample],
+    features: &'a [Vec<f32>],
+    table1_metrics: &'a [Metric],
+    boiled: std::collections::BTreeSet<&'a str>,
+}
+
+/// Table 2's rows leaving one food out, and leaving one food item out.
+type Table2Rows = (Vec<Row>, Vec<Row>);
+
+/// One evaluation seed's tables, and what its first table trained.
+struct SeedRun<'a> {
+    training: Training<'a>,
+    table1: Table<'a>,
+    rows1: Vec<Row>,
+    embedders1: Vec<Embedder>,
+    /// Table 2 leaving one food out, and one food item out; `None` without
+    /// boiled foods.
+    rows2: Option<Table2Rows>,
+    fit: FitConfig,
+}
+
+/// The paper's findings on a Table 1 and Table 2 (both ways; the paper's
+/// is leave one item out).
+fn findings_of(rows1: &[Row], rows2: Option<&Table2Rows>) -> Vec<findings::Finding> {
+    findings::check(
+        &paper::Cells::of_rows(rows1),
+        rows2
+            .map(|(_, by_item)| paper::Cells::of_rows(by_item))
+            .as_ref(),
+    )
+}
+
+impl<'a> Inputs<'a> {
+    /// Both tables with `seed`'s splits, embeddings and classifiers.
+    fn evaluate(&self, seed: u64, stages: &mut Stages) -> Result<SeedRun<'a>> {
+        let args = self.args;
+        let training = Training {
+            args,
+            trunk: self.trunk,
+            config: TrainConfig {
+                epochs: args.epochs,
+                batch_size: args.batch,
+                learning_rate: args.lr,
+                seed,
+                margin: 1.0,
+            },
+        };
+        let fit = FitConfig {
+            steps: args.classifier_steps,
+            seed,
+            ..FitConfig::default()
+        };
+        let table1 = Table::new(
+            "table1",
+            self.samples,
+            self.features,
+            |s| !s.features.trial.cooked,
+            args.split,
+            seed,
+        );
+        let (rows1, embedders1) = evaluate(
+            &training,
+            &table1,
+            self.table1_metrics,
+            &Task::TABLE1,
+            true,
+            &fit,
+            &[HeldOut::Food],
+            stages,
+        )?;
+        let rows1 = rows1.into_iter().next().expect("one held-out way");
+        let rows2 = if self.boiled.is_empty() {
+            None
+        } else {
+            let table2 = Table::new(
+                "table2",
+                self.samples,
+                self.features,
+                |s| self.boiled.contains(s.features.trial.food.as_str()),
+                args.split,
+                seed,
+            );
+            let (mut ways, _) = evaluate(
+                &training,
+                &table2,
+                &Metric::TABLE2,
+                &Task::TABLE2,
+                false,
+                &fit,
+                &[HeldOut::Food, HeldOut::Item],
+                stages,
+            )?;
+            let by_item = ways.pop().expect("two held-out ways");
+            let by_food = ways.pop().expect("two held-out ways");
+            Some((by_food, by_item))
+        };
+        Ok(SeedRun {
+            training,
+            table1,
+            rows1,
+            embedders1,
+            rows2,
+            fit,
+        })
+    }
 }
 
 /// Runs `pwf eval`.
@@ -503,37 +651,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         let folded = trunk.clone().folded();
         Ok(trunk_features(&folded, samples, args.input_size, &device))
     })?;
-    let training = Training {
-        args,
-        trunk: &trunk,
-        config: TrainConfig {
-            epochs: args.epochs,
-            batch_size: args.batch,
-            learning_rate: args.lr,
-            seed: args.seed,
-            margin: 1.0,
-        },
-    };
-    let fit = FitConfig {
-        steps: args.classifier_steps,
-        seed: args.seed,
-        ..FitConfig::default()
-    };
-
-    let table1 = Table::new(
-        "table1",
-        samples,
-        &features,
-        |s| !s.features.trial.cooked,
-        args.split,
-        args.seed,
-    );
-    let cut = table1
-        .samples
+    let raw: Vec<&Sample> = samples
         .iter()
-        .filter(|s| s.a_cut().is_some())
-        .count();
-    let without_a_cut = match (cut, table1.samples.len()) {
+        .filter(|s| !s.features.trial.cooked)
+        .collect();
+    let cut = raw.iter().filter(|s| s.a_cut().is_some()).count();
+    let without_a_cut = match (cut, raw.len()) {
         (0, _) => Some("no cutting data".to_owned()),
         (cut, all) if cut < all => Some(format!("cutting data for {cut} of {all} trials")),
         _ => None,
@@ -541,52 +664,41 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     if let Some(why) = &without_a_cut {
         eprintln!("A_cut left out of Table 1: {why} (record with pwf rig up --cutting)");
     }
-    let metrics1: Vec<Metric> = Metric::TABLE1
+    let table1_metrics: Vec<Metric> = Metric::TABLE1
         .into_iter()
         .filter(|&m| m != Metric::ACut || without_a_cut.is_none())
         .collect();
-    let (rows1, embedders1) = evaluate(
-        &training,
-        &table1,
-        &metrics1,
-        &Task::TABLE1,
-        true,
-        &fit,
-        &[HeldOut::Food],
-        &mut stages,
-    )?;
-    let rows1 = rows1.into_iter().next().expect("one held-out way");
-
     let boiled: std::collections::BTreeSet<&str> = samples
         .iter()
         .filter(|s| s.features.trial.cooked)
         .map(|s| s.features.trial.food.as_str())
         .collect();
-    let rows2 = if boiled.is_empty() {
-        None
-    } else {
-        let table2 = Table::new(
-            "table2",
-            samples,
-            &features,
-            |s| boiled.contains(s.features.trial.food.as_str()),
-            args.split,
-            args.seed,
-        );
-        let (mut ways, _) = evaluate(
-            &training,
-            &table2,
-            &Metric::TABLE2,
-            &Task::TABLE2,
-            false,
-            &fit,
-            &[HeldOut::Food, HeldOut::Item],
-            &mut stages,
-        )?;
-        let by_item = ways.pop().expect("two held-out ways");
-        let by_food = ways.pop().expect("two held-out ways");
-        Some((by_food, by_item))
+    let inputs = Inputs {
+        args,
+        trunk: &trunk,
+        samples,
+        features: &features,
+        table1_metrics: &table1_metrics,
+        boiled,
     };
+    let runs = (args.seed..args.seed + args.seeds)
+        .map(|seed| inputs.evaluate(seed, &mut stages))
+        .collect::<Result<Vec<_>>>()?;
+    let first = &runs[0];
+    let rows1 = Row::over_seeds(runs.iter().map(|r| &r.rows1[..]));
+    let rows2 = first.rows2.as_ref().map(|_| {
+        let table2 = |pick: fn(&Table2Rows) -> &[Row]| {
+            Row::over_seeds(
+                runs.iter()
+                    .map(|r| pick(r.rows2.as_ref().expect("every seed has Table 2"))),
+            )
+        };
+        (
+            table2(|(by_food, _)| by_food),
+            table2(|(_, by_item)| by_item),
+        )
+    });
+    let training = &first.training;
 
     stages.time("figures", || {
         let all: Vec<&Sample> = samples.iter().collect();
@@ -597,7 +709,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             &audio,
             &all,
         )?;
-        let embedded = training.embed(&embedders1[0], &all, &features);
+        let embedded = training.embed(&first.embedders1[0], &all, &features);
         let embedded: Vec<Vec<f64>> = embedded
             .iter()
             .map(|r| r.iter().map(|&v| f64::from(v)).collect())
@@ -621,22 +733,27 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         Some(stages.time("live models", || {
             live::write(
                 &models_dir,
-                &training,
-                &table1,
-                &metrics1,
-                &embedders1,
-                &rows1,
-                &fit,
+                training,
+                &first.table1,
+                &table1_metrics,
+                &first.embedders1,
+                &first.rows1,
+                &first.fit,
             )
         })?)
     };
-    // The paper's Table 2 is leave one class (food item) out.
-    let findings = findings::check(
+    // On the means, and held or not in each seed.
+    let findings = findings::with_seeds(
+        findings_of(&rows1, rows2.as_ref()),
+        runs.iter().map(|r| findings_of(&r.rows1, r.rows2.as_ref())),
+    );
+    let closeness = findings::closeness(
         &paper::Cells::of_rows(&rows1),
         rows2
             .as_ref()
             .map(|(_, by_item)| paper::Cells::of_rows(by_item))
             .as_ref(),
+        findings::NEAR_POINTS,
     );
     report::write(
         &args.out,
@@ -645,7 +762,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             fine_tune: args.fine_tune,
             samples,
             dropped: &data.dropped,
-            split: &table1.split,
+            split: &first.table1.split,
             split_by: args.split,
             table1: &rows1,
             without_a_cut: without_a_cut.as_deref(),
@@ -654,7 +771,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 .map(|(by_food, by_item)| (&by_food[..], &by_item[..])),
             stages: &stages,
             training: &training.config,
-            fit: &fit,
+            fit: &first.fit,
+            seeds: args.seed..args.seed + args.seeds,
+            world_seeds: &data.world_seeds,
+            closeness: &closeness,
             findings: &findings,
         },
     )?;
@@ -668,6 +788,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         };
         println!("  {:>2}. {mark}: {} [{}]", f.number, f.statement, f.numbers);
     }
+    println!("{closeness}");
     if let Some(summary) = live_summary {
         println!(
             "live models → {} ({})",

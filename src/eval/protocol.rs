@@ -21,7 +21,7 @@ use pwf_protocol::messages::{Hardness, Juiciness};
 use rand::seq::IndexedRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::dataset::Sample;
 
@@ -127,7 +127,7 @@ pub fn folds(samples: &[&Sample], held_out: HeldOut) -> Vec<(String, Split)> {
 }
 
 /// What is predicted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Task {
     /// Food item (21 raw kinds; raw and boiled apart in the cooked study).
@@ -233,15 +233,66 @@ pub fn classes(task: Task, samples: &[&Sample]) -> (Vec<usize>, Vec<String>) {
     }
 }
 
-/// A score: accuracy in [0, 1], or RMSE in mm for the width.
-#[derive(Debug, Clone, Copy, Serialize)]
+/// A score: accuracy in [0, 1], or RMSE in mm for the width; over several
+/// evaluation seeds, their mean with its 95 % interval.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Score {
-    /// The value.
+    /// The value (the mean over the seeds).
     pub value: f64,
-    /// Test samples it was measured on.
+    /// Test samples it was measured on (in each seed).
     pub tested: usize,
     /// Folds averaged (1 for the split).
     pub folds: usize,
+    /// The value of each evaluation seed, in seed order.
+    pub per_seed: Vec<f64>,
+    /// Half-width of the 95 % interval of the mean over the seeds (Student's
+    /// t); `None` with one seed.
+    pub interval: Option<f64>,
+}
+
+impl Score {
+    /// One seed's score.
+    pub fn single(value: f64, tested: usize, folds: usize) -> Self {
+        Self {
+            value,
+            tested,
+            folds,
+            per_seed: vec![value],
+            interval: None,
+        }
+    }
+
+    /// The scores of one row and task over the seeds, as one: their mean
+    /// and its 95 % interval.
+    pub fn over_seeds(scores: &[Score]) -> Self {
+        let per_seed: Vec<f64> = scores.iter().flat_map(|s| s.per_seed.clone()).collect();
+        let n = per_seed.len();
+        let mean = per_seed.iter().sum::<f64>() / n.max(1) as f64;
+        let interval = (n > 1).then(|| {
+            let variance =
+                per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            student_t_975(n - 1) * (variance / n as f64).sqrt()
+        });
+        Self {
+            value: mean,
+            tested: scores.first().map_or(0, |s| s.tested),
+            folds: scores.first().map_or(0, |s| s.folds),
+            per_seed,
+            interval,
+        }
+    }
+}
+
+/// The 97.5 % quantile of Student's t with `df` degrees of freedom: the
+/// factor of a two-sided 95 % interval from `df + 1` values. Tabulated to
+/// 30, then the normal's 1.96 (within 4 % of t from there on).
+fn student_t_975(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    TABLE.get(df.wrapping_sub(1)).copied().unwrap_or(1.96)
 }
 
 fn pick(rows: &[Vec<f32>], indices: &[usize]) -> Vec<Vec<f32>> {
@@ -310,11 +361,8 @@ pub fn score(
             .zip(&split.test)
             .map(|(p, &i)| (p - width_mm[i]).powi(2))
             .sum();
-        return Score {
-            value: (squared / split.test.len().max(1) as f64).sqrt(),
-            tested: split.test.len(),
-            folds: 1,
-        };
+        let rmse = (squared / split.test.len().max(1) as f64).sqrt();
+        return Score::single(rmse, split.test.len(), 1);
     }
     let (labels, names) = classes(task, samples);
     let count = names.len();
@@ -340,21 +388,14 @@ pub fn score(
         correct as f64 / test.len().max(1) as f64
     };
     if !task.leave_one_food_out() {
-        return Score {
-            value: accuracy(&split.train, &split.test),
-            tested: split.test.len(),
-            folds: 1,
-        };
+        return Score::single(accuracy(&split.train, &split.test), split.test.len(), 1);
     }
     let folds: Vec<f64> = folds(samples, held_out)
         .iter()
         .map(|(_, fold)| accuracy(&fold.train, &fold.test))
         .collect();
-    Score {
-        value: folds.iter().sum::<f64>() / folds.len().max(1) as f64,
-        tested: samples.len(),
-        folds: folds.len(),
-    }
+    let mean = folds.iter().sum::<f64>() / folds.len().max(1) as f64;
+    Score::single(mean, samples.len(), folds.len())
 }
 
 #[cfg(test)]
@@ -473,6 +514,24 @@ mod tests {
         assert_eq!(chance(Task::Hardness, &all), Some(1.0 / 3.0));
         assert_eq!(chance(Task::Width, &all), None);
         assert_eq!(most_frequent([2, 1, 2, 1, 0].into_iter(), 3), 1);
+    }
+
+    #[test]
+    fn seeds_make_a_mean_with_a_students_t_interval() {
+        let seeds: Vec<Score> = [0.60, 0.70, 0.80]
+            .map(|v| Score::single(v, 210, 1))
+            .to_vec();
+        let over = Score::over_seeds(&seeds);
+        assert!((over.value - 0.70).abs() < 1e-12);
+        assert_eq!(over.per_seed, [0.60, 0.70, 0.80]);
+        // sd 0.1, n 3: t(2) 4.303 × 0.1 / √3.
+        let expected = 4.303 * 0.1 / 3f64.sqrt();
+        assert!((over.interval.unwrap() - expected).abs() < 1e-9);
+        assert_eq!((over.tested, over.folds), (210, 1));
+        // One seed has no interval; many tend to the normal's 1.96.
+        assert_eq!(Score::over_seeds(&seeds[..1]).interval, None);
+        assert_eq!(student_t_975(1), 12.706);
+        assert_eq!(student_t_975(200), 1.96);
     }
 
     #[test]

@@ -49,9 +49,54 @@ pub struct Report<'a> {
     pub fit: &'a FitConfig,
     /// The paper's findings, checked on the tables.
     pub findings: &'a [Finding],
+    /// The evaluation seeds each cell is the mean over.
+    pub seeds: std::ops::Range<u64>,
+    /// The recordings' world seeds ([`super::dataset::Dataset::world_seeds`]).
+    pub world_seeds: &'a [Option<u64>],
+    /// How near the cells are to the paper's ([`findings::closeness`]).
+    pub closeness: &'a str,
 }
 
-const PAPER_NOTE: &str = "In parentheses: the paper's published value (Sawhney et al., *Playing with Food*, \
+impl Report<'_> {
+    /// What stands behind every cell: world seeds and evaluation seeds.
+    fn behind(&self) -> String {
+        let mut worlds: Vec<u64> = self.world_seeds.iter().flatten().copied().collect();
+        worlds.sort_unstable();
+        worlds.dedup();
+        let unseeded = self.world_seeds.iter().filter(|s| s.is_none()).count();
+        let mut parts = Vec::new();
+        if !worlds.is_empty() {
+            let list: Vec<String> = worlds.iter().map(u64::to_string).collect();
+            parts.push(format!(
+                "{} simulated world seed{} ({})",
+                worlds.len(),
+                if worlds.len() == 1 { "" } else { "s" },
+                list.join(", ")
+            ));
+        }
+        if unseeded > 0 {
+            parts.push(format!(
+                "{unseeded} recording{} without a world seed (a real rig's, or recorded before pwf kept the seed)",
+                if unseeded == 1 { "" } else { "s" }
+            ));
+        }
+        let seeds = self.seeds.end - self.seeds.start;
+        let evaluation = if seeds == 1 {
+            format!("1 evaluation seed ({}): no interval", self.seeds.start)
+        } else {
+            format!(
+                "{seeds} evaluation seeds ({}–{}), each making its own split, embeddings and classifiers: \
+                 each cell is their mean ± the half-width of its 95 % interval (Student's t)",
+                self.seeds.start,
+                self.seeds.end - 1
+            )
+        };
+        format!("Behind each cell: {}; {evaluation}.", parts.join(" and "))
+    }
+}
+
+/// What the parentheses in a table are.
+pub const PAPER_NOTE: &str = "In parentheses: the paper's published value (Sawhney et al., *Playing with Food*, \
     Tables 1 and 2, from src/eval/paper-results.csv), for the rows the paper has. findings.md checks the \
     paper's twelve findings on these tables.";
 
@@ -59,8 +104,14 @@ const PAPER_NOTE: &str = "In parentheses: the paper's published value (Sawhney e
 /// paper's value of the same row and task, if it has one.
 fn cell(task: Task, row: &Row, paper: &Cells) -> String {
     let ours = match row.scores.iter().find(|(t, _)| *t == task) {
-        Some((Task::Width, score)) => format!("{:.2}", score.value),
-        Some((_, score)) => format!("{:.1}%", 100.0 * score.value),
+        Some((Task::Width, score)) => match score.interval {
+            Some(half) => format!("{:.2} ± {half:.2}", score.value),
+            None => format!("{:.2}", score.value),
+        },
+        Some((_, score)) => match score.interval {
+            Some(half) => format!("{:.1}% ± {:.1}", 100.0 * score.value, 100.0 * half),
+            None => format!("{:.1}%", 100.0 * score.value),
+        },
         None => "—".into(),
     };
     match PaperRow::of(&row.name).and_then(|r| paper.get(r, task)) {
@@ -70,7 +121,9 @@ fn cell(task: Task, row: &Row, paper: &Cells) -> String {
     }
 }
 
-fn table(
+/// A table in Markdown: a row per report row, each cell with the paper's
+/// value beside it, then the notes.
+pub fn table(
     title: &str,
     tasks: &[Task],
     rows: &[Row],
@@ -127,9 +180,10 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         "frozen, trained on its cached features"
     };
     let common = [
+        report.behind(),
         format!(
             "Embeddings: {} trunk ({mode}) then three linear layers ({}→{}→{}→{EMBEDDING_DIM}, ReLU after the first two), \
-             triplet margin loss (margin {}), {} epochs, batch {}, Adam lr {}, seed {}.",
+             triplet margin loss (margin {}), {} epochs, batch {}, Adam lr {}.",
             report.trunk,
             report.trunk.feature_dim(),
             pwf_embed::net::HEAD_HIDDEN[0],
@@ -138,7 +192,6 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
             report.training.epochs,
             report.training.batch_size,
             report.training.learning_rate,
-            report.training.seed
         ),
         format!(
             "Classifiers: 3-layer MLPs ({}→{}, ReLU), inputs standardised, {} full-batch Adam steps, lr {}.",
@@ -215,7 +268,11 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
         None => "# Table 2: raw and boiled foods\n\nNo boiled foods in the data: record with `pwf rig up --sim --cooked`.\n".into(),
     };
     write_file(dir, "table2.md", &table2)?;
-    write_file(dir, "findings.md", &findings::markdown(report.findings))?;
+    write_file(
+        dir,
+        "findings.md",
+        &findings::markdown(report.findings, "evaluation seeds", report.closeness),
+    )?;
     let results = json!({
         "trunk": report.trunk,
         "fine_tune": report.fine_tune,
@@ -240,6 +297,9 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
             "table2": paper_json(&paper2),
         },
         "findings": report.findings,
+        "closeness": report.closeness,
+        "seeds": report.seeds.clone().collect::<Vec<u64>>(),
+        "world_seeds": report.world_seeds,
     });
     write_file(
         dir,
@@ -270,7 +330,8 @@ fn paper_json(cells: &Cells) -> serde_json::Value {
     rows.into()
 }
 
-fn write_file(dir: &Path, name: &str, text: &str) -> Result<()> {
+/// Writes `text` into `dir/name`.
+pub fn write_file(dir: &Path, name: &str, text: &str) -> Result<()> {
     let path = dir.join(name);
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
 }

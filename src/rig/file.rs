@@ -583,7 +583,20 @@ impl Rig {
                 name.into(),
             ],
             Kind::Mic => vec!["agent".into(), "mic".into(), "--name".into(), name.into()],
-            Kind::Recorder => vec!["record".into(), "--name".into(), name.into()],
+            Kind::Recorder => {
+                let mut args = vec!["record".into(), "--name".into(), name.into()];
+                // A simulated world's data depends on its seed: the
+                // recording says which it was.
+                if self
+                    .agents
+                    .values()
+                    .any(|a| a.simulated() && a.kind != Kind::Conductor)
+                {
+                    let seed = self.world().context("[sim]")?.seed;
+                    args.extend(["--run-info".into(), format!("world_seed={seed}")]);
+                }
+                args
+            }
             Kind::Analyzer => vec!["agent".into(), "analyzer".into()],
             Kind::Conductor => {
                 let mut args = vec!["agent".into(), "conductor".into()];
