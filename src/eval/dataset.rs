@@ -88,14 +88,9 @@ fn world_seeds(files: &[PathBuf]) -> Result<Vec<Option<u64>>> {
             None => None,
         };
         // A file without pwf.run is a recording of its own.
-        let key = (
-            run.get("rig").cloned(),
-            run.get("started_ns").cloned(),
-            file.clone(),
-        );
-        let key = match key {
-            (Some(rig), Some(started), _) => (rig, started, None),
-            (_, _, file) => (String::new(), String::new(), Some(file)),
+        let key = match (run.get("rig"), run.get("started_ns")) {
+            (Some(rig), Some(started)) => format!("{rig} started {started}"),
+            _ => file.display().to_string(),
         };
         runs.insert(key, seed);
     }

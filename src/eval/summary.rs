@@ -112,11 +112,13 @@ pub fn run(args: &SummaryArgs) -> Result<()> {
         let by_item: Vec<&[Row]> = with_table2.iter().map(|(_, i)| &i[..]).collect();
         (over_worlds(&by_food), over_worlds(&by_item))
     });
+    let each_world: Vec<Vec<findings::Finding>> = reports
+        .iter()
+        .map(|r| findings_of(&r.table1, r.table2().as_ref()))
+        .collect();
     let scorecard = findings::with_seeds(
         findings_of(&table1, table2.as_ref()),
-        reports
-            .iter()
-            .map(|r| findings_of(&r.table1, r.table2().as_ref())),
+        each_world.iter().cloned(),
     );
     let closeness = findings::closeness(
         &Cells::of_rows(&table1),
@@ -129,8 +131,9 @@ pub fn run(args: &SummaryArgs) -> Result<()> {
     let per_world: Vec<String> = reports
         .iter()
         .zip(&worlds)
-        .map(|(r, world)| {
-            let (held, checked) = findings::tally(&findings_of(&r.table1, r.table2().as_ref()));
+        .zip(&each_world)
+        .map(|((r, world), world_findings)| {
+            let (held, checked) = findings::tally(world_findings);
             format!(
                 "world {world}: {held} of 12 ({checked} checked, {} evaluation seeds)",
                 r.seeds.len()
