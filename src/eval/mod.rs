@@ -39,6 +39,7 @@ use pwf_embed::net::{head_shape, EmbeddingNet, ImageSet};
 use pwf_embed::train::{embed_all, train, Progress, TrainConfig};
 use pwf_embed::trunk::{Trunk, TrunkKind};
 use pwf_embed::{preprocess, weights};
+use rayon::prelude::*;
 
 use dataset::Sample;
 use protocol::{HeldOut, Predictor, Score, Split, Task};
@@ -386,7 +387,9 @@ fn as_f32(rows: &[Vec<f64>]) -> Vec<Vec<f32>> {
 }
 
 /// Scores every input on every task, leave-one-out tasks with the folds
-/// `held_out` makes.
+/// `held_out` makes. The fits are independent and each is seeded, so they
+/// run on every core (one fit's small matrices keep burn on one) and give
+/// the same scores in any order.
 fn score_rows(
     inputs: &[(String, Vec<Vec<f32>>)],
     tasks: &[Task],
@@ -399,11 +402,11 @@ fn score_rows(
         &format!("{} classifiers", table.name),
     );
     let rows = inputs
-        .iter()
+        .par_iter()
         .map(|(name, rows)| Row {
             name: name.clone(),
             scores: tasks
-                .iter()
+                .par_iter()
                 .map(|&task| {
                     let fitted = Predictor::Fitted { inputs: rows, fit };
                     let score =

@@ -21,6 +21,7 @@ use pwf_protocol::messages::{Hardness, Juiciness};
 use rand::seq::IndexedRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::dataset::Sample;
@@ -391,7 +392,7 @@ pub fn score(
         return Score::single(accuracy(&split.train, &split.test), split.test.len(), 1);
     }
     let folds: Vec<f64> = folds(samples, held_out)
-        .iter()
+        .par_iter()
         .map(|(_, fold)| accuracy(&fold.train, &fold.test))
         .collect();
     let mean = folds.iter().sum::<f64>() / folds.len().max(1) as f64;
