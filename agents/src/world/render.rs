@@ -318,8 +318,10 @@ fn normalize(v: [f64; 3]) -> [f64; 3] {
 /// Entries of the sensor-noise table (a power of two).
 const NOISE_TABLE: usize = 1 << 16;
 
-/// A streaming camera's sensor noise: a table of dithered values, read
-/// from an offset per frame, so noise costs an addition per channel.
+/// A streaming camera's sensor noise: a table of dithered values, one per
+/// pixel and repeated for its three channels, read from an offset per
+/// frame, so noise costs a saturating addition per byte over two runs of
+/// the table (which the compiler vectorises).
 struct SensorNoise(Vec<i8>);
 
 impl SensorNoise {
@@ -327,23 +329,30 @@ impl SensorNoise {
     fn new(seed: u64, camera: u64) -> Self {
         Self(
             (0..NOISE_TABLE as u64)
-                .map(|n| {
-                    (2.0 * noise::dither(seed, camera, n))
+                .flat_map(|n| {
+                    let value = (2.0 * noise::dither(seed, camera, n))
                         .round()
-                        .clamp(-8.0, 8.0) as i8
+                        .clamp(-8.0, 8.0) as i8;
+                    [value; 3]
                 })
                 .collect(),
         )
     }
 
-    /// Adds frame `frame`'s noise to RGB `pixels`.
+    /// Adds frame `frame`'s noise to RGB `pixels`: pixel `i` gets entry
+    /// `(i + offset) mod NOISE_TABLE` on each of its channels.
     fn apply(&self, seed: u64, frame: u64, pixels: &mut [u8]) {
         let offset = (noise::mix(seed ^ frame) as usize) & (NOISE_TABLE - 1);
-        for (i, pixel) in pixels.chunks_exact_mut(3).enumerate() {
-            let n = self.0[(i + offset) & (NOISE_TABLE - 1)];
-            for channel in pixel {
+        let mut from = 3 * offset;
+        let mut rest = pixels;
+        while !rest.is_empty() {
+            let run = (self.0.len() - from).min(rest.len());
+            let (head, tail) = rest.split_at_mut(run);
+            for (channel, &n) in head.iter_mut().zip(&self.0[from..from + run]) {
                 *channel = channel.saturating_add_signed(n);
             }
+            rest = tail;
+            from = 0;
         }
     }
 }
@@ -661,6 +670,33 @@ mod tests {
         assert!((f64::from(corner_depth - centre_depth) - thickness_mm).abs() <= 3.0);
         let [r, g, b] = color.get_pixel(160, 120).0;
         assert!(r > g && g > b, "carrot orange, got {r},{g},{b}");
+    }
+
+    #[test]
+    fn sensor_noise_is_the_same_on_a_pixels_channels_small_and_wraps_its_table() {
+        let noise = SensorNoise::new(1, 0x51de);
+        let pixels = NOISE_TABLE + 1000;
+        let mut frame = vec![128u8; 3 * pixels];
+        noise.apply(1, 7, &mut frame);
+        let added: Vec<i32> = frame
+            .chunks_exact(3)
+            .map(|p| {
+                assert!(p[0] == p[1] && p[1] == p[2], "{p:?}");
+                i32::from(p[0]) - 128
+            })
+            .collect();
+        // Past the table's end the pattern starts again.
+        assert_eq!(added[..1000], added[NOISE_TABLE..]);
+        let mean = added.iter().sum::<i32>() as f64 / pixels as f64;
+        let spread = added.iter().map(|&n| f64::from(n * n)).sum::<f64>() / pixels as f64;
+        assert!(mean.abs() < 0.05, "mean {mean}");
+        // Twice unit-variance dither, rounded: σ about 2 levels.
+        assert!((3.0..5.0).contains(&spread), "mean square {spread}");
+        assert!(added.iter().all(|n| n.abs() <= 8));
+        // Another frame reads the table from elsewhere.
+        let mut other = vec![128u8; 3 * pixels];
+        noise.apply(1, 8, &mut other);
+        assert_ne!(frame, other);
     }
 
     #[test]
