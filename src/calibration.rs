@@ -34,6 +34,7 @@ use pwf_protocol::messages::{
     Action, ActionWindow, AudioChunk, SampleFormat, Trial, TrialFeatures,
 };
 use pwf_protocol::Sample;
+use rayon::prelude::*;
 
 /// The playing rig's microphones, as `pwf rig up --sim` names them.
 const MICS: [(&str, Mount); 2] = [("mic-board", Mount::Board), ("mic-hand", Mount::Hand)];
@@ -122,27 +123,15 @@ pub fn simulate(seed: u64, trial: &Trial, extractor: &mut Extractor) -> TrialFea
     })
 }
 
-/// [`simulate`] for every trial, on both cores.
+/// [`simulate`] for every trial, on every core, in the trials' order.
 pub fn simulate_all(seed: u64, trials: &[Trial]) -> Vec<TrialFeatures> {
-    let half = trials.len().div_ceil(2).max(1);
-    std::thread::scope(|scope| {
-        let workers: Vec<_> = trials
-            .chunks(half)
-            .map(|chunk| {
-                scope.spawn(move || {
-                    let mut extractor = Extractor::new(FeatureConfig::default());
-                    chunk
-                        .iter()
-                        .map(|t| simulate(seed, t, &mut extractor))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().expect("a simulating thread panicked"))
-            .collect()
-    })
+    trials
+        .par_iter()
+        .map_init(
+            || Extractor::new(FeatureConfig::default()),
+            |extractor, t| simulate(seed, t, extractor),
+        )
+        .collect()
 }
 
 /// The overhead camera's capture before `trial`, at the evaluation's

@@ -4,6 +4,7 @@
 
 use anyhow::{Context, Result};
 use pwf_protocol::messages::{Action, Command, CommandReply, Image, ImageEncoding};
+use rayon::prelude::*;
 
 use super::{
     asked_capture, captured, color_image, encode_png, Asked, CameraArgs, CameraRole, Streams,
@@ -118,27 +119,10 @@ impl SimCamera {
             .iter()
             .map(|&(frame, t_ns)| (frame, streamed.shot(state, t_ns)))
             .collect();
-        let args = &self.args;
-        let work = |part: &[(u64, Shot)]| -> Result<Vec<Image>> {
-            part.iter()
-                .map(|(frame, shot)| color_image(args, streamed.render(state, *frame, shot)))
-                .collect()
-        };
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if shots.len() < 2 || cores < 2 {
-            return work(&shots);
-        }
-        std::thread::scope(|scope| {
-            let parts: Vec<_> = shots
-                .chunks(shots.len().div_ceil(cores))
-                .map(|part| scope.spawn(move || work(part)))
-                .collect();
-            let mut images = Vec::with_capacity(shots.len());
-            for part in parts {
-                images.extend(part.join().expect("a side frame's thread panicked")?);
-            }
-            Ok(images)
-        })
+        shots
+            .par_iter()
+            .map(|(frame, shot)| color_image(&self.args, streamed.render(state, *frame, shot)))
+            .collect()
     }
 }
 
