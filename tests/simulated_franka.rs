@@ -204,11 +204,14 @@ fn the_state_streams_at_the_robots_rate_and_a_push_sinks_deeper_into_soft_food_t
         wait_until("the Franka agent", || status(&session, "arm").is_some());
         std::thread::sleep(Duration::from_secs(1));
 
-        // The stream: every state in order, at the robot's rate (not real
-        // time on 2 cores), in the board frame, the gripper open.
+        // The stream: every state in order, at the robot's rate, in the
+        // board frame, the gripper open. The simulator is not real time on
+        // 2 shared cores (it has served 200 to 550 states a second in CI,
+        // the real robot 1000), so the floor is a tenth of the robot's rate:
+        // far above any camera's, far below a stalled stream's.
         let now = pwf_protocol::time::now_ns();
         let second = between(&states, now - 1_500_000_000, now - 500_000_000);
-        assert!(second.len() > 300, "{} states in a second", second.len());
+        assert!(second.len() > 100, "{} states in a second", second.len());
         for pair in second.windows(2) {
             assert_eq!(pair[1].seq, pair[0].seq + 1, "a gap in the stream");
             assert!(pair[1].t_ns > pair[0].t_ns, "capture times went back");
