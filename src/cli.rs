@@ -3,8 +3,8 @@
 //! agents are checked against it as `pwf` would parse them.
 
 use crate::{
-    bench, dataset, eval, features, foxglove_bridge, franka_sim, info, live, mfcc, rig, ros2_bag,
-    secure,
+    bench, dataset, eval, features, foxglove_bridge, franka_sim, info, live, mfcc, progress, rig,
+    ros2_bag, secure,
 };
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -172,7 +172,11 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
         }
         Commands::Info(args) => info::run(&args),
         Commands::Recover { input, output } => {
-            let recovered = pwf_recorder::recover::recover(&input, &output)?;
+            let size = std::fs::metadata(&input).map_or(0, |m| m.len());
+            let progress = progress::Progress::new("recovering", size, progress::Unit::Bytes);
+            let recovered =
+                pwf_recorder::recover::recover(&input, &output, |at, _| progress.set(at, None))?;
+            progress.finish();
             print!("{}", recovery_report(&recovered, &output));
             Ok(())
         }
@@ -276,6 +280,13 @@ const EXIT_EXISTS: i32 = 3;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn no_two_options_of_a_command_share_a_flag() {
+        // Every subcommand flattens the connection options, `-c -m -e -l`
+        // among them: clap checks each command for clashes.
+        <Cli as clap::CommandFactory>::command().debug_assert();
+    }
 
     #[test]
     fn rust_log_sets_the_filter_pwf_log_wins_and_a_bad_one_is_named() {

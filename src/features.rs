@@ -17,7 +17,6 @@
 //!   `--cut-pca` loads): a cutting trial's row is its cut, and each playing
 //!   trial's row is its slice's cut again.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -47,25 +46,34 @@ pub struct FeaturesArgs {
     pub pca_components: usize,
 }
 
-/// A CSV field, quoted when it must be.
-fn csv_field(text: &str) -> String {
-    if text.contains([',', '"', '\n']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_owned()
-    }
+/// One row of `trials.csv`, its columns in the order named. Missing
+/// values serialise as empty fields, which pandas reads as NaN.
+#[derive(serde::Serialize)]
+struct TrialRow<'a> {
+    trial_id: &'a str,
+    kind: &'static str,
+    cut_trial: &'a str,
+    food: &'a str,
+    cooked: bool,
+    slice_type: u8,
+    trial: u32,
+    hardness: &'static str,
+    juiciness: &'static str,
+    thickness_mm: f64,
+    angle_deg: f64,
+    in_hand: bool,
+    z_f_m: Option<f64>,
+    delta_z_m: Option<f64>,
+    w_g_m: Option<f64>,
+    a_play_complete: bool,
+    a_cut_complete: bool,
+    missing: String,
 }
 
-/// A value for the CSV: shortest round-trip text, empty when missing.
-fn csv_number(value: Option<f64>) -> String {
-    value.map_or(String::new(), |v| v.to_string())
-}
-
-fn trials_csv(features: &[TrialFeatures]) -> String {
-    let mut csv = String::from(
-        "trial_id,kind,cut_trial,food,cooked,slice_type,trial,hardness,juiciness,thickness_mm,\
-         angle_deg,in_hand,z_f_m,delta_z_m,w_g_m,a_play_complete,a_cut_complete,missing\n",
-    );
+/// `trials.csv`, quoted by the `csv` crate wherever a label holds a comma,
+/// a quote or a line break.
+fn trials_csv(features: &[TrialFeatures]) -> Result<Vec<u8>> {
+    let mut csv = csv::Writer::from_writer(Vec::new());
     for f in features {
         let t = &f.trial;
         let missing: Vec<String> = f
@@ -73,30 +81,28 @@ fn trials_csv(features: &[TrialFeatures]) -> String {
             .iter()
             .map(|m| format!("{}: {}", m.feature, m.reason))
             .collect();
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            csv_field(&t.id),
-            kind_name(t.kind),
-            csv_field(t.cut_trial.as_deref().unwrap_or_default()),
-            csv_field(&t.food),
-            t.cooked,
-            t.slice_type,
-            t.trial,
-            t.hardness.label(),
-            t.juiciness.label(),
-            t.thickness_mm,
-            t.angle_deg,
-            t.in_hand,
-            csv_number(f.z_f_m),
-            csv_number(f.delta_z_m),
-            csv_number(f.w_g_m),
-            f.a_play.is_some(),
-            f.a_cut.is_some(),
-            csv_field(&missing.join("; "))
-        );
+        csv.serialize(TrialRow {
+            trial_id: &t.id,
+            kind: kind_name(t.kind),
+            cut_trial: t.cut_trial.as_deref().unwrap_or_default(),
+            food: &t.food,
+            cooked: t.cooked,
+            slice_type: t.slice_type,
+            trial: t.trial,
+            hardness: t.hardness.label(),
+            juiciness: t.juiciness.label(),
+            thickness_mm: t.thickness_mm,
+            angle_deg: t.angle_deg,
+            in_hand: t.in_hand,
+            z_f_m: f.z_f_m,
+            delta_z_m: f.delta_z_m,
+            w_g_m: f.w_g_m,
+            a_play_complete: f.a_play.is_some(),
+            a_cut_complete: f.a_cut.is_some(),
+            missing: missing.join("; "),
+        })?;
     }
-    csv
+    Ok(csv.into_inner()?)
 }
 
 /// `rows` as one row-major matrix of `width` columns, NaN rows where a
@@ -216,15 +222,12 @@ fn kind_name(kind: TrialKind) -> &'static str {
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let sources = args.sources.sources()?;
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
-    for file in &pwf_recorder::read::with_splits(&args.files) {
-        let mut first = true;
-        pwf_recorder::read::for_each_message(file, |m| {
-            if std::mem::take(&mut first) {
-                offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
-            }
-            offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
-        })?;
-    }
+    crate::progress::read_recordings("reading", &args.files, |m, first| {
+        if first {
+            offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
+        }
+        offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
+    })?;
     if let (n @ 1.., Some(first)) = offline.refused() {
         eprintln!("warning: {n} source messages could not be used; the first: {first}");
     }
@@ -261,7 +264,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     for feature in &audio {
         feature.write(&args.out, &mut features, args.pca_components)?;
     }
-    write(&args.out, "trials.csv", trials_csv(&features))?;
+    write(&args.out, "trials.csv", trials_csv(&features)?)?;
     println!(
         "{} trials → {}: trials.csv",
         features.len(),
@@ -270,7 +273,51 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     Ok(())
 }
 
-fn write(dir: &Path, name: &str, text: String) -> Result<()> {
+fn write(dir: &Path, name: &str, text: impl AsRef<[u8]>) -> Result<()> {
     let path = dir.join(name);
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pwf_protocol::messages::{Hardness, Juiciness, MissingFeature, Trial};
+
+    #[test]
+    fn labels_with_commas_quotes_and_line_breaks_read_back_whole() {
+        let food = "pepper, \"red\"\nhot";
+        let trial = Trial {
+            id: format!("{food}/s01/t0"),
+            kind: TrialKind::Play,
+            cut_trial: None,
+            food: food.to_owned(),
+            cooked: false,
+            slice_type: 1,
+            trial: 0,
+            hardness: Hardness::Medium,
+            juiciness: Juiciness::Juicy,
+            thickness_mm: 10.5,
+            angle_deg: 0.0,
+            in_hand: false,
+        };
+        let mut features = TrialFeatures::of_trial(trial, Vec::new(), 13);
+        features.z_f_m = Some(0.0125);
+        features.missing = vec![MissingFeature {
+            feature: "w_g".into(),
+            reason: "no grasp, \"dropped\"".into(),
+        }];
+        let text = trials_csv(&[features]).unwrap();
+        let mut reader = csv::Reader::from_reader(&text[..]);
+        let header = reader.headers().unwrap().clone();
+        let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        assert_eq!(rows.len(), 1, "{}", String::from_utf8_lossy(&text));
+        let field = |name: &str| &rows[0][header.iter().position(|h| h == name).unwrap()];
+        assert_eq!(field("food"), food);
+        assert_eq!(field("trial_id"), format!("{food}/s01/t0"));
+        assert_eq!(field("missing"), "w_g: no grasp, \"dropped\"");
+        assert_eq!(field("z_f_m").parse::<f64>().unwrap(), 0.0125);
+        assert_eq!(field("delta_z_m"), "", "a missing value is an empty field");
+        assert_eq!(field("hardness"), "medium");
+        assert_eq!(header.len(), 18);
+    }
 }

@@ -21,6 +21,7 @@ pub mod live;
 pub mod mfcc;
 pub mod netns;
 pub mod npy;
+pub mod progress;
 pub mod rig;
 pub mod ros2_bag;
 pub mod secure;

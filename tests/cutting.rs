@@ -349,15 +349,6 @@ fn a_cut_tells_hard_foods_from_soft_ones() {
     assert!(accuracy >= 0.5 + 0.375, "{right} of {} right", cuts.len());
 }
 
-/// The trial ids of `trials.csv` in `dir`, in its (the matrices') row order.
-fn trial_ids(dir: &std::path::Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|line| line.split(',').next().unwrap().to_owned())
-        .collect()
-}
-
 #[test]
 fn cuts_export_with_their_tools_mics_and_wrist_frames_and_import_back_with_the_same_a_cut() {
     let CuttingRun {
@@ -395,12 +386,11 @@ fn cuts_export_with_their_tools_mics_and_wrist_frames_and_import_back_with_the_s
             .map(|a| a["agent"].as_str().unwrap())
             .collect();
         assert_eq!(arms, ["knife", "tongs"], "{id}");
-        let knife_rows = std::fs::read_to_string(cut_dir.join("knife_state.csv"))
+        let knife_rows = csv::Reader::from_path(cut_dir.join("knife_state.csv"))
             .unwrap()
-            .lines()
-            .skip(1)
+            .records()
             .filter(|row| {
-                let t: i64 = row.split(',').next().unwrap().parse().unwrap();
+                let t: i64 = row.as_ref().unwrap()[0].parse().unwrap();
                 (*cut_start..=*cut_end).contains(&t)
             })
             .count() as i64;

@@ -78,7 +78,22 @@ fn a_run_exported_in_the_paper_s_layout_imports_back_with_the_same_features() {
     let protocol = [
         "--foods", "apple", "--slices", "1,2", "--trials", "1", "--cooked", "--speed", "max",
     ];
-    rig_up(&dir.join("run"), &protocol, None);
+    let up = rig_up(&dir.join("run"), &protocol, None);
+    // Its progress, in plain lines (stdout is not a terminal here): each
+    // trial as it starts, and the last one done.
+    let said = String::from_utf8_lossy(&up.stdout);
+    let progress: Vec<&str> = said.lines().filter(|l| l.starts_with("trials: ")).collect();
+    assert!(
+        progress[0].starts_with("trials: 0/4 trials (0 %)"),
+        "{said}"
+    );
+    assert!(progress[0].contains(": apple/s01/t0"), "{said}");
+    assert!(
+        progress
+            .iter()
+            .any(|l| l.starts_with("trials: 4/4 trials (100 %)")),
+        "{said}"
+    );
     let original = dir.join("run/lab1.mcap");
     let dataset = dir.join("dataset");
     pwf_export(&original, &dataset, 4);
@@ -162,14 +177,14 @@ fn a_run_exported_in_the_paper_s_layout_imports_back_with_the_same_features() {
         }
 
         // The arm at 1 kHz from the first action to the last.
-        let arm_csv = read_text(&trial_dir.join("arm_state.csv"));
-        let rows = arm_csv.lines().count() - 1;
+        let mut arm_csv = csv::Reader::from_path(trial_dir.join("arm_state.csv")).unwrap();
+        assert_eq!(arm_csv.headers().unwrap().len(), 37);
+        let rows = arm_csv.records().count();
         let span_ms = (actions.last().unwrap().2 - actions[0].1) as f64 * 1e-6;
         assert!(
             (rows as f64 - span_ms).abs() <= 2.0,
             "{id}: {rows} arm rows over {span_ms} ms"
         );
-        assert_eq!(arm_csv.lines().next().unwrap().split(',').count(), 37);
 
         // The overhead frames before and after, colour as recorded, depth
         // 16-bit millimetres.

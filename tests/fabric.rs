@@ -235,6 +235,48 @@ fn foxglove_views_decode_in_python_as_the_samples_they_show() {
     eprintln!("Foxglove views decoded in Python: {examples}");
 }
 
+#[test]
+fn rerun_opens_a_recording_with_its_images_and_the_arm_transform() {
+    let (dir, recording) = recorded_run();
+    let output = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("rerun_view.py"))
+            .arg(dir.join("lab1.mcap")),
+    );
+    let entities: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    eprintln!("what Rerun loads: {entities}");
+    let channels = recording.channels();
+    // Rerun's Foxglove lenses: each view becomes an entity of Rerun's own
+    // archetype, a row per sample, on the capture-time timeline.
+    for (key, suffix, archetype) in [
+        ("pwf/lab1/cam-overhead/color", "", "EncodedImage"),
+        ("pwf/lab1/cam-side/color", "", "EncodedImage"),
+        ("pwf/lab1/arm/state", "/tf", "Transform3D"),
+    ] {
+        let entity = &entities[format!("/foxglove/{key}{suffix}")];
+        assert_eq!(
+            entity["rows"], channels[key].count,
+            "{key}{suffix}: {entity}"
+        );
+        let archetypes = entity["archetypes"].as_array().unwrap();
+        assert!(
+            archetypes.contains(&archetype.into()),
+            "{key}{suffix}: {entity}"
+        );
+        let timelines = entity["timelines"].as_array().unwrap();
+        assert!(
+            timelines.contains(&"timestamp".into()),
+            "{key}{suffix}: {entity}"
+        );
+    }
+    // The images decode at the cameras' sizes.
+    assert_eq!(
+        entities["/foxglove/pwf/lab1/cam-overhead/color"]["first_image"],
+        serde_json::json!([640, 480])
+    );
+    assert!(entities["/foxglove/pwf/lab1/cam-side/color"]["first_image"].is_array());
+}
+
 /// The processes whose parent is `pid`, read from `/proc`.
 fn children_of(pid: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")

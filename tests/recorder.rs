@@ -213,6 +213,87 @@ fn a_message_type_pwf_does_not_know_is_recorded_whole_and_listed() {
 }
 
 #[test]
+fn record_takes_the_chosen_topics_only_and_says_which_in_its_metadata() {
+    let dir = scratch("chosen-topics");
+    let zenohd = Zenohd::start();
+    let out = dir.join("chosen.mcap");
+    // zenoh's short connection flags, and a --cfg entry, as its tools take them.
+    let mut recorder = pwf()
+        .args([
+            "record",
+            "--name",
+            "recorder",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--topics", "pwf/*/arm*/**", "--topics", "*/events"])
+        .args(["--exclude", "pwf/lab1/arm-spare/**"])
+        .args(["-m", "client", "-e", &zenohd.endpoint])
+        .args(["--cfg", "scouting/multicast/enabled:false"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let session = zenoh_client(&zenohd.endpoint);
+    wait_until("the recorder", || status(&session, "recorder").is_some());
+    // The left-out keys first: by the time the last chosen sample is
+    // counted, the others (same session, same route) have arrived too.
+    for seq in 0..10 {
+        for key in ["pwf/lab1/arm-spare/state", "pwf/lab1/side/state"] {
+            put_lossless(&session, key, arm_sample(seq), encoding_of::<ArmState>());
+        }
+    }
+    for seq in 0..10 {
+        put_lossless(
+            &session,
+            "pwf/lab1/arm/state",
+            arm_sample(seq),
+            encoding_of::<ArmState>(),
+        );
+    }
+    wait_until("the chosen samples", || {
+        status(&session, "recorder").and_then(|c| c.get("pwf/lab1/arm/state").copied()) == Some(10)
+    });
+    assert_eq!(terminate(&mut recorder).code(), Some(0));
+
+    let recording = read(&out);
+    let topics = recording.channels();
+    assert!(topics.contains_key("pwf/lab1/arm/state"), "{topics:?}");
+    for left_out in ["pwf/lab1/arm-spare/state", "pwf/lab1/side/state"] {
+        assert!(!topics.contains_key(left_out), "{left_out} in {topics:?}");
+        assert!(
+            !recording.stats().contains_key(left_out),
+            "{left_out} counted"
+        );
+    }
+    let run = &recording.metadata["pwf.run"];
+    assert_eq!(run["topics"], r#"["pwf/*/arm*/**","*/events"]"#);
+    assert_eq!(run["exclude"], r#"["pwf/lab1/arm-spare/**"]"#);
+
+    // A glob that is not one: one clear line, and no file.
+    let bad = dir.join("bad.mcap");
+    let output = pwf()
+        .args([
+            "record",
+            "--out",
+            bad.to_str().unwrap(),
+            "--exclude",
+            "pwf/[lab",
+        ])
+        .args(on_router(&zenohd.endpoint))
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("--exclude \"pwf/[lab\" is not a glob"),
+        "{stderr}"
+    );
+    assert!(!bad.exists());
+}
+
+#[test]
 fn recover_rebuilds_a_file_cut_by_kill_9_with_everything_up_to_a_second_before() {
     let dir = scratch("recover");
     let zenohd = Zenohd::start();

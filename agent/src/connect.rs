@@ -1,6 +1,7 @@
 //! The connection options every pwf process takes, and the Zenoh config they
-//! build. One struct, so that `--rig --config --mode --connect --listen`
-//! (with the `clap` feature, flattened into a binary's arguments) and the
+//! build. One struct, so that `--rig --config --mode --connect --listen
+//! --cfg` (with the `clap` feature, flattened into a binary's arguments;
+//! `-c -m -e -l` for short, as zenoh's own tools spell them) and the
 //! `PWF_*` environment variables ([`ConnectArgs::from_env`]) mean the same
 //! everywhere.
 //!
@@ -24,6 +25,8 @@ pub const MODE_ENV: &str = "PWF_MODE";
 pub const CONNECT_ENV: &str = "PWF_CONNECT";
 /// Endpoints to listen on, comma-separated.
 pub const LISTEN_ENV: &str = "PWF_LISTEN";
+/// Zenoh config entries, `KEY:VALUE` one per line (see [`ConnectArgs::cfg`]).
+pub const CFG_ENV: &str = "PWF_CFG";
 /// The agent's name, which `pwf rig up` gives a program of kind `exec`.
 pub const AGENT_ENV: &str = "PWF_AGENT";
 /// The rig's default name when none is given.
@@ -37,17 +40,31 @@ pub struct ConnectArgs {
     #[cfg_attr(feature = "clap", arg(long, default_value = DEFAULT_RIG, value_parser = parse_rig))]
     pub rig: RigName,
     /// A Zenoh JSON5 config file; the options below override it.
-    #[cfg_attr(feature = "clap", arg(long))]
+    #[cfg_attr(feature = "clap", arg(short, long))]
     pub config: Option<PathBuf>,
     /// Zenoh mode: `peer` talks to peers and routers, `client` only to its router.
-    #[cfg_attr(feature = "clap", arg(long, value_enum))]
+    #[cfg_attr(feature = "clap", arg(short, long, value_enum))]
     pub mode: Option<Mode>,
     /// Endpoints to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable).
-    #[cfg_attr(feature = "clap", arg(long = "connect", value_name = "ENDPOINT"))]
+    #[cfg_attr(
+        feature = "clap",
+        arg(short = 'e', long = "connect", value_name = "ENDPOINT")
+    )]
     pub connect: Vec<String>,
     /// Endpoints to listen on, e.g. `tcp/127.0.0.1:0` (repeatable).
-    #[cfg_attr(feature = "clap", arg(long = "listen", value_name = "ENDPOINT"))]
+    #[cfg_attr(
+        feature = "clap",
+        arg(short = 'l', long = "listen", value_name = "ENDPOINT")
+    )]
     pub listen: Vec<String>,
+    /// Any Zenoh config entry, as `KEY:VALUE` with VALUE in JSON5, e.g.
+    /// `--cfg 'transport/unicast/max_links:2'` (repeatable; over the file
+    /// and the options above, as in zenoh's own tools).
+    #[cfg_attr(
+        feature = "clap",
+        arg(long = "cfg", value_name = "KEY:VALUE", value_parser = parse_cfg)
+    )]
+    pub cfg: Vec<String>,
     /// For tests of the clock-offset measurement only: run this agent's
     /// capture clock MS milliseconds ahead (negative: behind) of the
     /// system clock. Every capture time it stamps and every `@time` answer
@@ -105,6 +122,22 @@ fn parse_skew_ms(text: &str) -> Result<f64, String> {
     }
 }
 
+/// A `--cfg` entry's key and value: the key is a path of `/`-separated
+/// names, which never hold a colon, so the first colon divides them.
+fn split_cfg(entry: &str) -> Result<(&str, &str)> {
+    entry
+        .split_once(':')
+        .filter(|(key, value)| !key.trim().is_empty() && !value.trim().is_empty())
+        .ok_or_else(|| Error::Options(format!("--cfg {entry:?} is not of the form KEY:VALUE")))
+}
+
+#[cfg(feature = "clap")]
+fn parse_cfg(entry: &str) -> Result<String, String> {
+    split_cfg(entry)
+        .map(|_| entry.to_owned())
+        .map_err(|e| e.to_string())
+}
+
 #[cfg(feature = "clap")]
 fn parse_rig(name: &str) -> Result<RigName, String> {
     RigName::new(name).map_err(|e| e.to_string())
@@ -119,6 +152,7 @@ impl ConnectArgs {
             mode: Some(Mode::Client),
             connect: vec![endpoint.to_owned()],
             listen: Vec::new(),
+            cfg: Vec::new(),
             clock_skew_ms: 0.0,
         }
     }
@@ -158,11 +192,23 @@ impl ConnectArgs {
             mode,
             connect: list(CONNECT_ENV),
             listen: list(LISTEN_ENV),
+            cfg: var(CFG_ENV)
+                .map(|v| {
+                    v.lines()
+                        .map(str::trim)
+                        .filter(|e| !e.is_empty())
+                        .map(str::to_owned)
+                        .collect()
+                })
+                .unwrap_or_default(),
             clock_skew_ms: 0.0,
         };
-        // Bad endpoints are one error now, not a failed session later.
+        // Bad endpoints and entries are one error now, not a failed session later.
         endpoints(&args.connect)?;
         endpoints(&args.listen)?;
+        for entry in &args.cfg {
+            split_cfg(entry)?;
+        }
         Ok(args)
     }
 
@@ -181,6 +227,9 @@ impl ConnectArgs {
         }
         if !self.listen.is_empty() {
             vars.push((LISTEN_ENV, self.listen.join(",")));
+        }
+        if !self.cfg.is_empty() {
+            vars.push((CFG_ENV, self.cfg.join("\n")));
         }
         vars
     }
@@ -211,15 +260,19 @@ impl ConnectArgs {
         for endpoint in &self.listen {
             args.extend(["--listen".to_owned(), endpoint.clone()]);
         }
+        for entry in &self.cfg {
+            args.extend(["--cfg".to_owned(), entry.clone()]);
+        }
         if self.clock_skew_ms != 0.0 {
             args.extend(["--clock-skew-ms".to_owned(), self.clock_skew_ms.to_string()]);
         }
         args
     }
 
-    /// Builds the Zenoh config: the file if given, then the options, with
-    /// multicast scouting off (pwf never sends traffic where it was not told
-    /// to) and HLC timestamps on every put.
+    /// Builds the Zenoh config: the file if given, then the options, then
+    /// the `--cfg` entries, with multicast scouting off unless the file or an
+    /// entry turns it on (pwf never sends traffic where it was not told to)
+    /// and HLC timestamps on every put, which pwf's recovery relies on.
     pub fn zenoh_config(&self) -> Result<zenoh::Config> {
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path).map_err(|e| {
@@ -239,6 +292,10 @@ impl ConnectArgs {
         }
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", &endpoints(&self.listen)?)?;
+        }
+        for entry in &self.cfg {
+            let (key, value) = split_cfg(entry)?;
+            set(&mut config, key.trim(), value.trim())?;
         }
         set(&mut config, "timestamping/enabled", "true")?;
         Ok(config)
@@ -310,6 +367,51 @@ mod tests {
         assert_eq!(again.connect.to_args(), cli.connect.to_args());
         assert_eq!(again.connect.clock_skew_ns(), -12_500_000);
         assert!(cli.connect.zenoh_config().is_ok());
+    }
+
+    #[cfg(feature = "clap")]
+    #[test]
+    fn zenohs_short_flags_and_cfg_entries_mean_what_they_mean_to_zenoh() {
+        use clap::Parser;
+        let cli = Cli::parse_from([
+            "x",
+            "-m",
+            "client",
+            "-e",
+            "tcp/127.0.0.1:7447",
+            "-l",
+            "tcp/127.0.0.1:0",
+            "--cfg",
+            "transport/unicast/max_links:3",
+            "--cfg",
+            "scouting/gossip/enabled: false",
+        ]);
+        let args = &cli.connect;
+        assert_eq!(args.mode, Some(Mode::Client));
+        assert_eq!(args.connect, ["tcp/127.0.0.1:7447"]);
+        assert_eq!(args.listen, ["tcp/127.0.0.1:0"]);
+        let config = args.zenoh_config().unwrap();
+        assert_eq!(config.get_json("transport/unicast/max_links").unwrap(), "3");
+        assert_eq!(config.get_json("scouting/gossip/enabled").unwrap(), "false");
+
+        // Handed on to a child, in its arguments or its environment.
+        let again = Cli::parse_from(std::iter::once("x".to_owned()).chain(args.to_args()));
+        assert_eq!(again.connect.cfg, args.cfg);
+        let env: std::collections::BTreeMap<&str, String> = args.to_env().into_iter().collect();
+        let from_env = ConnectArgs::from_vars(|name| env.get(name).cloned()).unwrap();
+        assert_eq!(from_env.cfg, args.cfg);
+
+        // A malformed entry fails at parse time; a bad value or key when
+        // the config is built, naming the entry.
+        assert!(Cli::try_parse_from(["x", "--cfg", "no-colon"]).is_err());
+        let bad = ConnectArgs {
+            cfg: vec!["transport/unicast/max_links:many".into()],
+            ..args.clone()
+        };
+        let err = bad.zenoh_config().unwrap_err().to_string();
+        assert!(err.contains("transport/unicast/max_links = many"), "{err}");
+        let env_bad = ConnectArgs::from_vars(|name| (name == CFG_ENV).then(|| "nothing".into()));
+        assert!(env_bad.unwrap_err().to_string().contains("KEY:VALUE"));
     }
 
     #[test]

@@ -354,6 +354,7 @@ impl Agent {
             detail: None,
             instances: Default::default(),
             goal: None,
+            backlog: None,
         }
     }
 

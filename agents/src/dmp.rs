@@ -90,6 +90,9 @@ pub enum DmpError {
     /// A configuration that cannot fit.
     #[error("invalid DMP configuration: {0}")]
     Config(&'static str),
+    /// A demonstration's CSV that does not parse as CSV.
+    #[error("demonstration CSV: {0}")]
+    Csv(String),
 }
 
 /// One demonstrated trajectory: positions (one row per sample, one column
@@ -130,17 +133,18 @@ impl Demonstration {
     pub fn from_csv(text: &str) -> Result<Self, DmpError> {
         let mut times = Vec::new();
         let mut positions = Vec::new();
-        for (line_no, line) in text.lines().enumerate().skip(1) {
-            if line.trim().is_empty() {
-                continue;
-            }
-            let values: Vec<f64> = line
-                .split(',')
-                .map(|field| field.trim().parse::<f64>().unwrap_or(f64::NAN))
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        for record in reader.records() {
+            let record = record.map_err(|e| DmpError::Csv(e.to_string()))?;
+            let values: Vec<f64> = record
+                .iter()
+                .map(|field| field.parse::<f64>().unwrap_or(f64::NAN))
                 .collect();
             if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
                 return Err(DmpError::NonFinite {
-                    what: format!("line {}", line_no + 1),
+                    what: format!("line {}", record.position().map_or(0, |p| p.line())),
                     value: *bad,
                 });
             }

@@ -20,3 +20,16 @@ def test_a_bad_connection_is_one_line():
         pwf.Connection(rig="Lab 1")
     with pytest.raises(pwf.PwfError, match="reading Zenoh config /nonexistent.json5"):
         pwf.Connection(config="/nonexistent.json5").zenoh_config()
+
+
+def test_cfg_entries_come_from_the_environment_and_reach_the_zenoh_config():
+    env = {"PWF_CFG": "transport/unicast/max_links:3\nscouting/gossip/enabled: false\n"}
+    connection = pwf.Connection.from_env(env)
+    assert connection.cfg == ["transport/unicast/max_links:3", "scouting/gossip/enabled: false"]
+    config = connection.zenoh_config()
+    assert config.get_json("transport/unicast/max_links") == "3"
+    assert config.get_json("scouting/gossip/enabled") == "false"
+    with pytest.raises(pwf.PwfError, match="--cfg 'nothing' is not of the form KEY:VALUE"):
+        pwf.Connection(cfg=["nothing"])
+    with pytest.raises(pwf.PwfError, match="Zenoh config transport/unicast/max_links = many"):
+        pwf.Connection(cfg=["transport/unicast/max_links:many"]).zenoh_config()

@@ -207,6 +207,14 @@ impl<T> Intake<T> {
         self.lock().bytes
     }
 
+    /// How long the oldest queued item has waited (zero when none is).
+    pub fn oldest_wait(&self) -> Duration {
+        self.lock()
+            .items
+            .front()
+            .map_or(Duration::ZERO, |q| q.since.elapsed())
+    }
+
     /// How the intake has fared so far.
     pub fn report(&self) -> IntakeReport {
         self.lock().report

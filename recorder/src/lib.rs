@@ -12,7 +12,9 @@
 //! - [`offsets`]: the agents' clock offsets a file carries, and capture
 //!   times moved onto the recorder's clock with them;
 //! - [`recover`]: turning a file cut off by a crash into a complete one;
-//! - [`replay`]: publishing a file back on its keys at the recorded pace.
+//! - [`replay`]: publishing a file back on its keys at the recorded pace;
+//! - [`topics`]: the globs that choose what `record` writes and `play`
+//!   publishes.
 //!
 //! The recorder never loses a sample silently: everything it receives is
 //! either written to its data channel or counted as malformed, and gaps in
@@ -32,6 +34,7 @@ pub mod recover;
 pub mod replay;
 pub mod sink;
 pub mod stats;
+pub mod topics;
 pub mod write_path;
 
 pub use error::Error;

@@ -60,16 +60,56 @@ pub struct Summary {
     pub files: Vec<PathBuf>,
 }
 
-fn open(path: &Path) -> Result<std::io::BufReader<std::fs::File>, Error> {
+fn open(path: &Path) -> Result<impl std::io::Read, Error> {
+    counted(path, |_| {})
+}
+
+/// The file buffered, `read` told the bytes of every read from the disk.
+fn counted<F: FnMut(usize)>(
+    path: &Path,
+    read: F,
+) -> Result<std::io::BufReader<Counted<std::fs::File, F>>, Error> {
     let file = std::fs::File::open(path).map_err(Error::io(path))?;
-    Ok(std::io::BufReader::with_capacity(1 << 20, file))
+    Ok(std::io::BufReader::with_capacity(
+        1 << 20,
+        Counted { inner: file, read },
+    ))
+}
+
+/// A reader that tells of every read: what a progress bar counts.
+struct Counted<R, F> {
+    inner: R,
+    read: F,
+}
+
+impl<R: std::io::Read, F: FnMut(usize)> std::io::Read for Counted<R, F> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        (self.read)(n);
+        Ok(n)
+    }
 }
 
 /// Calls `each` with every message of one file, in file order, in memory
 /// bounded by one chunk, however large the file. A split recording is
 /// several files: see [`with_splits`].
-pub fn for_each_message(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
-    stream(path, |message, _| each(message), |_| {})
+pub fn for_each_message(path: &Path, each: impl FnMut(Message)) -> Result<(), Error> {
+    for_each_message_counted(path, |_| {}, each)
+}
+
+/// [`for_each_message`], `read` told how many bytes of the file each read
+/// took: for a progress bar over a recording of gigabytes.
+pub fn for_each_message_counted(
+    path: &Path,
+    read: impl FnMut(usize),
+    mut each: impl FnMut(Message),
+) -> Result<(), Error> {
+    stream_from(
+        counted(path, read)?,
+        path,
+        |message, _| each(message),
+        |_| {},
+    )
 }
 
 /// [`for_each_message`], with the JSON Schema text of each message's
@@ -92,10 +132,20 @@ pub fn for_each(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error>
 /// Foxglove views (derived, not pwf samples) are only counted, by topic.
 fn stream(
     path: &Path,
+    each: impl FnMut(Message, Option<&[u8]>),
+    view: impl FnMut(&str),
+) -> Result<(), Error> {
+    stream_from(open(path)?, path, each, view)
+}
+
+/// [`stream`] from `reader`, the file at `path`.
+fn stream_from(
+    reader: impl std::io::Read,
+    path: &Path,
     mut each: impl FnMut(Message, Option<&[u8]>),
     mut view: impl FnMut(&str),
 ) -> Result<(), Error> {
-    for message in mcap::io::MessageReader::new(open(path)?) {
+    for message in mcap::io::MessageReader::new(reader) {
         let message = message.map_err(Error::mcap(path))?;
         if message.channel.message_encoding != sink::MESSAGE_ENCODING {
             view(&message.channel.topic);

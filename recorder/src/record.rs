@@ -35,7 +35,7 @@ use pwf_agent::serve::query_body;
 use pwf_agent::{shutdown_signal, Agent, StreamSpec};
 use pwf_protocol::codec;
 use pwf_protocol::keys::{ControlKey, RigName};
-use pwf_protocol::messages::{AgentInfo, ClockOffset, Command, CommandReply};
+use pwf_protocol::messages::{AgentInfo, Backlog, ClockOffset, Command, CommandReply};
 use pwf_protocol::time;
 use zenoh::qos::CongestionControl;
 use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
@@ -43,6 +43,7 @@ use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig, RecoveryConfig};
 use crate::intake::{Intake, IntakeLimits, IntakeReport, Pushed};
 use crate::sink::{self, ChunkCompression, Fsync, McapSink, SinkOptions};
 use crate::stats::{self, Stats};
+use crate::topics::TopicArgs;
 use crate::write_path::{self, Received};
 
 /// The recorder's stream of clock offsets: one `pwf.ClockOffset/1` per
@@ -107,16 +108,21 @@ pub struct RecordArgs {
     /// as the simulated world's seed, which `pwf rig up` adds itself.
     #[arg(long = "run-info", value_name = "KEY=VALUE", value_parser = parse_run_info)]
     pub run_info: Vec<(String, String)>,
+    /// What to record of `pwf/<rig>/**` (the globs go into `pwf.run`).
+    #[command(flatten)]
+    pub topics: TopicArgs,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
 
 /// Keys of `pwf.run` that the recorder writes itself.
-const RUN_KEYS: [&str; 6] = [
+const RUN_KEYS: [&str; 8] = [
     "rig",
     "recorder_version",
     "started_ns",
     "subscription",
+    "topics",
+    "exclude",
     "log_time",
     "publish_time",
 ];
@@ -303,6 +309,7 @@ async fn manifest(session: &zenoh::Session, rig: &RigName, name: &str) -> Option
 /// Records until SIGINT/SIGTERM, then finishes the file and returns; fails
 /// at once, with the cause, if the file cannot be written.
 pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
+    let topics = args.topics.filter()?;
     let sink = McapSink::create(&args.out, args.sink_options())?;
     let agent = Agent::start(&args.connect, &args.name, "recorder", "mcap").await?;
     agent.calibrate("out", args.out.display());
@@ -325,6 +332,7 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
             .name("mcap-writer".into())
             .spawn(move || writer_thread(sink, shared, metadata_rx, foxglove_views, failed))?
     };
+    let [chosen_topics, excluded_topics] = args.topics.metadata();
     let built_in = [
         ("rig".to_owned(), rig.to_string()),
         (
@@ -333,6 +341,8 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         ),
         ("started_ns".to_owned(), time::now_ns().to_string()),
         ("subscription".to_owned(), rig.all_data()),
+        chosen_topics,
+        excluded_topics,
         (
             "log_time".to_owned(),
             "receive time on the recorder's clock".to_owned(),
@@ -356,6 +366,9 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
         .recovery(RecoveryConfig::default().heartbeat())
         .subscriber_detection()
         .callback(move |sample| {
+            if !topics.takes(sample.key_expr().as_str()) {
+                return;
+            }
             let publisher = sample
                 .source_info()
                 .map(|info| info.source_id().zid().to_string())
@@ -479,6 +492,10 @@ pub async fn run(args: RecordArgs) -> Result<RecordSummary> {
                             detail: None,
                             instances: stats.iter().map(|(k, s)| (k.clone(), s.by_publisher.clone())).collect(),
                             goal: None,
+                            backlog: Some(Backlog {
+                                bytes: shared.intake.bytes() as u64,
+                                oldest_ms: shared.intake.oldest_wait().as_millis() as u64,
+                            }),
                         }
                     }
                     // An emergency stop is answered by every agent: nothing of the recorder's moves.

@@ -236,8 +236,13 @@ fn chunk_records(body: &[u8]) -> Option<Vec<Record<'static>>> {
 }
 
 /// Reads `input` as far as it is intact, skipping damage, and writes a
-/// complete `output` (which must not exist).
-pub fn recover(input: &Path, output: &Path) -> Result<Recovered, Error> {
+/// complete `output` (which must not exist). `read_up_to` is told each
+/// offset reached, of the file's length: what a progress bar shows.
+pub fn recover(
+    input: &Path,
+    output: &Path,
+    mut read_up_to: impl FnMut(u64, u64),
+) -> Result<Recovered, Error> {
     let file = File::open(input).map_err(Error::io(input))?;
     let len = file.metadata().map_err(Error::io(input))?.len();
     let input_file = Input {
@@ -304,6 +309,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, Error> {
             rebuild.record(record)?;
         }
         offset += size;
+        read_up_to(offset.min(len), len);
     }
     let missed = rebuild.stats.values().map(|s| s.missed).sum();
     let mut note = BTreeMap::new();

@@ -21,13 +21,13 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use globset::{Glob, GlobMatcher};
 use pwf_agent::connect::ConnectArgs;
 use pwf_agent::{shutdown_signal, Agent, RawStream, StreamSpec};
 use pwf_protocol::keys::{RigName, StreamKey};
 
 use crate::offsets::is_clock_offset;
 use crate::read;
+use crate::topics::{TopicArgs, TopicFilter};
 
 /// Options of `pwf play`.
 #[derive(Debug, Clone, clap::Args)]
@@ -43,9 +43,8 @@ pub struct PlayArgs {
     /// Start again from the beginning at the end, until interrupted.
     #[arg(long = "loop")]
     pub repeat: bool,
-    /// Only topics matching this glob, e.g. `pwf/*/arm/**`.
-    #[arg(long)]
-    pub topics: Option<String>,
+    #[command(flatten)]
+    pub topics: TopicArgs,
     /// Publish rig A's keys under rig B: `A=B`.
     #[arg(long, value_name = "A=B")]
     pub remap_rig: Option<String>,
@@ -88,17 +87,17 @@ fn target_key(topic: &str, remap: Option<&(RigName, RigName)>) -> Result<String>
 const READ_AHEAD: usize = 64;
 
 /// Whether a message is played: on a chosen topic, and not a clock offset.
-fn chosen(matcher: Option<&GlobMatcher>, m: &read::Message) -> bool {
-    matcher.is_none_or(|g| g.is_match(&m.topic)) && !is_clock_offset(&m.schema)
+fn chosen(filter: &TopicFilter, m: &read::Message) -> bool {
+    filter.takes(&m.topic) && !is_clock_offset(&m.schema)
 }
 
 /// The played topics with their schemas, and how many messages they hold.
-fn topics(file: &Path, matcher: Option<&GlobMatcher>) -> Result<(BTreeMap<String, Topic>, u64)> {
+fn topics(file: &Path, filter: &TopicFilter) -> Result<(BTreeMap<String, Topic>, u64)> {
     let mut topics = BTreeMap::new();
     let mut count = 0;
     for file in read::with_splits(&[file.to_owned()]) {
         read::for_each_message_with_schema(&file, |m, json| {
-            if chosen(matcher, &m) {
+            if chosen(filter, &m) {
                 count += 1;
                 topics.entry(m.topic).or_insert_with(|| Topic {
                     schema: m.schema,
@@ -121,13 +120,13 @@ struct Topic {
 /// of its own; the queue closes at the end (or on a read error, sent last).
 fn read_ahead(
     file: PathBuf,
-    matcher: Option<GlobMatcher>,
+    filter: TopicFilter,
 ) -> tokio::sync::mpsc::Receiver<Result<read::Message>> {
     let (tx, rx) = tokio::sync::mpsc::channel(READ_AHEAD);
     std::thread::spawn(move || {
         for file in read::with_splits(&[file]) {
             let read = read::for_each_message(&file, |m| {
-                if chosen(matcher.as_ref(), &m) {
+                if chosen(&filter, &m) {
                     // A closed queue means the player stopped: the rest is unread.
                     let _ = tx.blocking_send(Ok(m));
                 }
@@ -146,27 +145,17 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     if !(args.rate > 0.0 && args.rate.is_finite()) {
         bail!("--rate {} must be a positive number", args.rate);
     }
-    let matcher: Option<GlobMatcher> = args
-        .topics
-        .as_deref()
-        .map(|g| Glob::new(g).map(|g| g.compile_matcher()))
-        .transpose()
-        .with_context(|| {
-            format!(
-                "--topics {:?} is not a glob",
-                args.topics.as_deref().unwrap_or("")
-            )
-        })?;
+    let filter = args.topics.filter()?;
     let remap = args.remap_rig.as_deref().map(parse_remap).transpose()?;
     let (topics, count) = {
-        let (file, matcher) = (args.file.clone(), matcher.clone());
-        tokio::task::spawn_blocking(move || topics(&file, matcher.as_ref())).await??
+        let (file, filter) = (args.file.clone(), filter.clone());
+        tokio::task::spawn_blocking(move || topics(&file, &filter)).await??
     };
     if count == 0 {
         bail!(
             "{}: no messages to play{}",
             args.file.display(),
-            if matcher.is_some() {
+            if !filter.takes_all() {
                 " on the chosen topics"
             } else {
                 ""
@@ -210,7 +199,7 @@ pub async fn run(args: PlayArgs) -> Result<PlaySummary> {
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     'outer: loop {
-        let mut messages = read_ahead(args.file.clone(), matcher.clone());
+        let mut messages = read_ahead(args.file.clone(), filter.clone());
         let mut pace: Option<(Instant, u64)> = None;
         loop {
             let m = tokio::select! {

@@ -10,7 +10,6 @@
 //! end its trial.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -199,7 +198,7 @@ impl Export {
             }
         }
 
-        let mut chunks_csv = format!("{}\n", layout::CHUNKS_HEADER);
+        let mut chunks_csv = layout::chunks_csv()?;
         for (mic, chunks) in &data.audio {
             if let Some(files) = write_mic_audio(&dir, mic, chunks, &data.windows, &mut chunks_csv)
                 .with_context(|| format!("trial {}, microphone {mic}", data.trial.id))?
@@ -207,7 +206,7 @@ impl Export {
                 labels.microphones.push(files);
             }
         }
-        write(&dir.join(layout::CHUNKS_FILE), chunks_csv.as_bytes())?;
+        write(&dir.join(layout::CHUNKS_FILE), &chunks_csv.into_inner()?)?;
 
         for window in &data.windows {
             if matches!(window.action, Action::CaptureBefore | Action::CaptureAfter) {
@@ -309,15 +308,10 @@ fn image_file(frame: &Frame, action: Action, file: String) -> ImageFile {
     }
 }
 
-/// Writes an arm's states as `file` (see [`layout::arm_header`]).
+/// Writes an arm's states as `file` (see [`layout::arm_csv`]).
 fn write_arm(dir: &Path, agent: &str, file: &str, states: &[Sample<ArmState>]) -> Result<ArmFile> {
-    let mut csv = layout::arm_header();
-    for sample in states {
-        csv.push('\n');
-        csv.push_str(&layout::arm_row(sample.t_ns, &sample.body));
-    }
-    csv.push('\n');
-    write(&dir.join(file), csv.as_bytes())?;
+    let csv = layout::arm_csv(states.iter().map(|s| (s.t_ns, &s.body)))?;
+    write(&dir.join(file), &csv)?;
     Ok(ArmFile {
         agent: agent.to_owned(),
         file: file.to_owned(),
@@ -368,7 +362,7 @@ fn write_mic_audio(
     mic: &str,
     chunks: &[Sample<AudioChunk>],
     windows: &[ActionWindow],
-    chunks_csv: &mut String,
+    chunks_csv: &mut csv::Writer<Vec<u8>>,
 ) -> Result<Option<MicFiles>> {
     let Some(first) = chunks.first() else {
         return Ok(None);
@@ -429,11 +423,12 @@ fn write_mic_audio(
             pcm[at * width..(at + frames) * width]
                 .copy_from_slice(&chunk.body.data[..frames * width]);
             present[at..at + frames].iter_mut().for_each(|p| *p = true);
-            let _ = writeln!(
-                chunks_csv,
-                "{file},{},{frames},{}",
-                chunk.body.first_frame, chunk.t_ns
-            );
+            chunks_csv.serialize(layout::ChunkRow {
+                file: file.clone(),
+                first_frame: chunk.body.first_frame,
+                frames: frames as u64,
+                t_ns: chunk.t_ns,
+            })?;
         }
         write_wav(&dir.join(&file), sample_rate_hz, channels, format, &pcm)?;
         // The window's own frames the recording lacks, within the file or
@@ -544,25 +539,22 @@ fn export(args: &ExportArgs, sources: Sources, overhead: AgentName) -> Result<us
     };
     let mut trials = Trials::whole(sources.clone());
     let mut failed: Result<()> = Ok(());
-    for file in &pwf_recorder::read::with_splits(&args.files) {
-        let mut first = true;
-        pwf_recorder::read::for_each_message(file, |m| {
-            if failed.is_err() {
-                return;
-            }
-            let t_ns = i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX);
-            if std::mem::take(&mut first) {
-                let unfinished = trials.begin_file(t_ns);
-                export.waiting.extend(unfinished);
-            }
-            export.message(&m.topic, &m.schema, &m.data, t_ns);
-            export
-                .waiting
-                .extend(trials.message(&m.topic, &m.publisher, &m.schema, &m.data));
-            failed = export.write_ready(false);
-        })?;
-        std::mem::replace(&mut failed, Ok(()))?;
-    }
+    crate::progress::read_recordings("exporting", &args.files, |m, first| {
+        if failed.is_err() {
+            return;
+        }
+        let t_ns = i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX);
+        if first {
+            let unfinished = trials.begin_file(t_ns);
+            export.waiting.extend(unfinished);
+        }
+        export.message(&m.topic, &m.schema, &m.data, t_ns);
+        export
+            .waiting
+            .extend(trials.message(&m.topic, &m.publisher, &m.schema, &m.data));
+        failed = export.write_ready(false);
+    })?;
+    failed?;
     if let (n @ 1.., Some(first)) = trials.refused() {
         eprintln!("warning: {n} source messages could not be used; the first: {first}");
     }

@@ -25,6 +25,7 @@ use pwf_recorder::sink::{ChunkCompression, McapSink, Prepared, SinkOptions};
 use pwf_recorder::stats::Stats;
 
 use super::layout::{self, Labels, MicFiles};
+use crate::progress::{Progress, Unit};
 
 /// Options of `pwf import`.
 #[derive(Debug, clap::Args)]
@@ -135,11 +136,11 @@ impl Writer {
         for arm in &labels.arms {
             let arm_key = self.key(&arm.agent, "state");
             let arm_path = dir.join(&arm.file);
-            let arm_csv = std::fs::read_to_string(&arm_path)
+            let arm_csv = std::fs::read(&arm_path)
                 .with_context(|| format!("reading {}", arm_path.display()))?;
-            for (line, row) in arm_csv.lines().enumerate().skip(1) {
-                let (t_ns, state) = layout::parse_arm_row(row)
-                    .with_context(|| format!("{} line {}", arm_path.display(), line + 1))?;
+            let states = layout::read_arm_csv(&arm_csv)
+                .with_context(|| format!("reading {}", arm_path.display()))?;
+            for (t_ns, state) in states {
                 samples.push((
                     t_ns,
                     arm_key.clone(),
@@ -226,29 +227,13 @@ impl Writer {
 /// A WAV file's chunks as (first frame, frames, capture time), by file.
 type ChunkRows = HashMap<String, Vec<(u64, u64, i64)>>;
 
-/// Reads `audio_chunks.csv`.
+/// Reads `audio_chunks.csv`, by file.
 fn chunk_rows(path: &Path) -> Result<ChunkRows> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut rows = ChunkRows::new();
-    for (line, row) in text.lines().enumerate().skip(1) {
-        let parsed = (|| -> Option<(String, (u64, u64, i64))> {
-            let mut fields = row.split(',');
-            let file = fields.next()?.to_owned();
-            let first_frame = fields.next()?.trim().parse().ok()?;
-            let frames = fields.next()?.trim().parse().ok()?;
-            let t_ns = fields.next()?.trim().parse().ok()?;
-            Some((file, (first_frame, frames, t_ns)))
-        })();
-        let (file, chunk) = parsed.with_context(|| {
-            format!(
-                "{} line {}: expected {}",
-                path.display(),
-                line + 1,
-                layout::CHUNKS_HEADER
-            )
-        })?;
-        rows.entry(file).or_default().push(chunk);
+    for row in layout::read_rows::<layout::ChunkRow>(path)? {
+        rows.entry(row.file)
+            .or_default()
+            .push((row.first_frame, row.frames, row.t_ns));
     }
     Ok(rows)
 }
@@ -407,11 +392,15 @@ pub fn run(args: &ImportArgs) -> Result<usize> {
         detail: Some(format!("imported from {}", args.dir.display())),
     };
     writer.emit(&events_key, first_ns, run_event(EventKind::RunStart))?;
-    for (dir, labels) in &trials {
+    let progress = Progress::new("importing", trials.len() as u64, Unit::Items("trials"));
+    for (done, (dir, labels)) in trials.iter().enumerate() {
+        progress.set(done as u64, Some(&labels.trial.id));
         writer
             .trial(dir, labels)
             .with_context(|| format!("importing {}", dir.display()))?;
     }
+    progress.set(trials.len() as u64, None);
+    progress.finish();
     let last_ns = trials
         .iter()
         .map(|(_, l)| l.end_ns)

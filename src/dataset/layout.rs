@@ -28,8 +28,50 @@ pub const ARM_FILE: &str = "arm_state.csv";
 /// Which recorded audio chunks each WAV file is made of.
 pub const CHUNKS_FILE: &str = "audio_chunks.csv";
 
-/// Header of [`CHUNKS_FILE`].
-pub const CHUNKS_HEADER: &str = "file,first_frame,frames,t_ns";
+/// One row of [`CHUNKS_FILE`]: the frames of a WAV file that one recorded
+/// audio chunk holds, and its capture time. The header is these names.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChunkRow {
+    /// The WAV file, relative to the trial's folder.
+    pub file: String,
+    /// The chunk's first frame, in the microphone's frame count.
+    pub first_frame: u64,
+    /// Frames it holds.
+    pub frames: u64,
+    /// Its capture time, ns.
+    pub t_ns: i64,
+}
+
+/// The header of [`CHUNKS_FILE`]: [`ChunkRow`]'s fields.
+const CHUNKS_COLUMNS: [&str; 4] = ["file", "first_frame", "frames", "t_ns"];
+
+/// A writer of [`CHUNKS_FILE`]'s rows, its header written even when no row
+/// follows (a trial without microphones), so that every reader finds one.
+pub fn chunks_csv() -> Result<csv::Writer<Vec<u8>>> {
+    let mut csv = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    csv.write_record(CHUNKS_COLUMNS)?;
+    Ok(csv)
+}
+
+/// Reads the rows of a CSV file with a header; an error names the file
+/// and the line.
+pub fn read_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    csv_reader(&text)
+        .deserialize()
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("reading {}", path.display()))
+}
+
+/// The one way pwf reads its CSV files: a header line, whitespace around
+/// fields ignored.
+fn csv_reader(text: &[u8]) -> csv::Reader<&[u8]> {
+    csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text)
+}
 
 /// The folder of one trial: `<food>[_boiled]/slice_<NN>/trial_<k>` for a
 /// playing trial, `…/slice_<NN>/cut` for the cut that made the slice, with
@@ -224,9 +266,9 @@ impl Labels {
     }
 }
 
-/// Header of [`ARM_FILE`]: capture time, then every field of the arm state
-/// with its unit.
-pub fn arm_header() -> String {
+/// Columns of [`ARM_FILE`]: capture time, then every field of the arm
+/// state with its unit.
+pub fn arm_columns() -> Vec<String> {
     let mut columns = vec!["t_ns".to_owned()];
     for (name, count) in [
         ("joint_position_rad", JOINTS),
@@ -249,10 +291,10 @@ pub fn arm_header() -> String {
         .map(String::from),
     );
     columns.extend(["gripper_width_m", "gripper_force_n"].map(String::from));
-    columns.join(",")
+    columns
 }
 
-/// Values of one arm state in [`arm_header`]'s order, after the time.
+/// Values of one arm state in [`arm_columns`]' order, after the time.
 fn arm_values(state: &ArmState) -> Vec<f64> {
     let mut values = Vec::with_capacity(3 * JOINTS + 15);
     values.extend(state.joint_position_rad);
@@ -265,28 +307,50 @@ fn arm_values(state: &ArmState) -> Vec<f64> {
     values
 }
 
-/// One row of [`ARM_FILE`]. Values are written in their shortest exact
-/// form, so reading them back gives the same bits.
-pub fn arm_row(t_ns: i64, state: &ArmState) -> String {
-    let mut row = t_ns.to_string();
-    for value in arm_values(state) {
-        row.push(',');
-        row.push_str(&value.to_string());
+/// [`ARM_FILE`]'s bytes: the header, then one row per state. Values are
+/// written in their shortest exact form, so reading them back gives the
+/// same bits.
+pub fn arm_csv<'a>(states: impl IntoIterator<Item = (i64, &'a ArmState)>) -> Result<Vec<u8>> {
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    csv.write_record(arm_columns())?;
+    for (t_ns, state) in states {
+        let values = arm_values(state);
+        csv.write_record(
+            std::iter::once(t_ns.to_string()).chain(values.iter().map(f64::to_string)),
+        )?;
     }
-    row
+    Ok(csv.into_inner()?)
 }
 
-/// Parses one row of [`ARM_FILE`].
-pub fn parse_arm_row(row: &str) -> Result<(i64, ArmState)> {
-    let mut fields = row.split(',');
-    let t_ns: i64 = fields
-        .next()
+/// Reads [`ARM_FILE`]'s bytes back: each state with its capture time. An
+/// error names the line.
+pub fn read_arm_csv(text: &[u8]) -> Result<Vec<(i64, ArmState)>> {
+    let mut reader = csv_reader(text);
+    let header = reader.headers()?;
+    if header.iter().ne(arm_columns().iter().map(String::as_str)) {
+        bail!("the header is not the arm state's columns (t_ns, joint_position_rad_0, …)");
+    }
+    reader
+        .records()
+        .map(|record| {
+            let record = record?;
+            let line = record.position().map_or(0, |p| p.line());
+            parse_arm_record(&record).with_context(|| format!("line {line}"))
+        })
+        .collect()
+}
+
+/// One row of [`ARM_FILE`].
+fn parse_arm_record(record: &csv::StringRecord) -> Result<(i64, ArmState)> {
+    let t_ns: i64 = record
+        .get(0)
         .unwrap_or_default()
-        .trim()
         .parse()
         .context("t_ns is not an integer")?;
-    let values = fields
-        .map(|f| f.trim().parse::<f64>())
+    let values = record
+        .iter()
+        .skip(1)
+        .map(str::parse::<f64>)
         .collect::<Result<Vec<_>, _>>()
         .context("a value is not a number")?;
     let expected = 3 * JOINTS + 15;
@@ -318,7 +382,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_arm_row_reads_back_bit_for_bit_and_matches_the_header() {
+    fn arm_states_read_back_bit_for_bit_and_a_bad_row_names_its_line() {
         let state = ArmState {
             joint_position_rad: [0.1, -0.2, 1.0 / 3.0, 0.0, 1e-300, -7.5, 2.0],
             joint_velocity_rad_s: [0.0; JOINTS],
@@ -329,18 +393,46 @@ mod tests {
             gripper_width_m: 0.0123,
             gripper_force_n: 60.0,
         };
-        let row = arm_row(1_700_000_000_123_456_789, &state);
+        let t_ns = 1_700_000_000_123_456_789;
+        let text = arm_csv([(t_ns, &state), (t_ns + 1, &state)]).unwrap();
         assert_eq!(
-            row.split(',').count(),
-            arm_header().split(',').count(),
-            "{row}"
+            read_arm_csv(&text).unwrap(),
+            [(t_ns, state.clone()), (t_ns + 1, state)]
         );
-        assert_eq!(
-            parse_arm_row(&row).unwrap(),
-            (1_700_000_000_123_456_789, state)
-        );
-        assert!(parse_arm_row("12,1,2").is_err());
-        assert!(parse_arm_row("soon,1").is_err());
+        let header = arm_columns().join(",");
+        let err = read_arm_csv(format!("{header}\n12,1,2\n").as_bytes()).unwrap_err();
+        assert!(format!("{err:#}").contains("line 2"), "{err:#}");
+        assert!(read_arm_csv(b"t_ns,x\n12,1\n").is_err());
+        assert!(read_arm_csv(format!("{header}\nsoon,1\n").as_bytes()).is_err());
+    }
+
+    #[test]
+    fn chunk_rows_read_back_with_commas_and_quotes_in_a_file_name() {
+        let rows = vec![
+            ChunkRow {
+                file: "mic, \"left\"/push.wav".into(),
+                first_frame: 480,
+                frames: 960,
+                t_ns: -5,
+            },
+            ChunkRow {
+                file: "mic/drop.wav".into(),
+                first_frame: 0,
+                frames: 1,
+                t_ns: 7,
+            },
+        ];
+        let mut csv = chunks_csv().unwrap();
+        rows.iter().for_each(|row| csv.serialize(row).unwrap());
+        let dir = std::env::temp_dir().join(format!("pwf-chunks-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(CHUNKS_FILE);
+        std::fs::write(&path, csv.into_inner().unwrap()).unwrap();
+        assert_eq!(read_rows::<ChunkRow>(&path).unwrap(), rows);
+        std::fs::write(&path, "file,first_frame,frames,t_ns\nmic/a.wav,x,1,2\n").unwrap();
+        let err = format!("{:#}", read_rows::<ChunkRow>(&path).unwrap_err());
+        assert!(err.contains("line: 2"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -163,17 +163,14 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
     let camera_suffix = format!("/{camera}/color");
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
     let mut captures = Captures::default();
+    crate::progress::read_recordings("reading", files, |m, first| {
+        if first {
+            offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
+        }
+        offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
+        captures.message(&m.topic, &camera_suffix, &m.schema, &m.data);
+    })?;
     let files = pwf_recorder::read::with_splits(files);
-    for file in &files {
-        let mut first = true;
-        pwf_recorder::read::for_each_message(file, |m| {
-            if std::mem::take(&mut first) {
-                offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
-            }
-            offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
-            captures.message(&m.topic, &camera_suffix, &m.schema, &m.data);
-        })?;
-    }
     let features = offline.finish();
     if features.is_empty() {
         bail!(

@@ -285,15 +285,12 @@ impl Score {
 }
 
 /// The 97.5 % quantile of Student's t with `df` degrees of freedom: the
-/// factor of a two-sided 95 % interval from `df + 1` values. Tabulated to
-/// 30, then the normal's 1.96 (within 4 % of t from there on).
+/// factor of a two-sided 95 % interval from `df + 1` values.
 fn student_t_975(df: usize) -> f64 {
-    const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    TABLE.get(df.wrapping_sub(1)).copied().unwrap_or(1.96)
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    StudentsT::new(0.0, 1.0, df as f64)
+        .expect("a positive number of degrees of freedom")
+        .inverse_cdf(0.975)
 }
 
 fn pick(rows: &[Vec<f32>], indices: &[usize]) -> Vec<Vec<f32>> {
@@ -526,13 +523,14 @@ mod tests {
         assert!((over.value - 0.70).abs() < 1e-12);
         assert_eq!(over.per_seed, [0.60, 0.70, 0.80]);
         // sd 0.1, n 3: t(2) 4.303 × 0.1 / √3.
-        let expected = 4.303 * 0.1 / 3f64.sqrt();
-        assert!((over.interval.unwrap() - expected).abs() < 1e-9);
+        let expected = 4.302_65 * 0.1 / 3f64.sqrt();
+        assert!((over.interval.unwrap() - expected).abs() < 1e-6);
         assert_eq!((over.tested, over.folds), (210, 1));
         // One seed has no interval; many tend to the normal's 1.96.
         assert_eq!(Score::over_seeds(&seeds[..1]).interval, None);
-        assert_eq!(student_t_975(1), 12.706);
-        assert_eq!(student_t_975(200), 1.96);
+        // The tables' values: 12.706 for one degree of freedom, 1.972 for 200.
+        assert!((student_t_975(1) - 12.706_2).abs() < 1e-4);
+        assert!((student_t_975(200) - 1.971_9).abs() < 1e-4);
     }
 
     #[test]

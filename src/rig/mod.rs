@@ -10,8 +10,10 @@
 //! A host with the conductor runs the protocol: when the conductor is done,
 //! it waits until the recorder (here or on another host) has received every
 //! sample each of the rig's agents reports having published, stops its own
-//! agents (a local recorder finishes the MCAP) and prints a summary. A host
-//! without one runs its agents until SIGINT or SIGTERM, as a service would.
+//! agents (a local recorder finishes the MCAP) and prints a summary. While
+//! the protocol runs, [watch] shows its progress and the recorder's losses.
+//! A host without one runs its agents until SIGINT or SIGTERM, as a service
+//! would.
 
 mod drain;
 mod file;
@@ -21,6 +23,7 @@ mod output;
 mod report;
 mod simulated;
 mod supervisor;
+mod watch;
 
 pub use file::{AgentDef, Kind, Plan, Rig};
 pub use latency::latency_line;
@@ -44,6 +47,7 @@ use simulated::{simulated_rig, LOCAL_HOST};
 use supervisor::{
     await_alive, cpu_seconds, exited, failure, free_local_port, spawn, stop, stop_all,
 };
+use watch::RunWatch;
 
 /// Options of `pwf rig up`.
 #[derive(Debug, clap::Args)]
@@ -253,6 +257,9 @@ async fn run_protocol(
 ) -> Result<RigReport> {
     refuse_existing_recording(plan)?;
     let started = Instant::now();
+    // Watching before the conductor starts: its first trial is shown.
+    let mut watch = RunWatch::start(session, &plan.rig, trials, plan.recorder.as_deref()).await?;
+    let mut look = tokio::time::interval(Duration::from_secs(1));
     let mut recorder = None;
     let mut agents = Vec::new();
     let mut conductor = None;
@@ -301,8 +308,10 @@ async fn run_protocol(
                     break Err(anyhow!(message));
                 }
             }
+            _ = look.tick() => watch.look(session, &plan.rig).await,
         }
     };
+    watch.finish();
     let protocol_s = started.elapsed().as_secs_f64();
     let drained = match outcome {
         Ok(()) => tokio::select! {

@@ -12,7 +12,8 @@ use pwf_protocol::messages::{Hardness, Juiciness, Trial, TrialKind};
 const CATALOG_CSV: &str = include_str!("../../data/food-catalog.csv");
 
 /// Outline of a slice's cut face seen from above.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Shape {
     /// Discs: apple, carrot, cucumber, …
     Round,
@@ -80,6 +81,22 @@ fn parse_rgb(field: &str) -> [u8; 3] {
     [parts[0], parts[1], parts[2]]
 }
 
+/// One row of the catalog file, as its header names the columns.
+#[derive(serde::Deserialize)]
+struct CatalogRow {
+    food: String,
+    cooked: String,
+    hardness: Hardness,
+    juiciness: Juiciness,
+    youngs_modulus_kpa: f64,
+    water_pct: f64,
+    density_kg_m3: f64,
+    shape: Shape,
+    size_mm: f64,
+    face_rgb: String,
+    rim_rgb: String,
+}
+
 /// Every food of the catalog, raw ones first, in the file's order.
 pub fn foods() -> Vec<Food> {
     catalog().to_vec()
@@ -92,38 +109,24 @@ fn catalog() -> &'static [Food] {
 }
 
 fn parse_catalog() -> Vec<Food> {
-    CATALOG_CSV
-        .lines()
-        .filter(|line| !line.starts_with('#') && !line.starts_with("food,"))
-        .filter(|line| !line.trim().is_empty())
-        .map(|line| {
-            let f: Vec<&str> = line.split(',').collect();
-            assert_eq!(f.len(), 11, "catalog row {line:?}");
+    csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .from_reader(CATALOG_CSV.as_bytes())
+        .deserialize::<CatalogRow>()
+        .map(|row| {
+            let row = row.unwrap_or_else(|e| panic!("the shipped food catalog: {e}"));
             Food {
-                name: f[0].to_owned(),
-                cooked: f[1] == "yes",
-                hardness: match f[2] {
-                    "hard" => Hardness::Hard,
-                    "medium" => Hardness::Medium,
-                    _ => Hardness::Soft,
-                },
-                juiciness: match f[3] {
-                    "juicy" => Juiciness::Juicy,
-                    "medium" => Juiciness::Medium,
-                    _ => Juiciness::Dry,
-                },
-                youngs_modulus_kpa: f[4].parse().expect("catalog modulus"),
-                water_pct: f[5].parse().expect("catalog water"),
-                density_kg_m3: f[6].parse().expect("catalog density"),
-                shape: match f[7] {
-                    "round" => Shape::Round,
-                    "strip" => Shape::Strip,
-                    "rectangle" => Shape::Rectangle,
-                    _ => Shape::Irregular,
-                },
-                size_mm: f[8].parse().expect("catalog size"),
-                face_rgb: parse_rgb(f[9]),
-                rim_rgb: parse_rgb(f[10]),
+                name: row.food,
+                cooked: row.cooked == "yes",
+                hardness: row.hardness,
+                juiciness: row.juiciness,
+                youngs_modulus_kpa: row.youngs_modulus_kpa,
+                water_pct: row.water_pct,
+                density_kg_m3: row.density_kg_m3,
+                shape: row.shape,
+                size_mm: row.size_mm,
+                face_rgb: parse_rgb(&row.face_rgb),
+                rim_rgb: parse_rgb(&row.rim_rgb),
             }
         })
         .collect()

@@ -163,6 +163,19 @@ pub struct CommandReply {
     /// For a goal (a skill, a capture, `Result`, `Cancel`): how it stands.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<GoalStatus>,
+    /// For the recorder's `Status`: what it holds in memory, not yet
+    /// written, which is how far behind the rig it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub backlog: Option<Backlog>,
+}
+
+/// What a recorder has received and not yet written.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct Backlog {
+    /// Payload bytes queued.
+    pub bytes: u64,
+    /// How long the oldest of them has waited, ms.
+    pub oldest_ms: u64,
 }
 
 /// What a recorder holds of one publisher instance's stream.
@@ -185,6 +198,7 @@ impl CommandReply {
             detail: None,
             instances: Default::default(),
             goal: None,
+            backlog: None,
         }
     }
 
@@ -197,6 +211,7 @@ impl CommandReply {
             detail: Some(detail.into()),
             instances: Default::default(),
             goal: None,
+            backlog: None,
         }
     }
 

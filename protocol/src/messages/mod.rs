@@ -20,7 +20,7 @@ pub use arm::{ArmState, JOINTS};
 pub use audio::{AudioChunk, SampleFormat};
 pub use clock::{ClockOffset, ClockReading};
 pub use command::{
-    Command, CommandReply, GoalState, GoalStatus, InstanceCounts, STOP_ANSWER_WITHIN_MS,
+    Backlog, Command, CommandReply, GoalState, GoalStatus, InstanceCounts, STOP_ANSWER_WITHIN_MS,
 };
 pub use embedding::{Embedding, Prediction, TrialPredictions};
 pub use event::{Action, Event, EventKind, Hardness, Juiciness, Trial, TrialKind};

@@ -19,6 +19,7 @@ MODE_ENV = "PWF_MODE"
 CONNECT_ENV = "PWF_CONNECT"
 LISTEN_ENV = "PWF_LISTEN"
 CONFIG_ENV = "PWF_CONFIG"
+CFG_ENV = "PWF_CFG"
 
 _MODES = ("peer", "client", "router")
 
@@ -36,11 +37,16 @@ class Connection:
     config: str | None = None
     """A Zenoh config file (certificates, access control); the options
     above override its mode and endpoints."""
+    cfg: list[str] = field(default_factory=list)
+    """Zenoh config entries as ``KEY:VALUE`` (VALUE in JSON5), applied over
+    the file and the options, as ``--cfg`` is in pwf and zenoh's tools."""
 
     def __post_init__(self) -> None:
         check_name("rig", self.rig)
         if self.mode is not None and self.mode not in _MODES:
             raise PwfError(f"mode {self.mode!r} is not peer, client or router")
+        for entry in self.cfg:
+            _split_cfg(entry)
 
     @classmethod
     def client_of(cls, endpoint: str, rig: str = "lab1") -> Connection:
@@ -64,6 +70,7 @@ class Connection:
             connect=listed(CONNECT_ENV),
             listen=listed(LISTEN_ENV),
             config=env.get(CONFIG_ENV) or None,
+            cfg=[e.strip() for e in env.get(CFG_ENV, "").splitlines() if e.strip()],
         )
 
     def zenoh_config(self) -> zenoh.Config:
@@ -82,6 +89,12 @@ class Connection:
             config.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.listen:
             config.insert_json5("listen/endpoints", json.dumps(self.listen))
+        for entry in self.cfg:
+            key, value = _split_cfg(entry)
+            try:
+                config.insert_json5(key, value)
+            except Exception as e:
+                raise PwfError(f"Zenoh config {key} = {value}: {e}") from None
         # The advanced publishers' history and miss detection need timestamps.
         config.insert_json5("timestamping/enabled", "true")
         return config
@@ -92,6 +105,15 @@ class Connection:
             return zenoh.open(self.zenoh_config())
         except Exception as e:
             raise PwfError(f"opening a Zenoh session ({self.connect or 'no endpoints'}): {e}") from None
+
+
+def _split_cfg(entry: str) -> tuple[str, str]:
+    """A ``--cfg`` entry's key and value, divided at the first colon (keys
+    are ``/``-separated names, which hold none)."""
+    key, colon, value = entry.partition(":")
+    if not colon or not key.strip() or not value.strip():
+        raise PwfError(f"--cfg {entry!r} is not of the form KEY:VALUE")
+    return key.strip(), value.strip()
 
 
 def agent_name_from_env(default: str, environ: dict[str, str] | None = None) -> str:
