@@ -277,6 +277,72 @@ fn rerun_opens_a_recording_with_its_images_and_the_arm_transform() {
     assert!(entities["/foxglove/pwf/lab1/cam-side/color"]["first_image"].is_array());
 }
 
+#[test]
+fn pwf_rrd_writes_what_rerun_cannot_read_from_the_mcap_audio_and_arm_plots() {
+    let (dir, recording) = recorded_run();
+    let rrd = dir.join("lab1.rrd");
+    let wrote = run_ok(
+        std::process::Command::new(python())
+            .args(["-m", "pwf.rrd"])
+            .arg(dir.join("lab1.mcap"))
+            .arg(&rrd),
+    );
+    eprintln!("{}", String::from_utf8_lossy(&wrote.stdout));
+    let output = run_ok(
+        std::process::Command::new(python())
+            .arg(python_script("rerun_view.py"))
+            .arg(&rrd),
+    );
+    let entities: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let channels = recording.channels();
+    // The run's trials: 2 foods × 2 slices × 2 trials.
+    let trials = 8;
+    let expected = [
+        (
+            "cam-overhead/color",
+            "pwf/lab1/cam-overhead/color",
+            "EncodedImage",
+        ),
+        (
+            "cam-overhead/depth",
+            "pwf/lab1/cam-overhead/depth",
+            "DepthImage",
+        ),
+        ("cam-side/color", "pwf/lab1/cam-side/color", "EncodedImage"),
+        ("arm/ee", "pwf/lab1/arm/state", "Transform3D"),
+        ("arm/joint_position_rad", "pwf/lab1/arm/state", "Scalars"),
+        ("arm/wrench", "pwf/lab1/arm/state", "Scalars"),
+        ("arm/gripper_width_m", "pwf/lab1/arm/state", "Scalars"),
+        ("mic-board/loudness", "pwf/lab1/mic-board/audio", "Scalars"),
+        ("mic-hand/loudness", "pwf/lab1/mic-hand/audio", "Scalars"),
+        ("events", "pwf/lab1/events", "TextLog"),
+    ];
+    for (entity, key, archetype) in expected {
+        let loaded = &entities[format!("/{entity}")];
+        assert_eq!(loaded["rows"], channels[key].count, "{entity}: {loaded}");
+        assert_eq!(
+            loaded["archetypes"],
+            serde_json::json!([archetype]),
+            "{entity}"
+        );
+        let timelines = loaded["timelines"].as_array().unwrap();
+        assert!(
+            timelines.contains(&"capture_time".into()),
+            "{entity}: {loaded}"
+        );
+    }
+    // Each trial's sound, to play, per microphone.
+    for mic in ["mic-board", "mic-hand"] {
+        let clips = &entities[format!("/{mic}/audio")];
+        assert_eq!(
+            clips["archetypes"],
+            serde_json::json!(["AssetAudio"]),
+            "{mic}"
+        );
+        assert_eq!(clips["rows"], trials, "{mic}: {clips}");
+    }
+}
+
 /// The processes whose parent is `pid`, read from `/proc`.
 fn children_of(pid: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")

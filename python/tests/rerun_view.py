@@ -1,18 +1,21 @@
 """Loads a pwf recording the way Rerun does (its own MCAP loader, from
-rerun-sdk) and prints, as JSON, what Rerun makes of it: per entity path,
-the rows loaded, the archetypes they hold and the timelines they sit on,
-and the size of the first image it decodes on each image entity."""
+rerun-sdk), or an .rrd that `python -m pwf.rrd` wrote, and prints, as
+JSON, what Rerun makes of it: per entity path, the rows loaded, the
+archetypes they hold and the timelines they sit on, and the size of the
+first image it decodes on each image entity."""
 import io
 import json
 import sys
 from collections import defaultdict
 
 from PIL import Image
-from rerun.chunk import McapReader
+from rerun.chunk import McapReader, RrdReader
 
 entities = defaultdict(lambda: {"rows": 0, "archetypes": set(), "timelines": set()})
 first_image = {}
-for chunk in McapReader(sys.argv[1]).stream():
+path = sys.argv[1]
+reader = RrdReader(path) if path.endswith(".rrd") else McapReader(path)
+for chunk in reader.stream():
     entity = entities[chunk.entity_path]
     batch = chunk.to_record_batch()
     fields = {f.name: f for f in batch.schema}

@@ -325,7 +325,11 @@ pub fn arm_csv<'a>(states: impl IntoIterator<Item = (i64, &'a ArmState)>) -> Res
 /// Reads [`ARM_FILE`]'s bytes back: each state with its capture time. An
 /// error names the line.
 pub fn read_arm_csv(text: &[u8]) -> Result<Vec<(i64, ArmState)>> {
-    let mut reader = csv_reader(text);
+    // Rows of the wrong length are counted below, with their line.
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text);
     let header = reader.headers()?;
     if header.iter().ne(arm_columns().iter().map(String::as_str)) {
         bail!("the header is not the arm state's columns (t_ns, joint_position_rad_0, …)");
