@@ -175,7 +175,7 @@ pub async fn dispatch(cli: Cli) -> Result<()> {
             let size = std::fs::metadata(&input).map_or(0, |m| m.len());
             let progress = progress::Progress::new("recovering", size, progress::Unit::Bytes);
             let recovered =
-                pwf_recorder::recover::recover(&input, &output, |at, _| progress.set(at, None))?;
+                pwf_recorder::recover::recover(&input, &output, |at| progress.set(at, None))?;
             progress.finish();
             print!("{}", recovery_report(&recovered, &output));
             Ok(())

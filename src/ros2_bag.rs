@@ -117,7 +117,7 @@ pub fn run(args: &Ros2BagArgs) -> Result<Written> {
     let mut written = Written::default();
     for path in &args.files {
         let mut failed = None;
-        pwf_recorder::read::for_each(path, |message| {
+        pwf_recorder::read::for_each_message(path, |message| {
             if failed.is_some() {
                 return;
             }

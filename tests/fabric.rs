@@ -172,13 +172,8 @@ fn every_agent_s_clock_is_measured_and_on_one_machine_agrees_within_half_a_round
 #[test]
 fn python_mcap_reader_decodes_every_message_with_cbor2() {
     let (dir, recording) = recorded_run();
-    let path = dir.join("lab1.mcap");
-    let output = run_ok(
-        std::process::Command::new(python())
-            .arg(python_script("read_mcap.py"))
-            .arg(path),
-    );
-    let counts: BTreeMap<String, u64> = serde_json::from_slice(&output.stdout).unwrap();
+    let counts: BTreeMap<String, u64> =
+        serde_json::from_value(python_json("read_mcap.py", &dir.join("lab1.mcap"))).unwrap();
     let expected: BTreeMap<String, u64> = recording
         .channels()
         .into_iter()
@@ -190,12 +185,7 @@ fn python_mcap_reader_decodes_every_message_with_cbor2() {
 #[test]
 fn foxglove_views_decode_in_python_as_the_samples_they_show() {
     let (dir, recording) = recorded_run();
-    let output = run_ok(
-        std::process::Command::new(python())
-            .arg(python_script("read_foxglove.py"))
-            .arg(dir.join("lab1.mcap")),
-    );
-    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let report = python_json("read_foxglove.py", &dir.join("lab1.mcap"));
     assert_eq!(report["problems"], serde_json::json!([]), "{report}");
     // Every stream Foxglove can show has its view, a message per sample.
     let channels = recording.channels();
@@ -238,12 +228,7 @@ fn foxglove_views_decode_in_python_as_the_samples_they_show() {
 #[test]
 fn rerun_opens_a_recording_with_its_images_and_the_arm_transform() {
     let (dir, recording) = recorded_run();
-    let output = run_ok(
-        std::process::Command::new(python())
-            .arg(python_script("rerun_view.py"))
-            .arg(dir.join("lab1.mcap")),
-    );
-    let entities: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let entities = python_json("rerun_view.py", &dir.join("lab1.mcap"));
     eprintln!("what Rerun loads: {entities}");
     let channels = recording.channels();
     // Rerun's Foxglove lenses: each view becomes an entity of Rerun's own
@@ -253,21 +238,9 @@ fn rerun_opens_a_recording_with_its_images_and_the_arm_transform() {
         ("pwf/lab1/cam-side/color", "", "EncodedImage"),
         ("pwf/lab1/arm/state", "/tf", "Transform3D"),
     ] {
-        let entity = &entities[format!("/foxglove/{key}{suffix}")];
-        assert_eq!(
-            entity["rows"], channels[key].count,
-            "{key}{suffix}: {entity}"
-        );
-        let archetypes = entity["archetypes"].as_array().unwrap();
-        assert!(
-            archetypes.contains(&archetype.into()),
-            "{key}{suffix}: {entity}"
-        );
-        let timelines = entity["timelines"].as_array().unwrap();
-        assert!(
-            timelines.contains(&"timestamp".into()),
-            "{key}{suffix}: {entity}"
-        );
+        let entity = format!("/foxglove/{key}{suffix}");
+        let rows = channels[key].count;
+        rerun_entity(&entities, &entity, rows, archetype, "timestamp");
     }
     // The images decode at the cameras' sizes.
     assert_eq!(
@@ -288,46 +261,34 @@ fn pwf_rrd_writes_what_rerun_cannot_read_from_the_mcap_audio_and_arm_plots() {
             .arg(&rrd),
     );
     eprintln!("{}", String::from_utf8_lossy(&wrote.stdout));
-    let output = run_ok(
-        std::process::Command::new(python())
-            .arg(python_script("rerun_view.py"))
-            .arg(&rrd),
-    );
-    let entities: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let entities = python_json("rerun_view.py", &rrd);
     let channels = recording.channels();
     // The run's trials: 2 foods × 2 slices × 2 trials.
     let trials = 8;
     let expected = [
-        (
-            "cam-overhead/color",
-            "pwf/lab1/cam-overhead/color",
-            "EncodedImage",
-        ),
-        (
-            "cam-overhead/depth",
-            "pwf/lab1/cam-overhead/depth",
-            "DepthImage",
-        ),
-        ("cam-side/color", "pwf/lab1/cam-side/color", "EncodedImage"),
-        ("arm/ee", "pwf/lab1/arm/state", "Transform3D"),
-        ("arm/joint_position_rad", "pwf/lab1/arm/state", "Scalars"),
-        ("arm/wrench", "pwf/lab1/arm/state", "Scalars"),
-        ("arm/gripper_width_m", "pwf/lab1/arm/state", "Scalars"),
-        ("mic-board/loudness", "pwf/lab1/mic-board/audio", "Scalars"),
-        ("mic-hand/loudness", "pwf/lab1/mic-hand/audio", "Scalars"),
-        ("events", "pwf/lab1/events", "TextLog"),
+        ("cam-overhead/color", "cam-overhead/color", "EncodedImage"),
+        ("cam-overhead/depth", "cam-overhead/depth", "DepthImage"),
+        ("cam-side/color", "cam-side/color", "EncodedImage"),
+        ("arm/ee", "arm/state", "Transform3D"),
+        ("arm/joint_position_rad", "arm/state", "Scalars"),
+        ("arm/wrench", "arm/state", "Scalars"),
+        ("arm/gripper_width_m", "arm/state", "Scalars"),
+        ("mic-board/loudness", "mic-board/audio", "Scalars"),
+        ("mic-hand/loudness", "mic-hand/audio", "Scalars"),
+        ("events", "events", "TextLog"),
     ];
     for (entity, key, archetype) in expected {
-        let loaded = &entities[format!("/{entity}")];
-        assert_eq!(loaded["rows"], channels[key].count, "{entity}: {loaded}");
-        assert_eq!(
-            loaded["archetypes"],
-            serde_json::json!([archetype]),
-            "{entity}"
+        let rows = channels[&format!("pwf/lab1/{key}")].count;
+        let loaded = rerun_entity(
+            &entities,
+            &format!("/{entity}"),
+            rows,
+            archetype,
+            "capture_time",
         );
-        let timelines = loaded["timelines"].as_array().unwrap();
-        assert!(
-            timelines.contains(&"capture_time".into()),
+        assert_eq!(
+            loaded["archetypes"].as_array().unwrap().len(),
+            1,
             "{entity}: {loaded}"
         );
     }
@@ -341,6 +302,24 @@ fn pwf_rrd_writes_what_rerun_cannot_read_from_the_mcap_audio_and_arm_plots() {
         );
         assert_eq!(clips["rows"], trials, "{mic}: {clips}");
     }
+}
+
+/// Rerun's view of `entity` (as `rerun_view.py` reports it), which must
+/// hold `rows` rows of `archetype` on `timeline`.
+fn rerun_entity<'a>(
+    entities: &'a serde_json::Value,
+    entity: &str,
+    rows: u64,
+    archetype: &str,
+    timeline: &str,
+) -> &'a serde_json::Value {
+    let loaded = &entities[entity];
+    assert_eq!(loaded["rows"], rows, "{entity}: {loaded}");
+    let archetypes = loaded["archetypes"].as_array().unwrap();
+    assert!(archetypes.contains(&archetype.into()), "{entity}: {loaded}");
+    let timelines = loaded["timelines"].as_array().unwrap();
+    assert!(timelines.contains(&timeline.into()), "{entity}: {loaded}");
+    loaded
 }
 
 /// The processes whose parent is `pid`, read from `/proc`.

@@ -90,9 +90,10 @@ impl<R: std::io::Read, F: FnMut(usize)> std::io::Read for Counted<R, F> {
     }
 }
 
-/// Calls `each` with every message of one file, in file order, in memory
-/// bounded by one chunk, however large the file. A split recording is
-/// several files: see [`with_splits`].
+/// Calls `each` with every pwf message of one file, in file order, in
+/// memory bounded by one chunk, however large the file; the Foxglove views
+/// are left out (derived, not pwf samples). A split recording is several
+/// files: see [`with_splits`].
 pub fn for_each_message(path: &Path, each: impl FnMut(Message)) -> Result<(), Error> {
     for_each_message_counted(path, |_| {}, each)
 }
@@ -119,13 +120,6 @@ pub fn for_each_message_with_schema(
     each: impl FnMut(Message, Option<&[u8]>),
 ) -> Result<(), Error> {
     stream(path, each, |_| {})
-}
-
-/// Every pwf message of a recording, one at a time in file order: for
-/// conversions of recordings larger than memory. The Foxglove views are
-/// left out: they are derived, not pwf samples.
-pub fn for_each(path: &Path, mut each: impl FnMut(Message)) -> Result<(), Error> {
-    stream(path, |message, _| each(message), |_| {})
 }
 
 /// Every pwf message with its schema's JSON text, in file order; the

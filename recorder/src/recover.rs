@@ -237,11 +237,11 @@ fn chunk_records(body: &[u8]) -> Option<Vec<Record<'static>>> {
 
 /// Reads `input` as far as it is intact, skipping damage, and writes a
 /// complete `output` (which must not exist). `read_up_to` is told each
-/// offset reached, of the file's length: what a progress bar shows.
+/// offset of the file reached: what a progress bar shows.
 pub fn recover(
     input: &Path,
     output: &Path,
-    mut read_up_to: impl FnMut(u64, u64),
+    mut read_up_to: impl FnMut(u64),
 ) -> Result<Recovered, Error> {
     let file = File::open(input).map_err(Error::io(input))?;
     let len = file.metadata().map_err(Error::io(input))?.len();
@@ -309,7 +309,7 @@ pub fn recover(
             rebuild.record(record)?;
         }
         offset += size;
-        read_up_to(offset.min(len), len);
+        read_up_to(offset.min(len));
     }
     let missed = rebuild.stats.values().map(|s| s.missed).sum();
     let mut note = BTreeMap::new();

@@ -66,10 +66,13 @@ pub fn read_rows<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> 
 }
 
 /// The one way pwf reads its CSV files: a header line, whitespace around
-/// fields ignored.
+/// fields ignored, and rows of any length, which each reader checks (a
+/// missing field fails deserialising; the arm's rows are counted) so that
+/// the error says what was short.
 fn csv_reader(text: &[u8]) -> csv::Reader<&[u8]> {
     csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
+        .flexible(true)
         .from_reader(text)
 }
 
@@ -325,11 +328,7 @@ pub fn arm_csv<'a>(states: impl IntoIterator<Item = (i64, &'a ArmState)>) -> Res
 /// Reads [`ARM_FILE`]'s bytes back: each state with its capture time. An
 /// error names the line.
 pub fn read_arm_csv(text: &[u8]) -> Result<Vec<(i64, ArmState)>> {
-    // Rows of the wrong length are counted below, with their line.
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_reader(text);
+    let mut reader = csv_reader(text);
     let header = reader.headers()?;
     if header.iter().ne(arm_columns().iter().map(String::as_str)) {
         bail!("the header is not the arm state's columns (t_ns, joint_position_rad_0, …)");

@@ -319,6 +319,13 @@ pub fn python_script(name: &str) -> PathBuf {
     source_tree().join("python/tests").join(name)
 }
 
+/// Runs the Python script `name` (of `python/tests`) on `arg` in the test
+/// venv, which must succeed, and parses the JSON it prints.
+pub fn python_json(name: &str, arg: &Path) -> serde_json::Value {
+    let output = run_ok(Command::new(python()).arg(python_script(name)).arg(arg));
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
 /// Reads a recording, failing the test if it is not a complete MCAP file.
 pub fn read(path: &Path) -> Recording {
     pwf_recorder::read::read(path).unwrap_or_else(|e| panic!("{e}"))
@@ -659,7 +666,7 @@ pub fn pwf_export(recording: &Path, dataset: &Path, trials: usize) {
     let output = run_ok(pwf().arg("export").arg(recording).arg("--out").arg(dataset));
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
-        stdout.contains("\nexporting: ") || stdout.starts_with("exporting: "),
+        stdout.lines().any(|l| l.starts_with("exporting: ")),
         "no progress: {stdout}"
     );
     assert!(
