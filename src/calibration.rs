@@ -47,10 +47,16 @@ const CHUNKS_PER_S: u32 = 100;
 const PLAYED: [Action; 4] = [Action::Push, Action::Reset, Action::Grasp, Action::Release];
 
 /// One playing trial's features as the rig would compute them, from the
+/// world of `seed`, through the analyzer's extractor.
+pub fn simulate(seed: u64, trial: &Trial, extractor: &mut Extractor) -> TrialFeatures {
+    extractor.compute(&simulated_data(seed, trial))
+}
+
+/// One playing trial's data as the analyzer would gather it, from the
 /// world of `seed`: the arm's states at 1 kHz and both microphones at
 /// 48 kHz through push, reset, grasp and release, back to back from time
-/// 0, through the analyzer's extractor.
-pub fn simulate(seed: u64, trial: &Trial, extractor: &mut Extractor) -> TrialFeatures {
+/// 0.
+pub fn simulated_data(seed: u64, trial: &Trial) -> TrialData {
     let mut windows = Vec::new();
     let mut plans = Vec::new();
     let mut start_ns = 0;
@@ -113,14 +119,14 @@ pub fn simulate(seed: u64, trial: &Trial, extractor: &mut Extractor) -> TrialFea
             (name.to_owned(), chunks)
         })
         .collect();
-    extractor.compute(&TrialData {
+    TrialData {
         trial: trial.clone(),
         end_ns,
         windows,
         problems: Vec::new(),
         arm,
         audio,
-    })
+    }
 }
 
 /// [`simulate`] for every trial, on every core, in the trials' order.
@@ -222,4 +228,26 @@ pub fn playing_trials(foods: &[Food], range: Range<u8>, trials: u32) -> Vec<Tria
                 .flat_map(move |slice| (0..trials).map(move |t| catalog::trial(food, slice, t)))
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_batch_on_every_core_gives_what_one_trial_at_a_time_gives() {
+        let foods = catalog::raw_foods();
+        let trials = playing_trials(&foods[..3], 1..3, 2);
+        let data: Vec<TrialData> = trials.iter().map(|t| simulated_data(1, t)).collect();
+        let one_at_a_time: Vec<TrialFeatures> = {
+            let mut extractor = Extractor::new(FeatureConfig::default());
+            data.iter().map(|d| extractor.compute(d)).collect()
+        };
+        let batch = Extractor::new(FeatureConfig::default()).compute_batch(&data);
+        assert_eq!(batch.len(), 12);
+        assert!(batch
+            .iter()
+            .all(|f| f.a_play.is_some() && f.w_g_m.is_some()));
+        assert_eq!(batch, one_at_a_time);
+    }
 }

@@ -18,11 +18,12 @@
 //!   trial's row is its slice's cut again.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use pwf_analyzer::audio_features;
 use pwf_analyzer::features::FeatureConfig;
-use pwf_analyzer::offline::Offline;
+use pwf_analyzer::offline::{Offline, Prepared};
 use pwf_analyzer::pca::Pca;
 use pwf_analyzer::sources::SourceArgs;
 use pwf_analyzer::trial::{CUT_FEATURE_ACTIONS, FEATURE_ACTIONS};
@@ -222,12 +223,25 @@ fn kind_name(kind: TrialKind) -> &'static str {
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let sources = args.sources.sources()?;
     let mut offline = Offline::new(sources.clone(), FeatureConfig::default());
-    crate::progress::read_recordings("reading", &args.files, |m, first| {
-        if first {
-            offline.begin_file(i64::try_from(m.publish_time_ns).unwrap_or(i64::MAX));
-        }
-        offline.message(&m.topic, &m.publisher, &m.schema, &m.data);
-    })?;
+    // Decoded on every core; fed to the trials in file order.
+    crate::progress::map_recordings(
+        "reading",
+        &args.files,
+        |m| {
+            let begins = m.first_in_file.then_some(m.publish_time_ns);
+            let prepared = Prepared::new(&sources, &m.channel.topic, &m.channel.schema, m.data);
+            (begins.is_some() || prepared.is_some())
+                .then(|| (Arc::clone(m.channel), begins, prepared))
+        },
+        |(channel, begins, prepared)| {
+            if let Some(first_ns) = begins {
+                offline.begin_file(i64::try_from(first_ns).unwrap_or(i64::MAX));
+            }
+            if let Some(prepared) = prepared {
+                offline.prepared(&channel.topic, &channel.publisher, prepared);
+            }
+        },
+    )?;
     if let (n @ 1.., Some(first)) = offline.refused() {
         eprintln!("warning: {n} source messages could not be used; the first: {first}");
     }

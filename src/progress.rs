@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use indicatif::{HumanBytes, HumanDuration, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use pwf_recorder::chunks::MessageRef;
 use pwf_recorder::read::Message;
 
 /// What the work is counted in.
@@ -187,15 +188,33 @@ pub fn read_recordings(
     files: &[PathBuf],
     mut each: impl FnMut(Message, bool),
 ) -> Result<()> {
+    map_recordings(
+        what,
+        files,
+        |m| Some((m.to_message(), m.first_in_file)),
+        |(m, first)| each(m, first),
+    )
+}
+
+/// [`read_recordings`] with the work split: `map` runs on every core, on
+/// each message borrowed from its chunk (decoding it, or leaving it out
+/// with `None`), and `each` gets what it made in file order
+/// ([`pwf_recorder::chunks`]).
+pub fn map_recordings<T: Send>(
+    what: &str,
+    files: &[PathBuf],
+    map: impl Fn(MessageRef<'_>) -> Option<T> + Sync,
+    mut each: impl FnMut(T),
+) -> Result<()> {
     let files = pwf_recorder::read::with_splits(files);
     let total = files.iter().map(|f| file_size(f)).sum();
     let progress = Progress::new(what, total, Unit::Bytes);
     for file in &files {
-        let mut first = true;
-        pwf_recorder::read::for_each_message_counted(
+        pwf_recorder::chunks::map_messages(
             file,
+            &map,
             |bytes| progress.advance(bytes as u64),
-            |m| each(m, std::mem::take(&mut first)),
+            &mut each,
         )?;
     }
     progress.finish();

@@ -11,6 +11,8 @@
 
 use std::collections::hash_map::{Entry, HashMap};
 
+use rayon::prelude::*;
+
 use pwf_protocol::messages::{
     Action, ActionWindow, ArmState, AudioChunk, MissingFeature, TrialFeatures, TrialKind,
 };
@@ -36,7 +38,7 @@ pub struct FeatureConfig {
 /// Computes trials' features, reusing MFCC plans across trials.
 pub struct Extractor {
     config: FeatureConfig,
-    plans: HashMap<u32, MfccPlan>,
+    plans: Plans,
     /// Windows computed ahead of their trial's end, by trial id and action.
     ahead: HashMap<(String, Action), WindowFeatures>,
     /// Each cutting trial's `A_cut`, by trial id, for its slice's playing
@@ -48,54 +50,10 @@ impl Extractor {
     /// An extractor computing features as `config` says.
     pub fn new(config: FeatureConfig) -> Self {
         Self {
+            plans: Plans::new(&config.mfcc),
             config,
-            plans: HashMap::new(),
             ahead: HashMap::new(),
             cuts: HashMap::new(),
-        }
-    }
-
-    /// The MFCC of one window, with the plan for its sample rate.
-    fn summary(&mut self, audio: &audio_features::WindowAudio) -> Result<Vec<f64>, String> {
-        let plan = match self.plans.entry(audio.sample_rate_hz) {
-            Entry::Occupied(plan) => plan.into_mut(),
-            Entry::Vacant(slot) => slot.insert(
-                MfccPlan::new(audio.sample_rate_hz, &self.config.mfcc)
-                    .map_err(|e| e.to_string())?,
-            ),
-        };
-        audio_features::mfcc_summary(audio, plan)
-    }
-
-    /// What one feature window gives, from its data: `P`'s part (push:
-    /// `z_f`, `Δz`; grasp: `w_g`) and each microphone's audio block
-    /// (`A_play`'s, or over a cut `A_cut`'s).
-    fn window(
-        &mut self,
-        window: &ActionWindow,
-        arm: &[Sample<ArmState>],
-        audio: &[(String, Vec<Sample<AudioChunk>>)],
-    ) -> WindowFeatures {
-        // `arm` is in capture order: the window is a slice of it.
-        let first = arm.partition_point(|s| s.t_ns < window.start_ns);
-        let end = arm.partition_point(|s| s.t_ns < window.end_ns);
-        let in_window = &arm[first..end.max(first)];
-        let proprio = match window.action {
-            Action::Push => proprio::push_depth(in_window).map(|(z_f, dz)| vec![z_f, dz]),
-            Action::Grasp => proprio::grasp_width(in_window).map(|w| vec![w]),
-            _ => Ok(Vec::new()),
-        };
-        let audio = audio
-            .iter()
-            .map(|(_, chunks)| {
-                audio_features::window_audio(chunks, window.start_ns, window.end_ns)
-                    .and_then(|audio| self.summary(&audio))
-            })
-            .collect();
-        WindowFeatures {
-            window: window.clone(),
-            proprio,
-            audio,
         }
     }
 
@@ -103,7 +61,7 @@ impl Extractor {
     /// so that little is left when its trial ends. [`Extractor::compute`]
     /// uses the result if the trial's window turns out the same.
     pub fn work_ahead(&mut self, data: &WindowData) {
-        let features = self.window(&data.window, &data.arm, &data.audio);
+        let features = self.plans.window(&data.window, &data.arm, &data.audio);
         self.ahead
             .insert((data.trial_id.clone(), data.window.action), features);
     }
@@ -127,7 +85,7 @@ impl Extractor {
                 let ahead = self.ahead.remove(&(data.trial.id.clone(), action));
                 Ok(match ahead {
                     Some(done) if done.window == *window => done,
-                    _ => self.window(window, &data.arm, &data.audio),
+                    _ => self.plans.window(window, &data.arm, &data.audio),
                 })
             })
             .collect();
@@ -214,6 +172,92 @@ impl Extractor {
         }
         features.missing = missing;
         features
+    }
+
+    /// [`Extractor::compute`] of each of `trials`, in order, their windows
+    /// worked out on every core first: what `pwf features` runs over a
+    /// recording, with the same results as one trial at a time.
+    pub fn compute_batch(&mut self, trials: &[TrialData]) -> Vec<TrialFeatures> {
+        let windows: Vec<(&TrialData, &ActionWindow)> = trials
+            .iter()
+            .flat_map(|data| {
+                feature_actions(data.trial.kind)
+                    .iter()
+                    .filter_map(move |&action| data.window(action).map(|w| (data, w)))
+            })
+            .collect();
+        let mfcc = &self.config.mfcc;
+        let computed: Vec<WindowFeatures> = windows
+            .par_iter()
+            .map_init(
+                || Plans::new(mfcc),
+                |plans, (data, window)| plans.window(window, &data.arm, &data.audio),
+            )
+            .collect();
+        for ((data, _), features) in windows.iter().zip(computed) {
+            self.ahead
+                .insert((data.trial.id.clone(), features.window.action), features);
+        }
+        trials.iter().map(|data| self.compute(data)).collect()
+    }
+}
+
+/// MFCC plans by sample rate, made on first use: each thread computing
+/// windows keeps its own.
+struct Plans {
+    mfcc: MfccParams,
+    by_rate: HashMap<u32, MfccPlan>,
+}
+
+impl Plans {
+    fn new(mfcc: &MfccParams) -> Self {
+        Self {
+            mfcc: mfcc.clone(),
+            by_rate: HashMap::new(),
+        }
+    }
+
+    /// The MFCC of one window, with the plan for its sample rate.
+    fn summary(&mut self, audio: &audio_features::WindowAudio) -> Result<Vec<f64>, String> {
+        let plan = match self.by_rate.entry(audio.sample_rate_hz) {
+            Entry::Occupied(plan) => plan.into_mut(),
+            Entry::Vacant(slot) => slot.insert(
+                MfccPlan::new(audio.sample_rate_hz, &self.mfcc).map_err(|e| e.to_string())?,
+            ),
+        };
+        audio_features::mfcc_summary(audio, plan)
+    }
+
+    /// What one feature window gives, from its data: `P`'s part (push:
+    /// `z_f`, `Δz`; grasp: `w_g`) and each microphone's audio block
+    /// (`A_play`'s, or over a cut `A_cut`'s).
+    fn window(
+        &mut self,
+        window: &ActionWindow,
+        arm: &[Sample<ArmState>],
+        audio: &[(String, Vec<Sample<AudioChunk>>)],
+    ) -> WindowFeatures {
+        // `arm` is in capture order: the window is a slice of it.
+        let first = arm.partition_point(|s| s.t_ns < window.start_ns);
+        let end = arm.partition_point(|s| s.t_ns < window.end_ns);
+        let in_window = &arm[first..end.max(first)];
+        let proprio = match window.action {
+            Action::Push => proprio::push_depth(in_window).map(|(z_f, dz)| vec![z_f, dz]),
+            Action::Grasp => proprio::grasp_width(in_window).map(|w| vec![w]),
+            _ => Ok(Vec::new()),
+        };
+        let audio = audio
+            .iter()
+            .map(|(_, chunks)| {
+                audio_features::window_audio(chunks, window.start_ns, window.end_ns)
+                    .and_then(|audio| self.summary(&audio))
+            })
+            .collect();
+        WindowFeatures {
+            window: window.clone(),
+            proprio,
+            audio,
+        }
     }
 }
 

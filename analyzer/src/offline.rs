@@ -15,7 +15,7 @@ use pwf_protocol::codec::AnySample;
 use pwf_protocol::messages::TrialFeatures;
 
 use crate::features::{Extractor, FeatureConfig};
-use crate::sources::Sources;
+use crate::sources::{Source, Sources};
 use crate::trial::{Collector, TrialData};
 
 /// Each trial's data from a set of recordings, as the live analyzer would
@@ -73,15 +73,19 @@ impl Trials {
         schema: &str,
         data: &[u8],
     ) -> Vec<TrialData> {
-        let Some(source) = self.sources.route(topic) else {
-            return Vec::new();
-        };
-        let fed = AnySample::decode(schema, data)
-            .map_err(|e| e.to_string())
-            .and_then(|sample| {
-                self.latest_capture_ns = self.latest_capture_ns.max(sample.t_ns());
-                self.collector.feed(&source, publisher, sample)
-            });
+        match Prepared::new(&self.sources, topic, schema, data) {
+            Some(prepared) => self.prepared(topic, publisher, prepared),
+            None => Vec::new(),
+        }
+    }
+
+    /// [`Trials::message`] for a message already [`Prepared`] (on another
+    /// thread, say).
+    pub fn prepared(&mut self, topic: &str, publisher: &str, prepared: Prepared) -> Vec<TrialData> {
+        let fed = prepared.sample.and_then(|sample| {
+            self.latest_capture_ns = self.latest_capture_ns.max(sample.t_ns());
+            self.collector.feed(&prepared.source, publisher, sample)
+        });
         if let Err(reason) = fed {
             self.refused.0 += 1;
             self.refused.1.get_or_insert(format!("{topic}: {reason}"));
@@ -110,10 +114,30 @@ impl Trials {
     }
 }
 
+/// A recorded message routed to the source it feeds and decoded: the part
+/// of taking a message that needs no trial state, so that it can run on
+/// any thread, ahead of [`Trials::prepared`].
+#[derive(Debug)]
+pub struct Prepared {
+    source: Source,
+    sample: Result<AnySample, String>,
+}
+
+impl Prepared {
+    /// The message on `topic` prepared, or `None` if it feeds no source.
+    pub fn new(sources: &Sources, topic: &str, schema: &str, data: &[u8]) -> Option<Self> {
+        let source = sources.route(topic)?;
+        let sample = AnySample::decode(schema, data).map_err(|e| e.to_string());
+        Some(Self { source, sample })
+    }
+}
+
 /// Features of every trial in a set of recordings.
 pub struct Offline {
     trials: Trials,
     extractor: Extractor,
+    /// Trials complete and waiting to be computed with the next batch.
+    pending: Vec<TrialData>,
     features: Vec<TrialFeatures>,
 }
 
@@ -123,14 +147,29 @@ impl Offline {
         Self {
             trials: Trials::new(sources),
             extractor: Extractor::new(config),
+            pending: Vec::new(),
             features: Vec::new(),
         }
     }
 
+    /// The sources the recordings are read for: what [`Prepared::new`]
+    /// routes by.
+    pub fn sources(&self) -> &Sources {
+        &self.trials.sources
+    }
+
+    /// Queues complete trials, computing them once a batch has gathered:
+    /// two trials per thread keep every core on the trials' windows.
     fn compute(&mut self, trials: Vec<TrialData>) {
-        for data in trials {
-            self.features.push(self.extractor.compute(&data));
+        self.pending.extend(trials);
+        if self.pending.len() >= 2 * rayon::current_num_threads() {
+            self.compute_pending();
         }
+    }
+
+    fn compute_pending(&mut self) {
+        let batch = std::mem::take(&mut self.pending);
+        self.features.extend(self.extractor.compute_batch(&batch));
     }
 
     /// Starts a file whose first message was captured at `first_capture_ns`.
@@ -145,6 +184,12 @@ impl Offline {
         self.compute(complete);
     }
 
+    /// [`Offline::message`] for a message already [`Prepared`].
+    pub fn prepared(&mut self, topic: &str, publisher: &str, prepared: Prepared) {
+        let complete = self.trials.prepared(topic, publisher, prepared);
+        self.compute(complete);
+    }
+
     /// See [`Trials::refused`].
     pub fn refused(&self) -> &(u64, Option<String>) {
         self.trials.refused()
@@ -155,9 +200,11 @@ impl Offline {
         let Offline {
             trials,
             mut extractor,
+            mut pending,
             mut features,
         } = self;
-        features.extend(trials.finish().iter().map(|data| extractor.compute(data)));
+        pending.extend(trials.finish());
+        features.extend(extractor.compute_batch(&pending));
         features
     }
 }

@@ -24,6 +24,7 @@
 //! It depends on `pwf-protocol` for the wire format and on the agent runtime
 //! of `pwf-agents` for connection options and its own liveliness/`@cmd`.
 
+pub mod chunks;
 mod error;
 pub mod foxglove;
 pub mod intake;

@@ -5,6 +5,8 @@
 //! - [`recorder`]: the recorder's write path against plain disk writes and
 //!   the plain `mcap` crate, with and without views, by compression threads;
 //! - [`mfcc`]: MFCC throughput against librosa, and the FFT floor;
+//! - [`features`]: `pwf features` on a recording against reading and
+//!   decompressing it;
 //! - [`analyzer`]: the analyzer's latency from a trial's end to its
 //!   features, on the simulated rig at real time and at full speed;
 //! - [`embed`]: the embedding network's cost per overhead image;
@@ -20,6 +22,7 @@
 mod analyzer;
 mod embed;
 mod fabric;
+mod features;
 mod mfcc;
 mod multihost;
 mod recorder;
@@ -35,8 +38,8 @@ use crate::rig::RigReport;
 /// Options of `pwf bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// What to measure: `fabric`, `recorder`, `mfcc`, `analyzer`, `embed`,
-    /// `multihost`, `ros2` or `world`.
+    /// What to measure: `fabric`, `recorder`, `mfcc`, `features`,
+    /// `analyzer`, `embed`, `multihost`, `ros2` or `world`.
     pub what: String,
     /// Scale every message count by this factor (smaller is quicker, noisier).
     #[arg(long, default_value_t = 1.0)]
@@ -55,6 +58,10 @@ pub struct BenchArgs {
     /// venv `.ci/run` makes), else `python3`.
     #[arg(long)]
     pub python: Option<String>,
+    /// The recording `pwf bench features` reads (by default it records a
+    /// small simulated run first).
+    #[arg(long, value_name = "FILE")]
+    pub recording: Option<std::path::PathBuf>,
 }
 
 impl BenchArgs {
@@ -83,6 +90,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "fabric" => fabric::run(&args).await,
         "recorder" => recorder::run(&args).await,
         "mfcc" => mfcc::run(&args),
+        "features" => features::run(&args).await,
         "analyzer" => analyzer::run(&args).await,
         "embed" => embed::run(&args),
         "multihost" => multihost::run(&args).await,
@@ -90,7 +98,7 @@ pub async fn run(args: BenchArgs) -> Result<()> {
         "world" => world::run(&args),
         other => {
             bail!(
-                "unknown benchmark {other:?}: try fabric, recorder, mfcc, analyzer, embed, multihost, ros2 or world"
+                "unknown benchmark {other:?}: try fabric, recorder, mfcc, features, analyzer, embed, multihost, ros2 or world"
             )
         }
     }
