@@ -7,13 +7,18 @@
 //! `librosa.load` returns). pwf runs on this thread, one core: planning,
 //! STFT, mel, dB and DCT — the whole `mfcc()` call. The floor is pwf's own
 //! windowed real FFT of every frame and nothing else.
+//!
+//! A batch of clips then runs as `pwf features` runs its trials' windows:
+//! on a rayon pool, one MFCC plan per thread, once on one thread and once
+//! on every core, for the throughput ratio.
 
 use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams};
+use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams, MfccPlan};
 use pwf_analyzer::dsp::stft::Stft;
+use rayon::prelude::*;
 
 use super::{median, BenchArgs};
 
@@ -106,6 +111,27 @@ fn librosa_times(python: &str, y: &[f64]) -> Result<(f64, f64)> {
     Ok((runs("float64")?, runs("float32")?))
 }
 
+/// Median seconds for the MFCC of every clip of `clips` on a pool of
+/// `threads` threads, a plan per thread.
+fn batch_seconds(clips: &[&[f64]], params: &MfccParams, threads: usize) -> f64 {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool starts");
+    pool.install(|| {
+        time_median(|| {
+            let all: Vec<_> = clips
+                .par_iter()
+                .map_init(
+                    || MfccPlan::new(SAMPLE_RATE_HZ, params).expect("valid parameters"),
+                    |plan, clip| plan.compute(clip).expect("finite samples"),
+                )
+                .collect();
+            std::hint::black_box(all);
+        })
+    })
+}
+
 /// Runs `pwf bench mfcc` and prints its table.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let y = signal();
@@ -123,6 +149,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
     });
     let audio_s = SECONDS as f64;
+    // Clips of 5 s, as a trial's windows are a few seconds each.
+    let clips: Vec<&[f64]> = y.chunks(5 * SAMPLE_RATE_HZ as usize).collect();
+    let cores = rayon::current_num_threads();
+    let batch_one = batch_seconds(&clips, &params, 1);
+    let batch_all = batch_seconds(&clips, &params, cores);
     println!(
         "pwf bench mfcc — {SECONDS} s of {} kHz audio ({frames} frames, n_fft {}, hop {}, {} mels, {} coefficients), one core, median of {REPEATS}",
         SAMPLE_RATE_HZ / 1000,
@@ -158,9 +189,26 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
     println!();
     println!(
-        "targets: ≥ 5× the faster librosa (now {:.1}×), within 2× of the FFT floor (now {:.2}×)",
-        librosa64.min(librosa32) / ours,
-        ours / floor
+        "| batch of {} clips of 5 s | time | audio s per s | all cores against one |",
+        clips.len()
+    );
+    println!("|---|---|---|---|");
+    println!(
+        "| pwf, 1 thread | {:.1} ms | {:.0} | 1.00× |",
+        batch_one * 1e3,
+        audio_s / batch_one
+    );
+    println!(
+        "| pwf, {cores} threads | {:.1} ms | {:.0} | {:.2}× |",
+        batch_all * 1e3,
+        audio_s / batch_all,
+        batch_one / batch_all
+    );
+    println!();
+    println!(
+        "targets: one core within 1.5× of the FFT floor (now {:.2}×); a batch on {cores} cores at least 1.8× one core's throughput (now {:.2}×)",
+        ours / floor,
+        batch_one / batch_all
     );
     Ok(())
 }
