@@ -172,14 +172,19 @@ impl Lab {
     /// there, over TCP or UDP (QUIC); its exit, or 20 s without it, is an
     /// error.
     pub fn wait_for_router_port(&self, server: &mut Child, port: u16) -> Result<()> {
+        self.wait_for_port(self.router_name(), server, port)
+    }
+
+    /// [`Lab::wait_for_router_port`] for a server on host `name`.
+    pub fn wait_for_port(&self, name: &str, server: &mut Child, port: u16) -> Result<()> {
         let deadline = Instant::now() + Duration::from_secs(20);
         let filter = format!("sport = :{port}");
         loop {
             if server.try_wait()?.is_some() {
-                bail!("the server on the lab's router exited at start");
+                bail!("the server on lab host {name} exited at start");
             }
             let listening = self
-                .command(self.router_name(), "ss")
+                .command(name, "ss")
                 .args(["-Hlntu", &filter])
                 .output()?;
             if listening.status.success() && !listening.stdout.is_empty() {
@@ -188,7 +193,7 @@ impl Lab {
             if Instant::now() > deadline {
                 bail!(
                     "nothing listened on {}:{port} within 20 s",
-                    self.router_ip()
+                    self.host(name).ip
                 );
             }
             std::thread::sleep(Duration::from_millis(100));

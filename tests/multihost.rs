@@ -241,7 +241,12 @@ fn tap_totals(text: &str) -> BTreeMap<&str, (u64, u64)> {
 /// Every agent `pwf ls` lists from the laptop, with its streams' published
 /// counts.
 fn listed_on_laptop(lab: &Lab, endpoint: &str) -> BTreeMap<String, BTreeMap<String, u64>> {
-    let output = pwf_on(lab, "laptop")
+    listed_on(lab, "laptop", endpoint)
+}
+
+/// [`listed_on_laptop`], from lab host `host`.
+fn listed_on(lab: &Lab, host: &str, endpoint: &str) -> BTreeMap<String, BTreeMap<String, u64>> {
+    let output = pwf_on(lab, host)
         .arg("ls")
         .args(on_router(endpoint))
         .output()
@@ -334,13 +339,14 @@ fn agents_listed(lab: &Lab, endpoint: &str, agents: &[&str], within: Duration) -
 /// each agent says it published, listed from the laptop after the run.
 fn disturbed_run(
     test: &str,
+    topology: Topology,
     lease_ms: Option<u32>,
-    disturb: impl FnOnce(&Lab, &mut Zenohd),
+    disturb: impl FnOnce(&Lab, &mut Routers),
 ) -> (Recording, String, BTreeMap<String, BTreeMap<String, u64>>) {
     let dir = scratch(test);
     let _one = one_heavy_rig_at_a_time();
     let lab = Lab::new(test, &HOSTS).unwrap();
-    let mut zenohd = Zenohd::start_in_with_lease(&lab, lease_ms);
+    let mut routers = Routers::start(&lab, topology, lease_ms);
     let recording = dir.join("lab1.mcap");
     let rig_file = dir.join("rig.toml");
     // With a lease, every agent's session declares the same short lease.
@@ -357,7 +363,7 @@ fn disturbed_run(
         config.display().to_string()
     });
     let mut rig = sim_rig(
-        &zenohd.endpoint,
+        &routers.agents_endpoint(),
         config.as_deref(),
         &recording,
         protocol("apple", "1", 2, "1"),
@@ -370,12 +376,12 @@ fn disturbed_run(
     let control = start_control_host(&lab, &rig_file, &dir);
     agents_listed(
         &lab,
-        &zenohd.endpoint,
+        &routers.laptop_endpoint(&lab),
         &disturbed_agents(),
         Duration::from_secs(30),
     );
     std::thread::sleep(Duration::from_secs(4));
-    disturb(&lab, &mut zenohd);
+    disturb(&lab, &mut routers);
     let control = control.join().unwrap();
     let report = String::from_utf8_lossy(&control.stdout).into_owned();
     // The rig fails a run that missed samples. Only the free-running wrist
@@ -394,7 +400,7 @@ fn disturbed_run(
         "the control host failed:\n{report}\n{}",
         String::from_utf8_lossy(&control.stderr)
     );
-    let published = listed_on_laptop(&lab, &zenohd.endpoint);
+    let published = listed_on_laptop(&lab, &routers.laptop_endpoint(&lab));
     for host in &mut hosts {
         assert_eq!(terminate(host).code(), Some(0), "an agent host failed");
     }
@@ -454,27 +460,29 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
     let mut during_cut = BTreeMap::new();
     let mut back_after = Duration::ZERO;
     let (mut cut_ns, mut restored_ns) = (0, 0);
-    let (recording, report, published) = disturbed_run("partition", Some(1000), |lab, zenohd| {
-        lab.set_link("cameras", false).unwrap();
-        let cut = Instant::now();
-        cut_ns = pwf_protocol::time::now_ns() as u64;
-        // The router drops the cameras once their lease has run out, which
-        // under load may take past the first look (a loaded CI has seen
-        // over 6 s): look again until it has, keeping the link down for at
-        // least 3 s and at most 10 s.
-        std::thread::sleep(Duration::from_millis(1500));
-        loop {
-            during_cut = listed_on_laptop(lab, &zenohd.endpoint);
-            if !during_cut.contains_key("cam-side") || cut.elapsed() > Duration::from_secs(10) {
-                break;
+    let (recording, report, published) =
+        disturbed_run("partition", Topology::Star, Some(1000), |lab, routers| {
+            let endpoint = routers.laptop_endpoint(lab);
+            lab.set_link("cameras", false).unwrap();
+            let cut = Instant::now();
+            cut_ns = pwf_protocol::time::now_ns() as u64;
+            // The router drops the cameras once their lease has run out, which
+            // under load may take past the first look (a loaded CI has seen
+            // over 6 s): look again until it has, keeping the link down for at
+            // least 3 s and at most 10 s.
+            std::thread::sleep(Duration::from_millis(1500));
+            loop {
+                during_cut = listed_on_laptop(lab, &endpoint);
+                if !during_cut.contains_key("cam-side") || cut.elapsed() > Duration::from_secs(10) {
+                    break;
+                }
             }
-        }
-        std::thread::sleep(Duration::from_secs(3).saturating_sub(cut.elapsed()));
-        restored_ns = pwf_protocol::time::now_ns() as u64;
-        lab.set_link("cameras", true).unwrap();
-        // The cut cameras, not the whole rig: the protocol may end meanwhile.
-        back_after = agents_listed(lab, &zenohd.endpoint, &CAMERAS, Duration::from_secs(15));
-    });
+            std::thread::sleep(Duration::from_secs(3).saturating_sub(cut.elapsed()));
+            restored_ns = pwf_protocol::time::now_ns() as u64;
+            lab.set_link("cameras", true).unwrap();
+            // The cut cameras, not the whole rig: the protocol may end meanwhile.
+            back_after = agents_listed(lab, &endpoint, &CAMERAS, Duration::from_secs(15));
+        });
     // The cut closed the cut host's sessions: the router dropped a
     // camera's liveliness while the rest of the rig stayed. Not always
     // both cameras within the 10 s: a loaded CI once kept the side
@@ -533,16 +541,17 @@ fn b_a_3_s_partition_of_the_camera_host_is_recovered_or_counted() {
 #[test]
 fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     let mut back_after = Duration::ZERO;
-    let (recording, report, published) = disturbed_run("restart", None, |lab, zenohd| {
-        // A crash: SIGKILL, then the same router started again.
-        zenohd.restart_in(lab);
-        back_after = agents_listed(
-            lab,
-            &zenohd.endpoint,
-            &disturbed_agents(),
-            Duration::from_secs(5),
-        );
-    });
+    let (recording, report, published) =
+        disturbed_run("restart", Topology::Star, None, |lab, routers| {
+            // A crash: SIGKILL, then the same router started again.
+            routers.restart(lab, "router");
+            back_after = agents_listed(
+                lab,
+                &routers.laptop_endpoint(lab),
+                &disturbed_agents(),
+                Duration::from_secs(5),
+            );
+        });
     assert!(back_after < Duration::from_secs(5), "{back_after:?}");
     let (missed, recovered) = assert_accounted(&recording, &published);
     assert_eq!(missed, 0, "{report}");
@@ -857,4 +866,203 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
         assert_eq!(intruders, 0, "{key}");
     }
     assert_eq!(stats["pwf/lab1/arm/probe"].received, 20, "the control puts");
+}
+
+/// How a lab run's routers are laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Topology {
+    /// One zenohd on the router host, which every agent joins.
+    Star,
+    /// A zenohd on each rig host, linked to each other's, which that host's
+    /// agents join on loopback (deploy/zenohd-mesh.json5).
+    Mesh,
+}
+
+/// The rig hosts that run a router of their own in a mesh, in the order
+/// they start: each links to those started before it.
+const MESH_HOSTS: [&str; 3] = ["control", "arm-mics", "cameras"];
+
+/// The mesh router the laptop joins: not the arm's, so that what it taps
+/// of the arm crosses the mesh.
+const LAPTOP_ROUTER: &str = "cameras";
+
+/// The lab's routers, laid out as a [`Topology`] says.
+enum Routers {
+    Star(Zenohd),
+    Mesh(Vec<(&'static str, KillOnDrop)>, Option<u32>),
+}
+
+impl Routers {
+    /// Starts the routers; `lease_ms` as [`Zenohd::start_in_with_lease`].
+    fn start(lab: &Lab, topology: Topology, lease_ms: Option<u32>) -> Self {
+        match topology {
+            Topology::Star => Routers::Star(Zenohd::start_in_with_lease(lab, lease_ms)),
+            Topology::Mesh => Routers::Mesh(
+                MESH_HOSTS
+                    .iter()
+                    .map(|&host| (host, KillOnDrop(mesh_router(lab, host, lease_ms))))
+                    .collect(),
+                lease_ms,
+            ),
+        }
+    }
+
+    /// Where the rig's agents connect: the router host, or their own.
+    fn agents_endpoint(&self) -> String {
+        match self {
+            Routers::Star(zenohd) => zenohd.endpoint.clone(),
+            Routers::Mesh(..) => "tcp/127.0.0.1:7447".into(),
+        }
+    }
+
+    /// Where the laptop connects.
+    fn laptop_endpoint(&self, lab: &Lab) -> String {
+        match self {
+            Routers::Star(zenohd) => zenohd.endpoint.clone(),
+            Routers::Mesh(..) => format!("tcp/{}:7447", lab.host(LAPTOP_ROUTER).ip),
+        }
+    }
+
+    /// Kills the router of `host` (SIGKILL, as a crash would) and starts
+    /// it again.
+    fn restart(&mut self, lab: &Lab, host: &str) {
+        match self {
+            Routers::Star(zenohd) => {
+                assert_eq!(host, lab.router_name());
+                zenohd.restart_in(lab);
+            }
+            Routers::Mesh(routers, lease_ms) => {
+                let (_, router) = routers
+                    .iter_mut()
+                    .find(|(h, _)| *h == host)
+                    .unwrap_or_else(|| panic!("{host} runs no router"));
+                let _ = router.0.kill();
+                let _ = router.0.wait();
+                router.0 = mesh_router(lab, host, *lease_ms);
+            }
+        }
+    }
+}
+
+/// zenohd on `host` with deploy/'s mesh config: listening on loopback for
+/// the host's agents and on the lab network for the other routers, linked
+/// to the mesh hosts started before it (each pair linked once).
+fn mesh_router(lab: &Lab, host: &str, lease_ms: Option<u32>) -> std::process::Child {
+    let config = source_tree().join("deploy/zenohd-mesh.json5");
+    let ip = &lab.host(host).ip;
+    let mut command = lab.command(host, "zenohd");
+    command.arg("-c").arg(config).args([
+        "-l",
+        "tcp/127.0.0.1:7447",
+        "-l",
+        &format!("tcp/{ip}:7447"),
+    ]);
+    for earlier in MESH_HOSTS.iter().take_while(|h| **h != host) {
+        command.args(["-e", &format!("tcp/{}:7447", lab.host(earlier).ip)]);
+    }
+    if let Some(ms) = lease_ms {
+        command.arg(format!("--cfg=transport/link/tx/lease:{ms}"));
+    }
+    let mut child = command
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("zenohd is not on PATH: .ci/run installs it");
+    lab.wait_for_port(host, &mut child, 7447)
+        .unwrap_or_else(|e| panic!("zenohd on {host}: {e:#}"));
+    child
+}
+
+#[test]
+fn g_a_mesh_of_three_routers_records_the_run_whole_and_a_laptop_at_one_taps_another_s_arm() {
+    let mut tap = None;
+    let (recording, report, published) =
+        disturbed_run("mesh", Topology::Mesh, None, |lab, routers| {
+            // The laptop joins the cameras' router; the arm and the
+            // microphones publish behind the arm host's.
+            let laptop = LaptopTap::start(lab, &routers.laptop_endpoint(lab));
+            std::thread::sleep(Duration::from_secs(5));
+            tap = Some(laptop.stop());
+        });
+    assert!(
+        report.contains("complete: every published sample is in the recording"),
+        "{report}"
+    );
+    let (missed, _) = assert_accounted(&recording, &published);
+    assert_eq!(missed, 0, "{report}");
+    let streams = decoded(&recording);
+    assert_eq!(streams["pwf/lab1/analyzer/features"].len(), 2);
+    // The recorder measured every agent's clock across the mesh.
+    let offsets = recording.clock_offsets();
+    let measured: Vec<&str> = offsets.agents().map(|(agent, _)| agent).collect();
+    assert!(
+        MEASURED_AGENTS.iter().all(|a| measured.contains(a)),
+        "{measured:?}"
+    );
+    let tap = tap.unwrap();
+    let text = String::from_utf8_lossy(&tap.stdout);
+    let totals = tap_totals(&text);
+    for key in [
+        "pwf/lab1/arm/state",
+        "pwf/lab1/mic-board/audio",
+        "pwf/lab1/cam-side/color",
+    ] {
+        let (samples, gaps) = totals.get(key).copied().unwrap_or_default();
+        assert!(samples > 0 && gaps == 0, "{key} on the laptop:\n{text}");
+    }
+    // 5 s of the arm's 1 kHz state, through two routers.
+    assert!(totals["pwf/lab1/arm/state"].0 >= 3000, "{text}");
+}
+
+#[test]
+fn h_a_3_s_cut_between_routers_leaves_each_side_working_and_nothing_uncounted() {
+    let mut own_side = BTreeMap::new();
+    let mut far_side = BTreeMap::new();
+    let (recording, report, published) =
+        disturbed_run("mesh-cut", Topology::Mesh, Some(1000), |lab, routers| {
+            // The arm host and its router lose the lab network.
+            lab.set_link("arm-mics", false).unwrap();
+            let cut = Instant::now();
+            std::thread::sleep(Duration::from_millis(2000));
+            // Each side keeps working: the arm host's own router still
+            // lists its agents, the laptop's side the others'.
+            own_side = listed_on(lab, "arm-mics", "tcp/127.0.0.1:7447");
+            far_side = listed_on_laptop(lab, &routers.laptop_endpoint(lab));
+            std::thread::sleep(Duration::from_secs(3).saturating_sub(cut.elapsed()));
+            lab.set_link("arm-mics", true).unwrap();
+            agents_listed(
+                lab,
+                &routers.laptop_endpoint(lab),
+                &["arm", "mic-board", "mic-hand"],
+                Duration::from_secs(15),
+            );
+        });
+    for agent in ["arm", "mic-board", "mic-hand"] {
+        assert!(own_side.contains_key(agent), "{agent}: {own_side:?}");
+        assert!(!far_side.contains_key(agent), "{agent}: {far_side:?}");
+    }
+    for agent in ["cam-side", "recorder", "conductor"] {
+        assert!(far_side.contains_key(agent), "{agent}: {far_side:?}");
+    }
+    let (missed, recovered) = assert_accounted(&recording, &published);
+    eprintln!("mesh cut: {missed} samples missed (counted), {recovered} recovered\n{report}");
+}
+
+#[test]
+fn i_one_router_of_the_mesh_restarts_while_the_others_carry_on() {
+    let mut back_after = Duration::ZERO;
+    let (recording, report, published) =
+        disturbed_run("mesh-restart", Topology::Mesh, None, |lab, routers| {
+            routers.restart(lab, "cameras");
+            back_after = agents_listed(
+                lab,
+                &routers.laptop_endpoint(lab),
+                &disturbed_agents(),
+                Duration::from_secs(10),
+            );
+        });
+    assert!(back_after < Duration::from_secs(10), "{back_after:?}");
+    let (missed, recovered) = assert_accounted(&recording, &published);
+    assert_eq!(missed, 0, "{report}");
+    eprintln!("mesh router restart: all back {back_after:?} after, {recovered} recovered");
 }
