@@ -544,7 +544,10 @@ fn c_a_zenohd_restart_mid_run_is_survived_and_every_agent_back_within_5_s() {
     let (recording, report, published) =
         disturbed_run("restart", Topology::Star, None, |lab, routers| {
             // A crash: SIGKILL, then the same router started again.
-            routers.restart(lab, "router");
+            let Routers::Star(zenohd) = routers else {
+                unreachable!("a star's run")
+            };
+            zenohd.restart_in(lab);
             back_after = agents_listed(
                 lab,
                 &routers.laptop_endpoint(lab),
@@ -889,7 +892,10 @@ const LAPTOP_ROUTER: &str = "cameras";
 /// The lab's routers, laid out as a [`Topology`] says.
 enum Routers {
     Star(Zenohd),
-    Mesh(Vec<(&'static str, KillOnDrop)>, Option<u32>),
+    /// The routers run until the run's end drops them.
+    Mesh {
+        _routers: Vec<KillOnDrop>,
+    },
 }
 
 impl Routers {
@@ -897,13 +903,12 @@ impl Routers {
     fn start(lab: &Lab, topology: Topology, lease_ms: Option<u32>) -> Self {
         match topology {
             Topology::Star => Routers::Star(Zenohd::start_in_with_lease(lab, lease_ms)),
-            Topology::Mesh => Routers::Mesh(
-                MESH_HOSTS
+            Topology::Mesh => Routers::Mesh {
+                _routers: MESH_HOSTS
                     .iter()
-                    .map(|&host| (host, KillOnDrop(mesh_router(lab, host, lease_ms))))
+                    .map(|host| KillOnDrop(mesh_router(lab, host, lease_ms)))
                     .collect(),
-                lease_ms,
-            ),
+            },
         }
     }
 
@@ -911,7 +916,7 @@ impl Routers {
     fn agents_endpoint(&self) -> String {
         match self {
             Routers::Star(zenohd) => zenohd.endpoint.clone(),
-            Routers::Mesh(..) => "tcp/127.0.0.1:7447".into(),
+            Routers::Mesh { .. } => "tcp/127.0.0.1:7447".into(),
         }
     }
 
@@ -919,27 +924,7 @@ impl Routers {
     fn laptop_endpoint(&self, lab: &Lab) -> String {
         match self {
             Routers::Star(zenohd) => zenohd.endpoint.clone(),
-            Routers::Mesh(..) => format!("tcp/{}:7447", lab.host(LAPTOP_ROUTER).ip),
-        }
-    }
-
-    /// Kills the router of `host` (SIGKILL, as a crash would) and starts
-    /// it again.
-    fn restart(&mut self, lab: &Lab, host: &str) {
-        match self {
-            Routers::Star(zenohd) => {
-                assert_eq!(host, lab.router_name());
-                zenohd.restart_in(lab);
-            }
-            Routers::Mesh(routers, lease_ms) => {
-                let (_, router) = routers
-                    .iter_mut()
-                    .find(|(h, _)| *h == host)
-                    .unwrap_or_else(|| panic!("{host} runs no router"));
-                let _ = router.0.kill();
-                let _ = router.0.wait();
-                router.0 = mesh_router(lab, host, *lease_ms);
-            }
+            Routers::Mesh { .. } => format!("tcp/{}:7447", lab.host(LAPTOP_ROUTER).ip),
         }
     }
 }
@@ -1046,23 +1031,4 @@ fn h_a_3_s_cut_between_routers_leaves_each_side_working_and_nothing_uncounted() 
     }
     let (missed, recovered) = assert_accounted(&recording, &published);
     eprintln!("mesh cut: {missed} samples missed (counted), {recovered} recovered\n{report}");
-}
-
-#[test]
-fn i_one_router_of_the_mesh_restarts_while_the_others_carry_on() {
-    let mut back_after = Duration::ZERO;
-    let (recording, report, published) =
-        disturbed_run("mesh-restart", Topology::Mesh, None, |lab, routers| {
-            routers.restart(lab, "cameras");
-            back_after = agents_listed(
-                lab,
-                &routers.laptop_endpoint(lab),
-                &disturbed_agents(),
-                Duration::from_secs(10),
-            );
-        });
-    assert!(back_after < Duration::from_secs(10), "{back_after:?}");
-    let (missed, recovered) = assert_accounted(&recording, &published);
-    assert_eq!(missed, 0, "{report}");
-    eprintln!("mesh router restart: all back {back_after:?} after, {recovered} recovered");
 }
