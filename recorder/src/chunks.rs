@@ -73,7 +73,9 @@ pub struct MessageRef<'a> {
     /// The CBOR payload.
     pub data: &'a [u8],
     /// Whether it is the file's first pwf message (where a split recording
-    /// tells whether the file continues the last).
+    /// tells whether the file continues the last): the first of its first
+    /// chunk, which pwf's recorder never fills with Foxglove views alone
+    /// (a view follows the sample it shows).
     pub first_in_file: bool,
 }
 
