@@ -210,3 +210,35 @@ fn pwf_mfcc_writes_librosa_mfccs_of_a_wav_channel_as_float32_npy() {
         "{stderr}"
     );
 }
+
+#[test]
+fn ci_runs_the_readme_s_test_command() {
+    let readme = std::fs::read_to_string(source_tree().join("README.md")).unwrap();
+    let after = readme
+        .split_once("Run the tests:")
+        .expect("the README says how to run the tests")
+        .1;
+    let block = after
+        .split_once("```sh\n")
+        .and_then(|(_, rest)| rest.split_once("```"))
+        .expect("a sh block after \"Run the tests:\"")
+        .0;
+    let ci = std::fs::read_to_string(source_tree().join(".ci/run")).unwrap();
+    let ci_commands: Vec<&str> = ci
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    let commands: Vec<&str> = block
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    assert!(!commands.is_empty());
+    for command in commands {
+        assert!(
+            ci_commands.contains(&command),
+            ".ci/run does not run the README's `{command}`:\n{ci}"
+        );
+    }
+}

@@ -152,12 +152,6 @@ impl Offline {
         }
     }
 
-    /// The sources the recordings are read for: what [`Prepared::new`]
-    /// routes by.
-    pub fn sources(&self) -> &Sources {
-        &self.trials.sources
-    }
-
     /// Queues complete trials, computing them once a batch has gathered:
     /// two trials per thread keep every core on the trials' windows.
     fn compute(&mut self, trials: Vec<TrialData>) {

@@ -207,24 +207,26 @@ fn read_chunk<T>(
     first_chunk: bool,
     map: &(impl Fn(MessageRef<'_>) -> Option<T> + Sync),
 ) -> Result<Vec<T>, Error> {
-    let mut record = vec![0; chunk.chunk_length as usize];
-    file.read_exact_at(&mut record, chunk.chunk_start_offset)
-        .map_err(Error::io(path))?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
             .with_skip_end_magic(true),
     );
-    let mut unread = &record[..];
+    // The chunk record is read straight into the reader, as it asks.
+    let (mut at, end) = (
+        chunk.chunk_start_offset,
+        chunk.chunk_start_offset + chunk.chunk_length,
+    );
     let mut out = Vec::new();
     let mut first = first_chunk;
     while let Some(event) = reader.next_event() {
         match event.map_err(Error::mcap(path))? {
             LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(unread.len());
-                reader.insert(n).copy_from_slice(&unread[..n]);
+                let n = need.min((end - at) as usize);
+                file.read_exact_at(reader.insert(n), at)
+                    .map_err(Error::io(path))?;
                 reader.notify_read(n);
-                unread = &unread[n..];
+                at += n as u64;
             }
             LinearReadEvent::Record { data, opcode } if opcode == op::MESSAGE => {
                 let Record::Message { header, data } =

@@ -16,22 +16,13 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use super::BenchArgs;
+use super::{on_pool, BenchArgs};
 
 /// Seconds `work` took.
 fn timed(work: impl FnOnce() -> Result<()>) -> Result<f64> {
     let start = Instant::now();
     work()?;
     Ok(start.elapsed().as_secs_f64())
-}
-
-/// `work` on a rayon pool of `threads` threads.
-fn on_threads(threads: usize, work: impl FnOnce() -> Result<()> + Send) -> Result<f64> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("starting a thread pool")?;
-    pool.install(|| timed(work))
 }
 
 /// Reads the whole file in large reads, decompressing nothing.
@@ -103,8 +94,8 @@ pub async fn run(args: &BenchArgs) -> Result<()> {
     // Once untimed, so that every row below reads from the page cache alike.
     read_only(&path)?;
     let read = timed(|| read_only(&path))?;
-    let floor_all = on_threads(cores, || decompress_only(&path))?;
-    let floor_one = on_threads(1, || decompress_only(&path))?;
+    let floor_all = on_pool(cores, || timed(|| decompress_only(&path)))?;
+    let floor_one = on_pool(1, || timed(|| decompress_only(&path)))?;
     let ours_all = timed(|| features(&path, &out, false))?;
     let ours_one = timed(|| features(&path, &out, true))?;
     let _ = std::fs::remove_dir_all(&scratch);

@@ -20,7 +20,7 @@ use pwf_analyzer::dsp::mfcc::{mfcc, MfccParams, MfccPlan};
 use pwf_analyzer::dsp::stft::Stft;
 use rayon::prelude::*;
 
-use super::{median, BenchArgs};
+use super::{median, on_pool, BenchArgs};
 
 const SAMPLE_RATE_HZ: u32 = 48_000;
 const SECONDS: usize = 60;
@@ -114,11 +114,7 @@ fn librosa_times(python: &str, y: &[f64]) -> Result<(f64, f64)> {
 /// Median seconds for the MFCC of every clip of `clips` on a pool of
 /// `threads` threads, a plan per thread.
 fn batch_seconds(clips: &[&[f64]], params: &MfccParams, threads: usize) -> f64 {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("a thread pool starts");
-    pool.install(|| {
+    on_pool(threads, || {
         time_median(|| {
             let all: Vec<_> = clips
                 .par_iter()
