@@ -16,7 +16,7 @@ use pwf_embed::trunk::{Trunk, TrunkKind};
 use pwf_embed::weights;
 use pwf_protocol::messages::{Trial, TrialFeatures};
 
-use crate::common::python;
+use crate::common::{load_npy, pwf_features, python, rig_up, scratch, trial_ids, trials_csv};
 
 /// The evaluation's input size.
 const INPUT_PX: u32 = 224;
@@ -251,4 +251,92 @@ fn slice_type_shows_in_the_image_within_a_food() {
     }
     let mean = over_chance.iter().sum::<f64>() / over_chance.len() as f64;
     assert!(mean >= 2.0, "slice type at {mean:.2}× chance");
+}
+
+/// `pwf eval --world` computes what a recording of the same world gives:
+/// the tuning loop is only worth its minutes if its features are the rig's.
+/// The fabric-free trials differ from the recorded ones only in the
+/// readings' noise (the arm's and the microphones' noise is addressed by
+/// the stream's own sample count, which a run continues across trials), so
+/// each recorded trial's `P` lies within a millimetre of its simulated one,
+/// and its `A_play` lies nearer its simulated twin than to any other trial
+/// of its slice, which a new coupling and landing make sound different.
+#[test]
+fn the_fabric_free_world_computes_what_its_recording_does() {
+    let dir = scratch("fabric-free");
+    rig_up(
+        &dir.join("rec"),
+        &[
+            "--foods",
+            "apple,bread,tomato",
+            "--slices",
+            "1,2",
+            "--trials",
+            "2",
+            "--speed",
+            "max",
+            "--side-fps",
+            "5",
+            "--side-size",
+            "320x240",
+        ],
+        None,
+    );
+    let features_dir = dir.join("features");
+    pwf_features(&dir.join("rec/lab1.mcap"), &features_dir);
+    let table = trials_csv(&features_dir);
+    let ids = trial_ids(&features_dir);
+    let (shape, a_play) = load_npy(&features_dir.join("a_play.npy"));
+    assert_eq!(shape[0], 12, "{ids:?}");
+    let width = shape[1] as usize;
+    let recorded: Vec<&[f64]> = a_play.chunks(width).collect();
+    let trials: Vec<Trial> = ids
+        .iter()
+        .map(|id| {
+            let row = &table[id];
+            let food = catalog::food(&row["food"], false).unwrap();
+            let slice: u8 = id.split("/s").nth(1).unwrap()[..2].parse().unwrap();
+            let trial: u32 = id.rsplit_once("/t").unwrap().1.parse().unwrap();
+            catalog::trial(&food, slice, trial)
+        })
+        .collect();
+    assert_eq!(
+        trials.iter().map(|t| &t.id).collect::<Vec<_>>(),
+        ids.iter().collect::<Vec<_>>()
+    );
+    let simulated = simulate_all(1, &trials);
+    let distance = |a: &[f64], b: &[f64]| -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    for (i, (id, sim)) in ids.iter().zip(&simulated).enumerate() {
+        for (column, value) in [
+            ("z_f_m", sim.z_f_m),
+            ("delta_z_m", sim.delta_z_m),
+            ("w_g_m", sim.w_g_m),
+        ] {
+            let on_the_rig: f64 = table[id][column].parse().unwrap();
+            let off = (on_the_rig - value.unwrap()).abs();
+            assert!(
+                off < 1e-3,
+                "{id} {column}: {on_the_rig} recorded, {value:?} simulated"
+            );
+        }
+        let twin = distance(recorded[i], sim.a_play.as_deref().unwrap());
+        let slice = id.rsplit_once('/').unwrap().0;
+        let nearest_sibling = ids
+            .iter()
+            .enumerate()
+            .filter(|(j, other)| *j != i && other.starts_with(slice))
+            .map(|(j, _)| distance(recorded[i], recorded[j]))
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("{id}: A_play {twin:.2} from its simulated twin, {nearest_sibling:.2} from its slice's other trial");
+        assert!(
+            twin < nearest_sibling,
+            "{id}: {twin} against {nearest_sibling}"
+        );
+    }
 }

@@ -18,7 +18,8 @@ use pwf_analyzer::features::FeatureConfig;
 use pwf_analyzer::offline::Offline;
 use pwf_analyzer::sources::Sources;
 use pwf_protocol::codec::AnySample;
-use pwf_protocol::messages::{Image, TrialFeatures, TrialKind};
+use pwf_protocol::messages::{Image, Trial, TrialFeatures, TrialKind};
+use rayon::prelude::*;
 
 /// One trial the evaluation can use.
 pub struct Sample {
@@ -210,6 +211,28 @@ pub fn load(files: &[PathBuf], sources: &Sources, camera: &str) -> Result<Datase
         }
     }
     Ok(dataset)
+}
+
+/// The trials of the simulated world of `seed`, computed as the rig would
+/// compute them but with no fabric ([`crate::calibration`]): each trial's
+/// features through the analyzer's extractor and its overhead capture, on
+/// every core. A full set is a few minutes instead of a recording's half
+/// hour, which is what tuning the world needs; the reported tables stay
+/// those of recordings, whose agents add their clocks and transport.
+pub fn simulated(seed: u64, trials: &[Trial]) -> Dataset {
+    let features = crate::calibration::simulate_all(seed, trials);
+    let samples = features
+        .into_par_iter()
+        .map(|features| {
+            let image = crate::calibration::overhead_image(seed, &features.trial);
+            Sample { features, image }
+        })
+        .collect();
+    Dataset {
+        samples,
+        dropped: Vec::new(),
+        world_seeds: vec![Some(seed)],
+    }
 }
 
 fn list(files: &[PathBuf]) -> String {

@@ -49,8 +49,19 @@ use spaces::Metric;
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
     /// Recordings: MCAP files, or directories of them.
-    #[arg(long, required = true, num_args = 1..)]
+    #[arg(long, required_unless_present = "world", conflicts_with = "world", num_args = 1..)]
     pub data: Vec<PathBuf>,
+    /// Evaluate the simulated world of this seed directly, with no
+    /// recording: its trials (chosen as `pwf rig up` chooses them) computed
+    /// without the fabric, in minutes. For tuning the world; report the
+    /// tables of recordings.
+    #[arg(long, value_name = "SEED")]
+    pub world: Option<u64>,
+    #[command(
+        flatten,
+        next_help_heading = "The simulated world's trials (with --world)"
+    )]
+    pub protocol: pwf_agents::conductor::ProtocolArgs,
     /// Report directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -635,9 +646,19 @@ impl<'a> Inputs<'a> {
 /// Runs `pwf eval`.
 pub fn run(args: &EvalArgs) -> Result<()> {
     let mut stages = Stages::default();
-    let files = dataset::recordings(&args.data)?;
-    let sources = args.sources.sources()?;
-    let data = stages.time("load", || dataset::load(&files, &sources, &args.camera))?;
+    let data = stages.time("load", || match args.world {
+        Some(seed) => {
+            if args.protocol.cutting {
+                bail!("--world does not cut: A_cut comes from recordings made with --cutting");
+            }
+            Ok(dataset::simulated(seed, &args.protocol.trials()?))
+        }
+        None => {
+            let files = dataset::recordings(&args.data)?;
+            let sources = args.sources.sources()?;
+            dataset::load(&files, &sources, &args.camera)
+        }
+    })?;
     for (id, reason) in &data.dropped {
         eprintln!("left out {id}: {reason}");
     }
