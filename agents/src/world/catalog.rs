@@ -40,6 +40,10 @@ pub struct Food {
     pub youngs_modulus_kpa: f64,
     /// Water content, % by mass.
     pub water_pct: f64,
+    /// Juice a firm squeeze expresses, % of the slice's mass: what the
+    /// juiciness label judges, which total water does not settle (a carrot
+    /// holds as much water as an apple and gives far less of it).
+    pub juice_pct: f64,
     /// Density, kg/m³.
     pub density_kg_m3: f64,
     /// Outline of the cut face.
@@ -90,6 +94,7 @@ struct CatalogRow {
     juiciness: Juiciness,
     youngs_modulus_kpa: f64,
     water_pct: f64,
+    juice_pct: f64,
     density_kg_m3: f64,
     shape: Shape,
     size_mm: f64,
@@ -122,6 +127,7 @@ fn parse_catalog() -> Vec<Food> {
                 juiciness: row.juiciness,
                 youngs_modulus_kpa: row.youngs_modulus_kpa,
                 water_pct: row.water_pct,
+                juice_pct: row.juice_pct,
                 density_kg_m3: row.density_kg_m3,
                 shape: row.shape,
                 size_mm: row.size_mm,

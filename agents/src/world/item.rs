@@ -24,6 +24,8 @@
 //! | grasp yaw, slip | the pads meet the faces at an angle, the slice rolls | σ 6°, σ 0.3 mm |
 //! | restitution | how the slice lands: flat, on an edge | lognormal, σ_log 0.3 |
 //! | force bias | the wrist sensor's drift with temperature | σ [`FORCE_BIAS_SIGMA_N`] per trial |
+//! | juice | ripeness, how long it sat cut | lognormal, σ_log [`JUICE_SIGMA_LOG`] |
+//! | how the flesh rings | the food's cells, pores, fibres and skin | per food, see [`Tissue`] |
 //! | cracking | the slice's own cells | click density ×lognormal(σ_log 0.3), pitch σ 8 %; the clicks fall anew each trial |
 //! | coupling gain | how the contact microphone sits each time | uniform ±[`COUPLING_DB`] dB |
 //! | exposure, white balance | auto exposure, light drifting | σ 0.15 stop, σ 4 % per channel |
@@ -38,6 +40,15 @@ use super::noise;
 pub const MODULUS_SIGMA_LOG: f64 = 0.4;
 /// Spread of a slice's water content, percentage points.
 pub const WATER_SIGMA_PCT: f64 = 2.0;
+/// Spread of the juice a slice gives, natural log: one σ is ×1.5, about
+/// the spread between a ripe and an unripe fruit of one kind.
+pub const JUICE_SIGMA_LOG: f64 = 0.4;
+/// Spread of a food's ringing pitch against what its modulus gives,
+/// natural log: one σ is ×1.65.
+pub const TISSUE_PITCH_SIGMA_LOG: f64 = 0.5;
+/// Spread of a food's ringing decay against what its modulus gives,
+/// natural log.
+pub const TISSUE_DECAY_SIGMA_LOG: f64 = 0.4;
 /// Spread of a slice's cross-section from one whole food to the next.
 pub const SIZE_SIGMA: f64 = 0.07;
 /// Spread of a slice's thickness as cut, relative.
@@ -70,6 +81,51 @@ pub struct Item {
     pub key: u64,
     /// How this slice cracks under the hand.
     pub crackle: Crackle,
+    /// How its food's flesh rings.
+    pub tissue: Tissue,
+}
+
+/// How a food's flesh rings and cracks beyond what its modulus says.
+///
+/// A dropped slice rings at modes its stiffness sets only in part: the
+/// size of its cells, its pores and air spaces, its fibres and its skin
+/// shift the pitch, the damping and the spacing of the overtones, and the
+/// catalog holds none of them. A cucumber and a pepper of one modulus
+/// sound different, and a food's sound says which food it is better than
+/// how hard it is. Each food (raw and boiled apart: boiling breaks the
+/// cell walls) draws its tissue once per world, so the world seeds differ
+/// in which foods sound alike.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tissue {
+    /// The ringing's fundamental against the modulus's, × (lognormal,
+    /// σ_log [`TISSUE_PITCH_SIGMA_LOG`]).
+    pub ring_pitch: f64,
+    /// How long it rings against the modulus's, × (lognormal, σ_log
+    /// [`TISSUE_DECAY_SIGMA_LOG`]).
+    pub ring_decay: f64,
+    /// The second and third modes over the fundamental: a flat plate's
+    /// 2.76 and 5.40, each ×(1 ± 0.1) (σ).
+    pub overtones: [f64; 2],
+    /// The crunch clicks' pitch against the modulus's, × (lognormal,
+    /// σ_log 0.3).
+    pub crack_pitch: f64,
+}
+
+impl Tissue {
+    /// The tissue of `food` in the world of `seed`.
+    pub fn of(seed: u64, food: &Food) -> Self {
+        let stream = noise::hash_str(&food.slug()) ^ 0x7155;
+        let draw = |n: u64| noise::gaussian(seed, stream, n);
+        Self {
+            ring_pitch: (TISSUE_PITCH_SIGMA_LOG * draw(0)).exp(),
+            ring_decay: (TISSUE_DECAY_SIGMA_LOG * draw(1)).exp(),
+            overtones: [
+                2.76 * (1.0 + 0.1 * draw(2)).max(0.7),
+                5.40 * (1.0 + 0.1 * draw(3)).max(0.7),
+            ],
+            crack_pitch: (0.3 * draw(4)).exp(),
+        }
+    }
 }
 
 /// A slice's own way of cracking under the hand: how often and how high,
@@ -137,6 +193,7 @@ impl Item {
         let mut food = catalog.clone();
         let fresh_modulus = catalog.youngs_modulus_kpa * (MODULUS_SIGMA_LOG * draw(0)).exp();
         food.water_pct = (catalog.water_pct + WATER_SIGMA_PCT * draw(1)).clamp(5.0, 98.0);
+        food.juice_pct = catalog.juice_pct * (JUICE_SIGMA_LOG * draw(11)).exp();
         food.size_mm = catalog.size_mm
             * size_profile(&catalog, position_along(trial))
             * (1.0 + SIZE_SIGMA * draw(2)).max(0.7);
@@ -187,6 +244,7 @@ impl Item {
             sag,
             key,
             crackle,
+            tissue: Tissue::of(seed, &catalog),
         }
     }
 
@@ -354,6 +412,41 @@ mod tests {
         );
         assert!(mean.abs() < 0.04, "log mean {mean}");
         assert!((sd - MODULUS_SIGMA_LOG).abs() < 0.03, "log sd {sd}");
+    }
+
+    #[test]
+    fn a_slices_juice_is_lognormal_around_the_catalogs() {
+        let catalog = food("tomato", false).unwrap().juice_pct;
+        let (mean, sd) = mean_sd(
+            items_of("tomato", 0)
+                .iter()
+                .map(|i| (i.food.juice_pct / catalog).ln()),
+        );
+        assert!(mean.abs() < 0.04, "log mean {mean}");
+        assert!((sd - JUICE_SIGMA_LOG).abs() < 0.03, "log sd {sd}");
+    }
+
+    #[test]
+    fn a_foods_tissue_is_one_per_world_and_spreads_across_worlds() {
+        let apple = food("apple", false).unwrap();
+        let items = items_of("apple", 0);
+        assert!(items[..10].iter().all(|i| i.tissue == items[0].tissue));
+        let boiled = food("apple", true).unwrap();
+        assert_ne!(Tissue::of(3, &apple), Tissue::of(3, &boiled));
+        let tissues: Vec<Tissue> = (0..2000).map(|seed| Tissue::of(seed, &apple)).collect();
+        let (pitch_mean, pitch_sd) = mean_sd(tissues.iter().map(|t| t.ring_pitch.ln()));
+        let (_, decay_sd) = mean_sd(tissues.iter().map(|t| t.ring_decay.ln()));
+        let (overtone_mean, overtone_sd) = mean_sd(tissues.iter().map(|t| t.overtones[0]));
+        assert!(pitch_mean.abs() < 0.04, "log mean {pitch_mean}");
+        assert!(
+            (pitch_sd - TISSUE_PITCH_SIGMA_LOG).abs() < 0.03,
+            "{pitch_sd}"
+        );
+        assert!(
+            (decay_sd - TISSUE_DECAY_SIGMA_LOG).abs() < 0.03,
+            "{decay_sd}"
+        );
+        assert!((overtone_mean - 2.76).abs() < 0.03 && (overtone_sd - 0.276).abs() < 0.03);
     }
 
     #[test]

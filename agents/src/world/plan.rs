@@ -10,7 +10,7 @@ use pwf_protocol::messages::{Action, Trial};
 
 use super::catalog::Food;
 use super::contact::{Contact, PAD_AREA_M2, PUSH_AREA_M2};
-use super::item::{Crackle, Handling, Item, Keys};
+use super::item::{Crackle, Handling, Item, Keys, Tissue};
 use super::noise;
 
 /// Height of the home pose above the board, m.
@@ -131,6 +131,7 @@ pub struct ActionPlan {
     mode_mix: [f64; 3],
     keys: Keys,
     crackle: Crackle,
+    tissue: Tissue,
 }
 
 /// Minimum-jerk progress from 0 to 1 and its derivative, for `tau` in [0, 1].
@@ -206,6 +207,7 @@ impl ActionPlan {
             mode_mix: handling.mode_mix,
             keys: Keys::of(trial),
             crackle: item.crackle,
+            tissue: item.tissue,
         };
         plan.t = plan.breakpoints();
         plan
@@ -482,6 +484,11 @@ impl ActionPlan {
     /// How the slice cracks under the hand.
     pub fn crackle(&self) -> Crackle {
         self.crackle
+    }
+
+    /// How the slice's food rings.
+    pub fn tissue(&self) -> Tissue {
+        self.tissue
     }
 
     /// Where the dropped slice comes to rest, m.

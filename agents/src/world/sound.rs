@@ -4,14 +4,16 @@
 //! physical values:
 //!
 //! - **squish** while the hand compresses the slice: low-passed noise, louder
-//!   for juicier food and faster compression;
+//!   the more juice the squeeze expresses and the faster it compresses;
 //! - **crunch** during the same compression: sparse clicks ringing at a pitch
 //!   that rises with stiffness, denser for hard, dry food;
 //! - **drop impact** when the released slice hits the board (and bounces):
 //!   three damped modes whose pitch rises and whose decay lengthens with
-//!   stiffness, whose amplitude follows the impact energy and, on the
+//!   stiffness, shifted by the food's own tissue ([`Tissue`]) and damped by
+//!   its juice, whose amplitude follows the impact energy and, on the
 //!   board, falls with the landing's distance from the microphone, and
-//!   whose mix changes with how the slice lands;
+//!   whose mix changes with how the slice lands; a juicy slice lands with
+//!   a longer wet slap;
 //! - **motors** whining while the arm makes a fast move, loudest on the
 //!   hand;
 //! - **cutting**, from a [`CutPlan`]: the blade's sawing hiss while it draws
@@ -30,7 +32,7 @@ use std::sync::Arc;
 
 use super::catalog::Food;
 use super::cut::CutPlan;
-use super::item::{Crackle, Handling, Keys};
+use super::item::{Crackle, Handling, Keys, Tissue};
 use super::noise;
 use super::plan::{min_jerk, ActionPlan, Cue, MIN_JERK_PEAK};
 
@@ -95,6 +97,7 @@ struct ContactSound {
     cue: Cue,
     mass_kg: f64,
     crackle: Crackle,
+    tissue: Tissue,
     /// Each ringing mode's weight for how this drop lands.
     mode_weights: [f64; 3],
     /// The board microphone's gain for where the slice lands: 1 at the
@@ -119,7 +122,7 @@ impl PlacedCue {
         let board_gain =
             (ATTENUATION_M + to_mic([0.5, 0.0])) / (ATTENUATION_M + to_mic(plan.landing_m()));
         let mix = plan.mode_mix();
-        let mode_weights = [0, 1, 2].map(|k| MODES[k].1 * mix[k]);
+        let mode_weights = [0, 1, 2].map(|k| MODE_WEIGHTS[k] * mix[k]);
         plan.cues()
             .into_iter()
             .map(|cue| PlacedCue {
@@ -127,6 +130,7 @@ impl PlacedCue {
                     cue,
                     mass_kg: plan.slice_mass_kg(),
                     crackle: plan.crackle(),
+                    tissue: plan.tissue(),
                     mode_weights,
                     board_gain,
                 }),
@@ -163,8 +167,9 @@ impl PlacedCue {
                 }
                 Cue::Motion { start_s, end_s } => (self.origin_s + start_s, self.origin_s + end_s),
                 Cue::Impact { t_s, .. } => {
-                    let (_, decay) = modes(&self.food);
-                    (self.origin_s + t_s, self.origin_s + t_s + decay * 8.0)
+                    let decay = Modes::of(&self.food, &contact.tissue).decay_s;
+                    let heard_s = (decay * 8.0).max(slap_s(&self.food));
+                    (self.origin_s + t_s, self.origin_s + t_s + heard_s)
                 }
             },
             Heard::Cut(CutSound { plan, .. }) => (
@@ -180,12 +185,36 @@ fn stiffness(food: &Food) -> f64 {
     (food.youngs_modulus_kpa / 8000.0).sqrt().clamp(0.0, 1.2)
 }
 
-/// Fundamental frequency (Hz) and decay time (s) of a slice's ringing.
-fn modes(food: &Food) -> (f64, f64) {
-    let s = stiffness(food);
-    let f0 = 250.0 + 1800.0 * s;
-    let decay = 0.004 + 0.05 * s * (1.0 - 0.5 * food.water_pct / 100.0);
-    (f0, decay)
+/// How long the slap of a slice's face meeting the board lasts, s: the
+/// more juice wets it, the longer the film takes to squeeze out.
+fn slap_s(food: &Food) -> f64 {
+    0.002 * (1.0 + food.juice_pct / 8.0)
+}
+
+/// How a dropped slice rings.
+struct Modes {
+    /// Fundamental, Hz.
+    f0_hz: f64,
+    /// Decay time of the fundamental, s.
+    decay_s: f64,
+    /// Each mode's frequency over the fundamental.
+    ratios: [f64; 3],
+}
+
+impl Modes {
+    /// The ringing of `food`'s slice: pitch and decay rise with stiffness
+    /// as the food's tissue shifts them; expressed juice damps it (a wet
+    /// face sticks to the board and loses the energy in the film).
+    fn of(food: &Food, tissue: &Tissue) -> Self {
+        let s = stiffness(food);
+        let wet_damping = 1.0 + food.juice_pct / 10.0;
+        Self {
+            f0_hz: (250.0 + 1800.0 * s) * tissue.ring_pitch,
+            decay_s: (0.004 + 0.05 * s * (1.0 - 0.5 * food.water_pct / 100.0)) * tissue.ring_decay
+                / wet_damping,
+            ratios: [1.0, tissue.overtones[0], tissue.overtones[1]],
+        }
+    }
 }
 
 /// Renders `out.len()` mono frames starting at `first_frame` of a stream at
@@ -251,7 +280,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                 (Mount::Knife | Mount::Tongs, _) => 0.05,
             };
             let loudness = gain * (strain_rate / 0.5).sqrt().min(2.0);
-            let wet = food.water_pct / 100.0;
+            let juice = food.juice_pct / JUICE_LOUD_PCT;
             let mut value = 0.0;
             if local <= end_s {
                 // Squish: an 8-tap moving average of white noise (low-pass).
@@ -259,9 +288,9 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                     .map(|k| noise::gaussian(seed, 0x5e15, n.wrapping_sub(k)))
                     .sum::<f64>()
                     / 8.0;
-                value += 0.03 * loudness * wet * wet * squish;
+                value += 0.03 * loudness * juice * squish;
             }
-            value + loudness * crunch(placed, contact.crackle, seed, start_s, end_s, local)
+            value + loudness * crunch(placed, contact, seed, start_s, end_s, local)
         }
         Cue::Motion { start_s, end_s } => {
             if local < start_s || local > end_s {
@@ -287,33 +316,40 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                 Mount::Hand => 0.12,
                 Mount::Knife | Mount::Tongs => 0.05,
             };
-            let (f0, decay) = modes(food);
+            let modes = Modes::of(food, &contact.tissue);
             let energy = (contact.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
             let distance = if mount == Mount::Board {
                 contact.board_gain
             } else {
                 1.0
             };
-            let ring: f64 = MODES
+            let ring: f64 = modes
+                .ratios
                 .iter()
                 .zip(contact.mode_weights)
-                .map(|(&(ratio, _), weight)| {
-                    weight * (-since * ratio / decay).exp() * (TAU * f0 * ratio * since).sin()
+                .map(|(&ratio, weight)| {
+                    weight
+                        * (-since * ratio / modes.decay_s).exp()
+                        * (TAU * modes.f0_hz * ratio * since).sin()
                 })
                 .sum();
-            let thud = if since < 0.002 {
-                noise::gaussian(seed, 0x7d0d, n) * (1.0 - since / 0.002)
+            let slap_s = slap_s(food);
+            let thud = if since < slap_s {
+                noise::gaussian(seed, 0x7d0d, n) * (1.0 - since / slap_s)
             } else {
                 0.0
             };
-            gain * distance * energy * (0.25 * ring + 0.05 * thud)
+            let slap_gain = 0.05 * (1.0 + food.juice_pct / 20.0);
+            gain * distance * energy * (0.25 * ring + slap_gain * thud)
         }
     }
 }
 
-/// A slice's three ringing modes: frequency over the fundamental, and
-/// weight in a flat landing.
-const MODES: [(f64, f64); 3] = [(1.0, 1.0), (2.76, 0.5), (5.40, 0.25)];
+/// A slice's three ringing modes' weights in a flat landing.
+const MODE_WEIGHTS: [f64; 3] = [1.0, 0.5, 0.25];
+/// Expressed juice (% of mass) whose squish is as loud as the
+/// compression's own scale: a juicy fruit's.
+const JUICE_LOUD_PCT: f64 = 12.0;
 /// Where the board's microphone is taped, m, base frame.
 const BOARD_MIC_M: [f64; 2] = [0.35, 0.12];
 /// Distance over which a knock through the board halves, m.
@@ -379,7 +415,7 @@ fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
 fn crunch(
     placed: &PlacedCue,
-    crackle: Crackle,
+    contact: &ContactSound,
     seed: u64,
     start_s: f64,
     end_s: f64,
@@ -388,8 +424,8 @@ fn crunch(
     let food = &placed.food;
     let s = stiffness(food);
     let dryness = 1.0 - food.water_pct / 100.0;
-    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * crackle.density;
-    let pitch = (1500.0 + 3500.0 * s) * crackle.pitch;
+    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * contact.crackle.density;
+    let pitch = (1500.0 + 3500.0 * s) * contact.crackle.pitch * contact.tissue.crack_pitch;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
