@@ -91,8 +91,8 @@ fn as_f32(rows: &[Vec<f64>]) -> Vec<Vec<f32>> {
 /// Thresholds, and why they are not the 10 % of the total that issue 20
 /// asks for everywhere:
 /// - each principal component of `A_play`: at least 3 % of its variance
-///   within slices. Nine of the ten hold 10 % or more (14–60 %); the sixth
-///   holds 5 %, and the reason is not yet found.
+///   within slices. Nine of the ten hold 10 % or more (11–65 %); the
+///   seventh holds 5 %, and the reason is not yet found.
 /// - `z_f`, `Δz` and `w_g`: a within-slice deviation of at least 0.1 mm
 ///   (the position reading's noise alone), against micrometres in the
 ///   clean world. As a share of the total they are under 1 %: the total is
