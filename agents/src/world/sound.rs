@@ -98,6 +98,8 @@ struct ContactSound {
     mass_kg: f64,
     crackle: Crackle,
     tissue: Tissue,
+    /// How the slice rings when it lands, worked out once per cue.
+    modes: Modes,
     /// Each ringing mode's weight for how this drop lands.
     mode_weights: [f64; 3],
     /// The board microphone's gain for where the slice lands: 1 at the
@@ -131,6 +133,7 @@ impl PlacedCue {
                     mass_kg: plan.slice_mass_kg(),
                     crackle: plan.crackle(),
                     tissue: plan.tissue(),
+                    modes: Modes::of(plan.food(), &plan.tissue()),
                     mode_weights,
                     board_gain,
                 }),
@@ -167,8 +170,7 @@ impl PlacedCue {
                 }
                 Cue::Motion { start_s, end_s } => (self.origin_s + start_s, self.origin_s + end_s),
                 Cue::Impact { t_s, .. } => {
-                    let decay = Modes::of(&self.food, &contact.tissue).decay_s;
-                    let heard_s = (decay * 8.0).max(slap_s(&self.food));
+                    let heard_s = (contact.modes.decay_s * 8.0).max(slap_s(&self.food));
                     (self.origin_s + t_s, self.origin_s + t_s + heard_s)
                 }
             },
@@ -192,6 +194,7 @@ fn slap_s(food: &Food) -> f64 {
 }
 
 /// How a dropped slice rings.
+#[derive(Debug, Clone)]
 struct Modes {
     /// Fundamental, Hz.
     f0_hz: f64,
@@ -316,7 +319,7 @@ fn cue_sample(placed: &PlacedCue, t: f64, n: u64, seed: u64, mount: Mount) -> f6
                 Mount::Hand => 0.12,
                 Mount::Knife | Mount::Tongs => 0.05,
             };
-            let modes = Modes::of(food, &contact.tissue);
+            let modes = &contact.modes;
             let energy = (contact.mass_kg / 0.03).sqrt() * speed_m_s / 1.7;
             let distance = if mount == Mount::Board {
                 contact.board_gain
