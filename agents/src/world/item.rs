@@ -25,7 +25,7 @@
 //! | restitution | how the slice lands: flat, on an edge | lognormal, σ_log 0.3 |
 //! | force bias | the wrist sensor's drift with temperature | σ [`FORCE_BIAS_SIGMA_N`] per trial |
 //! | juice | ripeness, how long it sat cut | lognormal, σ_log [`JUICE_SIGMA_LOG`] |
-//! | how the flesh rings | the food's cells, pores, fibres and skin | per food, see [`Tissue`] |
+//! | how the flesh rings and cracks | the food's cells, pores, fibres and skin | per food, see [`Tissue`] |
 //! | cracking | the slice's own cells | click density ×lognormal(σ_log 0.3), pitch σ 8 %; the clicks fall anew each trial |
 //! | coupling gain | how the contact microphone sits each time | uniform ±[`COUPLING_DB`] dB |
 //! | exposure, white balance | auto exposure, light drifting | σ 0.15 stop, σ 4 % per channel |
@@ -49,6 +49,11 @@ pub const TISSUE_PITCH_SIGMA_LOG: f64 = 0.5;
 /// Spread of a food's ringing decay against what its modulus gives,
 /// natural log.
 pub const TISSUE_DECAY_SIGMA_LOG: f64 = 0.4;
+/// Spread of how readily a food's cells burst against what its modulus and
+/// turgor give, natural log: one σ is ×1.8. Sensory panels rank crispness
+/// apart from firmness (an apple full of air spaces crunches, a potato
+/// as firm and as wet hardly does).
+pub const TISSUE_BRITTLENESS_SIGMA_LOG: f64 = 0.6;
 /// Spread of a slice's cross-section from one whole food to the next.
 pub const SIZE_SIGMA: f64 = 0.07;
 /// Spread of a slice's thickness as cut, relative.
@@ -109,6 +114,11 @@ pub struct Tissue {
     /// The crunch clicks' pitch against the modulus's, × (lognormal,
     /// σ_log 0.3).
     pub crack_pitch: f64,
+    /// How often its cells burst under the hand against what its
+    /// stiffness and turgor say, × (lognormal, σ_log
+    /// [`TISSUE_BRITTLENESS_SIGMA_LOG`]): the cell walls' strength, the
+    /// cells' size and the air between them.
+    pub brittleness: f64,
 }
 
 impl Tissue {
@@ -124,6 +134,7 @@ impl Tissue {
                 5.40 * (1.0 + 0.1 * draw(3)).max(0.7),
             ],
             crack_pitch: (0.3 * draw(4)).exp(),
+            brittleness: (TISSUE_BRITTLENESS_SIGMA_LOG * draw(5)).exp(),
         }
     }
 }
@@ -436,6 +447,7 @@ mod tests {
         let tissues: Vec<Tissue> = (0..2000).map(|seed| Tissue::of(seed, &apple)).collect();
         let (pitch_mean, pitch_sd) = mean_sd(tissues.iter().map(|t| t.ring_pitch.ln()));
         let (_, decay_sd) = mean_sd(tissues.iter().map(|t| t.ring_decay.ln()));
+        let (_, brittleness_sd) = mean_sd(tissues.iter().map(|t| t.brittleness.ln()));
         let (overtone_mean, overtone_sd) = mean_sd(tissues.iter().map(|t| t.overtones[0]));
         assert!(pitch_mean.abs() < 0.04, "log mean {pitch_mean}");
         assert!(
@@ -445,6 +457,10 @@ mod tests {
         assert!(
             (decay_sd - TISSUE_DECAY_SIGMA_LOG).abs() < 0.03,
             "{decay_sd}"
+        );
+        assert!(
+            (brittleness_sd - TISSUE_BRITTLENESS_SIGMA_LOG).abs() < 0.03,
+            "{brittleness_sd}"
         );
         assert!((overtone_mean - 2.76).abs() < 0.03 && (overtone_sd - 0.276).abs() < 0.03);
     }

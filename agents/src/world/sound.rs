@@ -6,7 +6,9 @@
 //! - **squish** while the hand compresses the slice: low-passed noise, louder
 //!   the more juice the squeeze expresses and the faster it compresses;
 //! - **crunch** during the same compression: sparse clicks ringing at a pitch
-//!   that rises with stiffness, denser for hard, dry food;
+//!   that rises with stiffness, denser for stiff, turgid flesh (the cut's
+//!   [`crunch`](super::cut::CutProperties::crunch)) and for a brittle
+//!   tissue ([`Tissue::brittleness`]);
 //! - **drop impact** when the released slice hits the board (and bounces):
 //!   three damped modes whose pitch rises and whose decay lengthens with
 //!   stiffness, shifted by the food's own tissue ([`Tissue`]) and damped by
@@ -31,7 +33,7 @@ use std::f64::consts::TAU;
 use std::sync::Arc;
 
 use super::catalog::Food;
-use super::cut::CutPlan;
+use super::cut::{cut_properties, CutPlan};
 use super::item::{Crackle, Handling, Keys, Tissue};
 use super::noise;
 use super::plan::{min_jerk, ActionPlan, Cue, MIN_JERK_PEAK};
@@ -67,6 +69,9 @@ const NOISE_FLOOR: f64 = 0.002;
 const CLICK_S: f64 = 0.004;
 /// Crunch clicks are placed on a grid of this many seconds.
 const CLICK_GRID_S: f64 = 0.001;
+/// Chance of a click in a grid bin for the crunchiest flesh of typical
+/// brittleness (raw carrot's, about one click in 9 ms).
+const CLICKS_PER_BIN: f64 = 0.12;
 
 /// What makes a sound.
 #[derive(Debug, Clone)]
@@ -415,6 +420,14 @@ fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: 
     value
 }
 
+/// The chance of a crunch click in each grid bin of a compression: the
+/// crunch of stiff, turgid flesh that a knife feels too, as brittle as the
+/// food's tissue and the slice's own cells make it. A dry food cracks
+/// little however stiff (cheddar bends, bread crumbles quietly).
+fn click_chance(food: &Food, tissue: &Tissue, crackle: &Crackle) -> f64 {
+    (CLICKS_PER_BIN * cut_properties(food).crunch * tissue.brittleness * crackle.density).min(1.0)
+}
+
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
 fn crunch(
     placed: &PlacedCue,
@@ -426,8 +439,7 @@ fn crunch(
 ) -> f64 {
     let food = &placed.food;
     let s = stiffness(food);
-    let dryness = 1.0 - food.water_pct / 100.0;
-    let probability = (0.05 + 0.5 * dryness) * s.min(1.0) * contact.crackle.density;
+    let probability = click_chance(food, &contact.tissue, &contact.crackle);
     let pitch = (1500.0 + 3500.0 * s) * contact.crackle.pitch * contact.tissue.crack_pitch;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
@@ -487,6 +499,31 @@ mod tests {
             })
             .sum();
         rms / 10.0
+    }
+
+    #[test]
+    fn stiff_turgid_brittle_flesh_clicks_most() {
+        let typical = Tissue::of(0, &food("carrot", false).unwrap());
+        let tissue = Tissue {
+            brittleness: 1.0,
+            ..typical
+        };
+        let crackle = Crackle {
+            density: 1.0,
+            pitch: 1.0,
+        };
+        let chance = |name: &str, cooked: bool, tissue: &Tissue| {
+            click_chance(&food(name, cooked).unwrap(), tissue, &crackle)
+        };
+        let carrot = chance("carrot", false, &tissue);
+        assert!((carrot - CLICKS_PER_BIN * 0.88).abs() < 1e-9, "{carrot}");
+        assert!(chance("cheddar", false, &tissue) < carrot / 5.0);
+        assert!(chance("carrot", true, &tissue) < carrot / 2.0);
+        let brittle = Tissue {
+            brittleness: 2.0,
+            ..tissue
+        };
+        assert!((chance("carrot", false, &brittle) - 2.0 * carrot).abs() < 1e-9);
     }
 
     #[test]
