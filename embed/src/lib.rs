@@ -5,6 +5,7 @@
 //! embedding that classifiers score.
 
 pub mod classify;
+pub mod fine_tune;
 pub mod live;
 pub mod mlp;
 pub mod net;

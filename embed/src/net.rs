@@ -23,7 +23,9 @@ pub fn head_shape(kind: TrunkKind) -> MlpShape {
     }
 }
 
-/// Trunk (last layer removed) followed by the embedding head.
+/// Trunk (last layer removed) followed by a three-layer head: the
+/// embedding head, or a fine-tuned baseline's classifier
+/// ([`crate::fine_tune`]).
 #[derive(Module, Debug)]
 pub struct EmbeddingNet {
     trunk: Trunk,
@@ -41,7 +43,8 @@ impl EmbeddingNet {
         self.trunk.kind()
     }
 
-    /// Embeddings `[batch, EMBEDDING_DIM]` of normalised images.
+    /// The head's outputs `[batch, head outputs]` of normalised images:
+    /// embeddings, `EMBEDDING_DIM` wide, for an embedding head.
     pub fn embed(&self, images: Tensor<4>) -> Tensor<2> {
         self.head.forward(self.trunk.features(images))
     }

@@ -34,6 +34,7 @@ use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
 use pwf_analyzer::sources::SourceArgs;
 use pwf_embed::classify::FitConfig;
+use pwf_embed::fine_tune::FineTuneConfig;
 use pwf_embed::mlp::Mlp;
 use pwf_embed::net::{head_shape, EmbeddingNet, ImageSet};
 use pwf_embed::train::{embed_all, train, Progress, TrainConfig};
@@ -77,6 +78,16 @@ pub struct EvalArgs {
     /// on its cached features; slow on a CPU.
     #[arg(long)]
     pub fine_tune: bool,
+    /// Add the paper's image baseline as the paper trained it: the trunk
+    /// fine-tuned on each task's labels (food type, slice type and width;
+    /// the leave-one-food-out tasks would fine-tune once a fold, and are
+    /// left out). About half an hour on this kind of 2-core machine for
+    /// the full set; the report's stages time it.
+    #[arg(long)]
+    pub fine_tuned_baseline: bool,
+    /// Epochs of the fine-tuned baseline.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    pub fine_tune_epochs: u64,
     /// Square input size of the trunk, px: the trunk's native 224, or 160
     /// for live models that must be cheaper (measured on the full set:
     /// about 10 points less hardness, a third less inference).
@@ -459,6 +470,64 @@ fn floor_rows(tasks: &[Task], table: &Table, held_out: HeldOut) -> [Row; 2] {
     [majority, chance]
 }
 
+/// The paper's image baseline as the paper trained it: the trunk
+/// fine-tuned on each of Table 1's tasks of one split (food type, slice
+/// type, width). A leave-one-food-out task would fine-tune once a fold,
+/// 21 times the cost on a CPU, and is left out.
+fn fine_tuned_row(training: &Training, table: &Table) -> Row {
+    let images = ImageSet {
+        images: table.samples.iter().map(|s| s.image.clone()).collect(),
+        size: training.args.input_size,
+    };
+    let config = fine_tune_config(training.args, training.config.seed);
+    let tasks: Vec<Task> = Task::TABLE1
+        .into_iter()
+        .filter(|task| !task.leave_one_food_out())
+        .collect();
+    let progress = bar(
+        tasks.len() as u64,
+        &format!("{} fine-tuned baseline", table.name),
+    );
+    let scores = tasks
+        .par_iter()
+        .map(|&task| {
+            let predictor = Predictor::FineTuned {
+                images: &images,
+                trunk: training.trunk,
+                config: &config,
+            };
+            let score =
+                protocol::score(task, predictor, &table.samples, &table.split, HeldOut::Food);
+            progress.inc(1);
+            (task, score)
+        })
+        .collect();
+    progress.finish();
+    Row {
+        name: fine_tuned_row_name(training.args.trunk),
+        scores,
+    }
+}
+
+/// How the fine-tuned baseline trains with evaluation seed `seed`.
+fn fine_tune_config(args: &EvalArgs, seed: u64) -> FineTuneConfig {
+    FineTuneConfig {
+        epochs: args.fine_tune_epochs as usize,
+        seed,
+        ..FineTuneConfig::default()
+    }
+}
+
+/// The frozen image baseline's row in the tables (the paper's ResNet row).
+fn frozen_row_name(trunk: TrunkKind) -> String {
+    format!("ResNet baseline: {trunk} + MLP")
+}
+
+/// The fine-tuned baseline's row in the tables.
+fn fine_tuned_row_name(trunk: TrunkKind) -> String {
+    format!("Trunk fine-tuned on the labels: {trunk}")
+}
+
 /// The row of a metric's embedding in the tables.
 fn embedding_row_name(metric: Metric) -> String {
     format!("Embedding, {}", metric.name())
@@ -501,10 +570,7 @@ fn evaluate(
             training.embed(&untrained, &table.samples, &table.features),
         ));
     }
-    inputs.push((
-        format!("ResNet baseline: {} + MLP", training.args.trunk),
-        table.features.clone(),
-    ));
+    inputs.push((frozen_row_name(training.args.trunk), table.features.clone()));
     inputs.push((
         "Classifier w/ A_play".into(),
         as_f32(&spaces::a_play_space(&table.samples)?),
@@ -606,7 +672,19 @@ impl<'a> Inputs<'a> {
             &[HeldOut::Food],
             stages,
         )?;
-        let rows1 = rows1.into_iter().next().expect("one held-out way");
+        let mut rows1 = rows1.into_iter().next().expect("one held-out way");
+        if args.fine_tuned_baseline {
+            let row = stages.time(
+                &format!("fine-tuned baseline (table1, seed {seed})"),
+                || Ok(fine_tuned_row(&training, &table1)),
+            )?;
+            // Beside the frozen baseline it is the other way of training.
+            let after_frozen = rows1
+                .iter()
+                .position(|r| r.name == frozen_row_name(args.trunk))
+                .map_or(rows1.len(), |i| i + 1);
+            rows1.insert(after_frozen, row);
+        }
         let rows2 = if self.boiled.is_empty() {
             None
         } else {
@@ -784,6 +862,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         &report::Report {
             trunk: args.trunk,
             fine_tune: args.fine_tune,
+            fine_tuned_baseline: args
+                .fine_tuned_baseline
+                .then(|| fine_tune_config(args, args.seed)),
             samples,
             dropped: &data.dropped,
             split: &first.table1.split,

@@ -17,6 +17,9 @@
 use std::collections::BTreeMap;
 
 use pwf_embed::classify::{classify, regress, FitConfig};
+use pwf_embed::fine_tune::{fine_tune, FineTuneConfig, Target};
+use pwf_embed::net::ImageSet;
+use pwf_embed::trunk::Trunk;
 use pwf_protocol::messages::{Hardness, Juiciness};
 use rand::seq::IndexedRandom;
 use rand::SeedableRng;
@@ -182,7 +185,7 @@ impl Task {
     }
 
     /// Scored leave-one-food-out (else on the split).
-    fn leave_one_food_out(self) -> bool {
+    pub fn leave_one_food_out(self) -> bool {
         matches!(self, Task::Hardness | Task::Juiciness | Task::Cooked)
     }
 }
@@ -308,6 +311,16 @@ pub enum Predictor<'a> {
         /// How the classifier is fitted.
         fit: &'a FitConfig,
     },
+    /// The image trunk with a fresh head, fine-tuned on the training
+    /// samples' labels (for the width, their values).
+    FineTuned {
+        /// Every sample's image, in the samples' order.
+        images: &'a ImageSet,
+        /// The pretrained trunk it starts from.
+        trunk: &'a Trunk,
+        /// How it is fine-tuned.
+        config: &'a FineTuneConfig,
+    },
     /// The training set's most frequent class (for the width, its mean):
     /// what a classifier that learnt nothing from its inputs scores.
     Majority,
@@ -349,6 +362,18 @@ pub fn score(
                 &pick(inputs, &split.test),
                 fit,
             ),
+            Predictor::FineTuned {
+                images,
+                trunk,
+                config,
+            } => fine_tune(
+                trunk,
+                images,
+                &split.train,
+                Target::Values(&train_y),
+                config,
+            )
+            .predict_values(images, &split.test),
             Predictor::Majority => {
                 let mean = train_y.iter().sum::<f64>() / train_y.len().max(1) as f64;
                 vec![mean; split.test.len()]
@@ -374,6 +399,17 @@ pub fn score(
                 &pick(inputs, test),
                 fit,
             ),
+            Predictor::FineTuned {
+                images,
+                trunk,
+                config,
+            } => {
+                let target = Target::Classes {
+                    labels: &train_y,
+                    count,
+                };
+                fine_tune(trunk, images, train, target, config).predict_classes(images, test)
+            }
             Predictor::Majority => {
                 vec![most_frequent(train_y.iter().copied(), count); test.len()]
             }

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use pwf_embed::classify::FitConfig;
+use pwf_embed::fine_tune::FineTuneConfig;
 use pwf_embed::net::EMBEDDING_DIM;
 use pwf_embed::train::TrainConfig;
 use pwf_embed::trunk::TrunkKind;
@@ -25,6 +26,8 @@ pub struct Report<'a> {
     pub trunk: TrunkKind,
     /// Whether the trunk was trained too.
     pub fine_tune: bool,
+    /// How the fine-tuned baseline row trained, when there is one.
+    pub fine_tuned_baseline: Option<FineTuneConfig>,
     /// Every usable trial.
     pub samples: &'a [Sample],
     /// Trials left out, with the reason.
@@ -223,6 +226,15 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
                 .into(),
         );
     }
+    if let Some(config) = &report.fine_tuned_baseline {
+        notes1.push(format!(
+            "\"Trunk fine-tuned on the labels\" is the paper's image baseline as the paper trained it: the pretrained \
+             trunk and a 3-layer head ({}→{}, ReLU) trained end to end on each task's labels, {} epochs, batch {}, \
+             Adam lr {}. Hardness and juiciness are not run: leaving one food out would fine-tune once a fold. \
+             The report's stages give its cost.",
+            config.hidden[0], config.hidden[1], config.epochs, config.batch_size, config.learning_rate
+        ));
+    }
     notes1.extend(common.iter().cloned());
     let (paper1, paper2) = paper::published();
     let table1 = table(
@@ -276,6 +288,7 @@ pub fn write(dir: &Path, report: &Report) -> Result<()> {
     let results = json!({
         "trunk": report.trunk,
         "fine_tune": report.fine_tune,
+        "fine_tuned_baseline": report.fine_tuned_baseline,
         "embedding_dim": EMBEDDING_DIM,
         "training": report.training,
         "classifiers": report.fit,
