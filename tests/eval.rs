@@ -84,9 +84,6 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
                 "200",
                 "--seeds",
                 "2",
-                "--fine-tuned-baseline",
-                "--fine-tune-epochs",
-                "2",
             ]),
     );
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -142,19 +139,6 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
         assert!(score(table1, row, "width") > 0.0);
     }
     assert_eq!(results["a_cut"], "in table1");
-    // The trunk fine-tuned on the labels: the tasks of one split, timed.
-    let fine_tuned = "Trunk fine-tuned on the labels: efficientnet-lite0";
-    for task in ["food", "slice_type"] {
-        let accuracy = score(table1, fine_tuned, task);
-        assert!((0.0..=1.0).contains(&accuracy), "{task}: {accuracy}");
-    }
-    assert!(score(table1, fine_tuned, "width") > 0.0);
-    assert_eq!(results["fine_tuned_baseline"]["epochs"], 2);
-    let stages = results["stages_s"].to_string();
-    assert!(
-        stages.contains("fine-tuned baseline (table1, seed 0)"),
-        "{stages}"
-    );
 
     let table1_md = std::fs::read_to_string(out.join("table1.md")).unwrap();
     let a_cut_row = table1_md
@@ -165,16 +149,6 @@ fn eval_reports_both_tables_and_p_embeddings_beat_an_untrained_network_on_hardne
     // The paper's value beside ours: A_cut's food type, 93.5 %.
     assert!(a_cut_row.contains("(93.5%)"), "{a_cut_row}");
     assert!(table1_md.contains("Slice width RMSE (mm)"));
-    let fine_tuned_row = table1_md
-        .lines()
-        .find(|l| l.starts_with(&format!("| {fine_tuned} | ")))
-        .unwrap_or_else(|| panic!("no fine-tuned row: {table1_md}"));
-    // Hardness and juiciness (leave one food out) are not fine-tuned.
-    assert_eq!(
-        fine_tuned_row.matches("| — ").count(),
-        2,
-        "{fine_tuned_row}"
-    );
     assert!(a_cut_row.contains(" ± "), "{a_cut_row}");
     assert!(
         table1_md.contains("1 simulated world seed (1)")

@@ -1,10 +1,8 @@
 """Puts samples with a given Zenoh config (an identity of a secured rig):
 `put_as.py CONFIG KEY COUNT FIRST_SEQ`. Each is a valid pwf.ClockOffset/1
-sample, so a recorder that received one would record it. Prints `put N,
-matched` when a subscriber's declaration had reached the publisher before
-the puts (`put N, unmatched` when none had within the wait); a put the
-router's access control denies is dropped silently, which is what the
-caller checks for."""
+sample, so a recorder that received one would record it. Prints `put N`;
+a put the router's access control denies is dropped silently, which is
+what the caller checks for."""
 import sys
 import time
 
@@ -22,14 +20,12 @@ with zenoh.open(config) as session:
     )
     # The router's subscriptions reach a new session a moment after it
     # opens (over QUIC, a handshake later): a put before that goes nowhere.
-    # On a loaded 2-core machine that has taken more than 5 s.
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + 5.0
     while not publisher.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.02)
-    matched = publisher.matching_status.matching
     for i in range(count):
         body = {"agent": "intruder", "offset_ns": 0, "rtt_ns": 0, "exchanges": 1}
         publisher.put(pwf.encode_sample(first_seq + i, time.time_ns(), body))
         time.sleep(0.01)
     time.sleep(0.5)  # let the last puts leave before the session closes
-print(f"put {count}, {'matched' if matched else 'unmatched'}", flush=True)
+print(f"put {count}", flush=True)
