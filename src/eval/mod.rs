@@ -81,8 +81,9 @@ pub struct EvalArgs {
     /// Add the paper's image baseline as the paper trained it: the trunk
     /// fine-tuned on each task's labels (food type, slice type and width;
     /// the leave-one-food-out tasks would fine-tune once a fold, and are
-    /// left out). About half an hour on this kind of 2-core machine for
-    /// the full set; the report's stages time it.
+    /// left out). Slow on a CPU: about a second per training image, epoch
+    /// and task on a 2-core machine, so hours for the full set; the
+    /// report's stages time it.
     #[arg(long)]
     pub fine_tuned_baseline: bool,
     /// Epochs of the fine-tuned baseline.
