@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::mlp::{Mlp, MlpShape};
 use crate::net::{EmbeddingNet, ImageSet};
+use crate::train::embed_chosen;
 use crate::trunk::Trunk;
 
 /// How to fine-tune.
@@ -162,21 +163,7 @@ fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
 impl FineTuned {
     /// The network's raw outputs for the images `chosen` picks, in batches.
     fn outputs(&self, images: &ImageSet, chosen: &[usize]) -> Vec<Vec<f32>> {
-        let device = Device::flex();
-        chosen
-            .chunks(16)
-            .flat_map(|batch| {
-                let outputs = self
-                    .net
-                    .embed(images.batch(self.net.trunk_kind(), batch, &device));
-                let [_, width] = outputs.dims();
-                let values: Vec<f32> = outputs.into_data().try_into_vec().expect("float outputs");
-                values
-                    .chunks(width.max(1))
-                    .map(<[f32]>::to_vec)
-                    .collect::<Vec<_>>()
-            })
-            .collect()
+        embed_chosen(&self.net, images, chosen, 16, &Device::flex())
     }
 
     /// The most probable class of each image `chosen` picks.

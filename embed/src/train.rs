@@ -355,6 +355,18 @@ pub fn embed_all<M: Embedder>(
     device: &Device,
 ) -> Vec<Vec<f32>> {
     let indices: Vec<usize> = (0..M::count(samples)).collect();
+    embed_chosen(model, samples, &indices, batch_size, device)
+}
+
+/// Embeddings of the samples `indices` picks, `batch_size` at a time, as
+/// rows in the same order.
+pub fn embed_chosen<M: Embedder>(
+    model: &M,
+    samples: &M::Samples,
+    indices: &[usize],
+    batch_size: usize,
+    device: &Device,
+) -> Vec<Vec<f32>> {
     indices
         .chunks(batch_size.max(1))
         .flat_map(|chunk| {

@@ -101,8 +101,8 @@ struct CutSound {
 struct ContactSound {
     cue: Cue,
     mass_kg: f64,
-    crackle: Crackle,
-    tissue: Tissue,
+    /// How the slice cracks under the hand, worked out once per cue.
+    clicks: Clicks,
     /// How the slice rings when it lands, worked out once per cue.
     modes: Modes,
     /// Each ringing mode's weight for how this drop lands.
@@ -136,8 +136,7 @@ impl PlacedCue {
                 heard: Heard::Contact(ContactSound {
                     cue,
                     mass_kg: plan.slice_mass_kg(),
-                    crackle: plan.crackle(),
-                    tissue: plan.tissue(),
+                    clicks: Clicks::of(plan.food(), &plan.tissue(), &plan.crackle()),
                     modes: Modes::of(plan.food(), &plan.tissue()),
                     mode_weights,
                     board_gain,
@@ -420,12 +419,28 @@ fn cut_sample(cut: &CutSound, keys: Keys, local: f64, n: u64, seed: u64, mount: 
     value
 }
 
-/// The chance of a crunch click in each grid bin of a compression: the
-/// crunch of stiff, turgid flesh that a knife feels too, as brittle as the
-/// food's tissue and the slice's own cells make it. A dry food cracks
-/// little however stiff (cheddar bends, bread crumbles quietly).
-fn click_chance(food: &Food, tissue: &Tissue, crackle: &Crackle) -> f64 {
-    (CLICKS_PER_BIN * cut_properties(food).crunch * tissue.brittleness * crackle.density).min(1.0)
+/// How a slice's crunch clicks under the hand.
+#[derive(Debug, Clone, Copy)]
+struct Clicks {
+    /// The chance of a click in each grid bin of a compression.
+    chance: f64,
+    /// Their ringing pitch, Hz.
+    pitch_hz: f64,
+}
+
+impl Clicks {
+    /// The clicks of `food`'s slice: the crunch of stiff, turgid flesh
+    /// that a knife feels too, as brittle as the food's tissue and the
+    /// slice's own cells make it, ringing higher the stiffer it is. A dry
+    /// food cracks little however stiff (cheddar bends, bread crumbles
+    /// quietly).
+    fn of(food: &Food, tissue: &Tissue, crackle: &Crackle) -> Self {
+        let crunch = cut_properties(food).crunch;
+        Self {
+            chance: (CLICKS_PER_BIN * crunch * tissue.brittleness * crackle.density).min(1.0),
+            pitch_hz: (1500.0 + 3500.0 * stiffness(food)) * crackle.pitch * tissue.crack_pitch,
+        }
+    }
 }
 
 /// Sum of the crunch clicks of a compression audible at `local` seconds.
@@ -437,10 +452,10 @@ fn crunch(
     end_s: f64,
     local: f64,
 ) -> f64 {
-    let food = &placed.food;
-    let s = stiffness(food);
-    let probability = click_chance(food, &contact.tissue, &contact.crackle);
-    let pitch = (1500.0 + 3500.0 * s) * contact.crackle.pitch * contact.tissue.crack_pitch;
+    let Clicks {
+        chance: probability,
+        pitch_hz: pitch,
+    } = contact.clicks;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
@@ -513,7 +528,7 @@ mod tests {
             pitch: 1.0,
         };
         let chance = |name: &str, cooked: bool, tissue: &Tissue| {
-            click_chance(&food(name, cooked).unwrap(), tissue, &crackle)
+            Clicks::of(&food(name, cooked).unwrap(), tissue, &crackle).chance
         };
         let carrot = chance("carrot", false, &tissue);
         assert!((carrot - CLICKS_PER_BIN * 0.88).abs() < 1e-9, "{carrot}");
