@@ -717,15 +717,25 @@ fn log_tails(logs: &[std::path::PathBuf]) -> String {
         .join("\n")
 }
 
-/// `python/tests/put_as.py`: `count` samples on `key` as the identity of
-/// `config`, from the laptop.
-fn put_as(lab: &Lab, config: &std::path::Path, key: &str, count: u32, first_seq: u64) {
-    run_ok(
-        lab.command("laptop", python())
-            .arg(python_script("put_as.py"))
-            .arg(config)
-            .args([key, &count.to_string(), &first_seq.to_string()]),
-    );
+/// `python/tests/put_as.py` started on the laptop: `count` samples on
+/// `key` as the identity of `config`. The puts run side by side, so that
+/// all of them land while the run is still recording.
+fn start_put_as(
+    lab: &Lab,
+    config: &std::path::Path,
+    key: &str,
+    count: u32,
+    first_seq: u64,
+) -> std::process::Child {
+    lab.command("laptop", python())
+        .arg(python_script("put_as.py"))
+        .arg(config)
+        .args([key, &count.to_string(), &first_seq.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 #[test]
@@ -743,7 +753,9 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
         &endpoint,
         Some(&configs),
         &recording,
-        protocol("apple", "1", 1, "1"),
+        // At half speed: a 21 s run, long enough for the puts below to
+        // land while it records, on a loaded machine too.
+        protocol("apple", "1", 1, "0.5"),
         &PLACEMENT,
     );
     write_rig_file(&rig_file, &rig);
@@ -782,6 +794,21 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
         );
         std::thread::sleep(Duration::from_millis(200));
     }
+    // Denied at the router: the viewer's put on the arm's key, and the
+    // arm's certificate publishing as the side camera. Allowed, as a
+    // control that the puts do arrive: the arm publishing under its name.
+    // They start as soon as every agent is up, well before the run ends.
+    let puts = [
+        start_put_as(&lab, &laptop, "pwf/lab1/arm/state", 20, 1_000_000),
+        start_put_as(
+            &lab,
+            &tls.join("arm.json5"),
+            "pwf/lab1/cam-side/color",
+            20,
+            1_000_000,
+        ),
+        start_put_as(&lab, &tls.join("arm.json5"), "pwf/lab1/arm/probe", 20, 0),
+    ];
     run_ok(
         pwf_on(&lab, "laptop")
             .args([
@@ -821,18 +848,18 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
         assert!(stderr.contains("Unable to connect"), "{stderr}");
     }
 
-    // Denied at the router: the viewer's put on the arm's key, and the
-    // arm's certificate publishing as the side camera. Allowed, as a
-    // control that the puts do arrive: the arm publishing under its name.
-    put_as(&lab, &laptop, "pwf/lab1/arm/state", 20, 1_000_000);
-    put_as(
-        &lab,
-        &tls.join("arm.json5"),
-        "pwf/lab1/cam-side/color",
-        20,
-        1_000_000,
+    for put in puts {
+        let output = put.wait_with_output().unwrap();
+        assert!(
+            output.status.success(),
+            "put_as.py failed:\n{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    assert!(
+        !control.is_finished(),
+        "the run ended before the puts were all made: they would prove nothing"
     );
-    put_as(&lab, &tls.join("arm.json5"), "pwf/lab1/arm/probe", 20, 0);
 
     let control = control.join().unwrap();
     let report = String::from_utf8_lossy(&control.stdout);
