@@ -20,6 +20,9 @@ with zenoh.open(config) as session:
     )
     # The router's subscriptions reach a new session a moment after it
     # opens (over QUIC, a handshake later): a put before that goes nowhere.
+    # Behind the rig's access control the match is never reported, even for
+    # puts that arrive, so this waits its full 5 s there: the test starts
+    # its puts side by side for that reason.
     deadline = time.monotonic() + 5.0
     while not publisher.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.02)
