@@ -903,13 +903,15 @@ fn d_the_secured_rig_records_completely_and_refuses_whom_it_must() {
 enum Topology {
     /// One zenohd on the router host, which every agent joins.
     Star,
-    /// A zenohd on each rig host, linked to each other's, which that host's
-    /// agents join on loopback (deploy/zenohd-mesh.json5).
+    /// A zenohd on each rig host, linked through the control room's (the
+    /// hub), which that host's agents join on loopback
+    /// (deploy/zenohd-mesh.json5).
     Mesh,
 }
 
 /// The rig hosts that run a router of their own in a mesh, in the order
-/// they start: each links to those started before it.
+/// they start: the first is the hub (the control room's), and each other
+/// links to it alone (deploy/README.md says why not to every other).
 const MESH_HOSTS: [&str; 3] = ["control", "arm-mics", "cameras"];
 
 /// The mesh router the laptop joins: not the arm's, so that what it taps
@@ -919,9 +921,10 @@ const LAPTOP_ROUTER: &str = "cameras";
 /// The lab's routers, laid out as a [`Topology`] says.
 enum Routers {
     Star(Zenohd),
-    /// The routers run until the run's end drops them.
+    /// A router per mesh host, which runs until the run's end drops it.
     Mesh {
-        _routers: Vec<KillOnDrop>,
+        routers: Vec<(&'static str, KillOnDrop)>,
+        lease_ms: Option<u32>,
     },
 }
 
@@ -931,12 +934,30 @@ impl Routers {
         match topology {
             Topology::Star => Routers::Star(Zenohd::start_in_with_lease(lab, lease_ms)),
             Topology::Mesh => Routers::Mesh {
-                _routers: MESH_HOSTS
+                routers: MESH_HOSTS
                     .iter()
-                    .map(|host| KillOnDrop(mesh_router(lab, host, lease_ms)))
+                    .map(|host| (*host, KillOnDrop(mesh_router(lab, host, lease_ms))))
                     .collect(),
+                lease_ms,
             },
         }
+    }
+
+    /// A crash of the mesh router on `host` (SIGKILL), `while_down` done,
+    /// and the same router started again: the routers it linked to must
+    /// take it back, and those linked to it must reconnect.
+    fn restart_mesh_router(&mut self, lab: &Lab, host: &str, while_down: impl FnOnce()) {
+        let Routers::Mesh { routers, lease_ms } = self else {
+            panic!("only a mesh has a router per host")
+        };
+        let (_, router) = routers
+            .iter_mut()
+            .find(|(h, _)| *h == host)
+            .unwrap_or_else(|| panic!("{host} runs no mesh router"));
+        let _ = router.0.kill();
+        let _ = router.0.wait();
+        while_down();
+        *router = KillOnDrop(mesh_router(lab, host, *lease_ms));
     }
 
     /// Where the rig's agents connect: the router host, or their own.
@@ -958,7 +979,7 @@ impl Routers {
 
 /// zenohd on `host` with deploy/'s mesh config: listening on loopback for
 /// the host's agents and on the lab network for the other routers, linked
-/// to the mesh hosts started before it (each pair linked once).
+/// to the hub unless it is the hub.
 fn mesh_router(lab: &Lab, host: &str, lease_ms: Option<u32>) -> std::process::Child {
     let config = source_tree().join("deploy/zenohd-mesh.json5");
     let ip = &lab.host(host).ip;
@@ -969,8 +990,8 @@ fn mesh_router(lab: &Lab, host: &str, lease_ms: Option<u32>) -> std::process::Ch
         "-l",
         &format!("tcp/{ip}:7447"),
     ]);
-    for earlier in MESH_HOSTS.iter().take_while(|h| **h != host) {
-        command.args(["-e", &format!("tcp/{}:7447", lab.host(earlier).ip)]);
+    if host != MESH_HOSTS[0] {
+        command.args(["-e", &format!("tcp/{}:7447", lab.host(MESH_HOSTS[0]).ip)]);
     }
     if let Some(ms) = lease_ms {
         command.arg(format!("--cfg=transport/link/tx/lease:{ms}"));
@@ -1058,4 +1079,66 @@ fn h_a_3_s_cut_between_routers_leaves_each_side_working_and_nothing_uncounted() 
     }
     let (missed, recovered) = assert_accounted(&recording, &published);
     eprintln!("mesh cut: {missed} samples missed (counted), {recovered} recovered\n{report}");
+}
+
+#[test]
+fn i_a_mesh_router_restarted_mid_run_is_taken_back_while_the_others_carry_on() {
+    // The arm machine's router: the 1 kHz arm's and the microphones', which
+    // the hub must take back, and through it the cameras' router.
+    const RESTARTED: &str = "arm-mics";
+    let mut while_down = BTreeMap::new();
+    let mut back_after = Duration::ZERO;
+    let mut restarted_back_after = Duration::ZERO;
+    let (recording, report, published) =
+        disturbed_run("mesh-restart", Topology::Mesh, None, |lab, routers| {
+            let down = Instant::now();
+            // The cameras' router still carries the cameras and the control
+            // room, once it has seen the arm machine's agents go (at once:
+            // the crash closed the links).
+            routers.restart_mesh_router(lab, RESTARTED, || loop {
+                while_down = listed_on(lab, "cameras", "tcp/127.0.0.1:7447");
+                if !while_down.contains_key("arm") || down.elapsed() > Duration::from_secs(5) {
+                    break;
+                }
+            });
+            agents_listed(
+                lab,
+                &routers.laptop_endpoint(lab),
+                &disturbed_agents(),
+                Duration::from_secs(15),
+            );
+            back_after = down.elapsed();
+            // And a laptop at the restarted router sees the whole rig.
+            let at_restarted = format!("tcp/{}:7447", lab.host(RESTARTED).ip);
+            agents_listed(
+                lab,
+                &at_restarted,
+                &disturbed_agents(),
+                Duration::from_secs(15),
+            );
+            restarted_back_after = down.elapsed();
+        });
+    for agent in [
+        "cam-side",
+        "cam-overhead",
+        "recorder",
+        "conductor",
+        "analyzer",
+    ] {
+        assert!(while_down.contains_key(agent), "{agent}: {while_down:?}");
+    }
+    for agent in ["arm", "mic-board", "mic-hand"] {
+        assert!(!while_down.contains_key(agent), "{agent}: {while_down:?}");
+    }
+    assert!(
+        report.contains("complete: every published sample is in the recording"),
+        "{report}"
+    );
+    let (missed, recovered) = assert_accounted(&recording, &published);
+    assert_eq!(missed, 0, "{report}");
+    eprintln!(
+        "mesh router restart: every agent back {back_after:?} after {RESTARTED}'s router went down \
+         (at that router: {restarted_back_after:?}), \
+         {recovered} samples recovered, {missed} missed"
+    );
 }
