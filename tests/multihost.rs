@@ -954,8 +954,7 @@ impl Routers {
             .iter_mut()
             .find(|(h, _)| *h == host)
             .unwrap_or_else(|| panic!("{host} runs no mesh router"));
-        let _ = router.0.kill();
-        let _ = router.0.wait();
+        router.kill();
         while_down();
         *router = KillOnDrop(mesh_router(lab, host, *lease_ms));
     }

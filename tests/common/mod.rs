@@ -208,10 +208,18 @@ impl Drop for Zenohd {
 /// behind (one would hold the test's output open).
 pub struct KillOnDrop(pub Child);
 
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
+impl KillOnDrop {
+    /// SIGKILL, a crash, and the exit reaped: what a drop does, done now
+    /// (say, before the same process is started again).
+    pub fn kill(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
+    }
+}
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        self.kill();
     }
 }
 

@@ -452,24 +452,21 @@ fn crunch(
     end_s: f64,
     local: f64,
 ) -> f64 {
-    let Clicks {
-        chance: probability,
-        pitch_hz: pitch,
-    } = contact.clicks;
+    let Clicks { chance, pitch_hz } = contact.clicks;
     let now_bin = ((local - start_s) / CLICK_GRID_S).floor() as i64;
     let bins_ringing = (CLICK_S / CLICK_GRID_S).ceil() as i64;
     let last_bin = ((end_s - start_s) / CLICK_GRID_S).floor() as i64;
     let mut value = 0.0;
     for bin in (now_bin - bins_ringing).max(0)..=now_bin.min(last_bin) {
         let address = placed.keys.trial ^ (bin as u64);
-        if noise::uniform(seed, 0xc2c4, address) >= probability {
+        if noise::uniform(seed, 0xc2c4, address) >= chance {
             continue;
         }
         let onset = start_s + (bin as f64 + noise::uniform(seed, 0xc2c5, address)) * CLICK_GRID_S;
         let since = local - onset;
         if (0.0..CLICK_S).contains(&since) {
             let amp = 0.04 * (0.5 + noise::uniform(seed, 0xc2c6, address));
-            value += amp * (-since / (CLICK_S / 4.0)).exp() * (TAU * pitch * since).sin();
+            value += amp * (-since / (CLICK_S / 4.0)).exp() * (TAU * pitch_hz * since).sin();
         }
     }
     value
